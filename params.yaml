@@ -1,0 +1,69 @@
+# All tunables of the study.  Each stage reads only its own section (plus
+# `sample_time` and `seed`); dvc.yaml lists the keys each stage depends on.
+
+sample_time: 0.1          # T of the paper, s: resampling grid, ARX discretisation, MPC step
+seed: 0
+
+data:
+  # Which dataset the pipeline runs on.  `default` is shipped with the repository
+  # (made by the toolkit's driver simulator); `g1` is the paper's driving-simulator
+  # log set, placed in data_raw/ by `python -m pipeline fetch-paper-data`.
+  dataset: default
+  datasets:
+    default:
+      sources:
+        - path: data_raw/default_drivers.mat
+      train: [logdata1_SA, logdata1_SB, logdata2_SB, logdata2_SC, logdata3_SB, logdata3_SC]
+      test: [logdata1_SC, logdata2_SA, logdata3_SA]
+    g1:
+      sources:
+        - path: data_raw/G1.mat
+      # The paper's hold-out split (Sec. 2.4); runs not named go to train.
+      train: [logdata1_YN, logdata1_ZH, logdata2_ZH, logdata2_RZ, logdata3_ZH, logdata3_RZ]
+      test: [logdata1_RZ, logdata2_YN, logdata3_YN]
+
+ingest:
+  max_gap: 1.0            # s; a longer hole in the clock is an error
+  quality:
+    policy: keep          # keep | interpolate | mask (see pipeline/data/quality.py)
+    speed_min: 0.0        # m/s
+    speed_max: 70.0       # m/s
+    accel_max: 15.0       # m/s^2, for logged accelerations and velocity jumps
+
+identify:
+  subset: train           # runs whose averages are fitted: train (honest hold-out) | all
+  traces: scenarios       # scenarios: fit jointly to each scenario's average; pooled: the one pooled average
+  n_starts: 8
+  max_nfev: 400
+  initial: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
+  bounds:
+    K: [0.5, 1.5]
+    Tz: [0.0, 15.0]
+    gamma: [0.2, 2.0]
+    Tw: [0.3, 10.0]
+    Td: [0.05, 2.0]
+
+discretise:
+  pade_order: 2
+  # The paper's published transfer function, eq. (11).
+  paper_tf: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
+
+hv_model:
+  arx_source: paper       # which ARX the GP and MPC stages use: paper | fitted
+
+simulator:
+  # The stochastic driver model behind data_raw/default_drivers.mat
+  # (`python -m pipeline make-default-data` rewrites that file).
+  drivers: [SA, SB, SC]
+  scenarios: [1, 2, 3]
+  duration: 180.0
+  seed: 2024
+  tf: {K: 1.0, Tz: 4.0, gamma: 0.8, Tw: 3.0, Td: 0.7}
+  param_cv: 0.08
+  td_sd: 0.1
+  distraction_rate: 1.0          # episodes per minute
+  distraction_duration: [2.0, 5.0]
+  distraction_delay: [0.3, 1.0]
+  disturbance_sd: 0.4
+  disturbance_tau: 3.0
+  noise_sd: 0.05

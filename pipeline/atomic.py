@@ -1,0 +1,101 @@
+"""Write outputs through a temporary file and an atomic rename.
+
+A stage that fails half-way leaves the previous outputs byte-identical.
+"""
+
+import contextlib
+import json
+import os
+import tempfile
+from pathlib import Path
+
+
+def _umask():
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_MODE = 0o666 & ~_umask()
+
+
+def _tempfile(target):
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    os.close(fd)
+    os.chmod(tmp, _MODE)
+    return Path(tmp)
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; rename it onto ``path`` on success.
+
+    Examples
+    --------
+    >>> with atomic_path("out.parquet") as tmp:          # doctest: +SKIP
+    ...     frame.to_parquet(tmp)
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tempfile(path)
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path, obj):
+    """Write ``obj`` as indented, key-sorted JSON, atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+
+def write_text(path, text):
+    """Write a text file atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(text)
+
+
+class Staged:
+    """Collect several outputs and publish them together, only if all were written.
+
+    Each output is first written to a temporary path; :meth:`commit` renames all
+    of them onto their targets.  If anything raises before, nothing is replaced.
+    """
+
+    def __init__(self):
+        self._pending = []
+
+    def path(self, target):
+        target = Path(target)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = _tempfile(target)
+        self._pending.append((tmp, target))
+        return tmp
+
+    def json(self, target, obj):
+        self.path(target).write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
+
+    def commit(self):
+        for tmp, target in self._pending:
+            os.replace(tmp, target)
+        self._pending = []
+
+    def discard(self):
+        for tmp, _ in self._pending:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
+        self._pending = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.commit()
+        else:
+            self.discard()
+        return False

@@ -1,0 +1,148 @@
+"""Command line: ``python -m pipeline <command>`` (one command per DVC stage, plus tools).
+
+Every problem with the input is reported on one line (``PATH: RUN: problem``)
+with exit code 1 and no traceback; ``--verbose`` adds the traceback.
+"""
+
+import argparse
+import logging
+import sys
+import time
+
+from pipeline import config, progress
+from pipeline.errors import DataError, PipelineError
+
+log = logging.getLogger("pipeline")
+
+STAGES = {
+    "ingest": "pipeline.stages.ingest",
+    "average": "pipeline.stages.average",
+    "identify": "pipeline.stages.identify",
+    "discretise": "pipeline.stages.discretise",
+    "evaluate_arx": "pipeline.stages.evaluate_arx",
+}
+
+HELP = {
+    "ingest": "read, validate and resample the configured driver logs -> data_processed/runs.parquet",
+    "average": "per-scenario and pooled average traces -> data_processed/averages.parquet",
+    "identify": "fit the delayed 2nd-order TF (eq. 1) -> models/transfer_function.json",
+    "discretise": "Pade + ZOH to the ARX model (eq. 2-3) -> models/arx.json",
+    "evaluate_arx": "open-loop ARX RMSE per run -> reports/metrics/identify.json",
+}
+
+
+def parse_mapping(text):
+    """``"time=t,v_follower=speed"`` -> ``{"time": "t", "v_follower": "speed"}``."""
+    if not text:
+        return None
+    out = {}
+    for item in text.split(","):
+        if "=" not in item:
+            raise PipelineError(f"--columns: {item!r} is not NAME=COLUMN (e.g. time=t,v_follower=speed)")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def cmd_validate(args, params):
+    from pipeline.data import quality
+    from pipeline.data.readers import read_source
+    from pipeline.data.tidy import summarise_flags
+
+    q = config.section(params, "ingest", "quality") if params else {
+        "policy": "keep", "speed_min": 0.0, "speed_max": 70.0, "accel_max": 15.0}
+    max_gap = config.section(params, "ingest", "max_gap") if params else 1.0
+    failed, seen = False, {}
+    for path in args.paths:
+        spec = {"path": path, "driver": args.driver, "scenario": args.scenario,
+                "columns": parse_mapping(args.columns), "units": args.units}
+        try:
+            runs = read_source(spec)
+        except DataError as exc:
+            print(exc)
+            failed = True
+            continue
+        for run in runs:
+            try:
+                if run.run_id in seen:
+                    raise DataError(path, f"run id also defined in {seen[run.run_id]}", run=run.run_id)
+                seen[run.run_id] = path
+                quality.check_structure(run, max_gap=max_gap)
+                flags = quality.find_flags(run, q["speed_min"], q["speed_max"], q["accel_max"])
+                quality.apply_policy(run, flags, q["policy"])
+            except DataError as exc:
+                print(exc)
+                failed = True
+                continue
+            t = run.frame["time"].to_numpy()
+            rate = (len(t) - 1) / (t[-1] - t[0])
+            counts = summarise_flags(flags).get(run.run_id, {})
+            flag_text = ", ".join(f"{k} {n}" for k, n in counts.items()) or "none"
+            print(f"{path}: {run.run_id}: driver {run.driver}, scenario {run.scenario}, "
+                  f"{t[-1] - t[0]:.1f} s, {rate:.1f} Hz, {len(t)} samples; flags: {flag_text}")
+    return 1 if failed else 0
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("-v", "--verbose", action="store_true", help="debug logging and tracebacks on errors")
+    g.add_argument("-q", "--quiet", action="store_true", help="no progress bars, warnings only")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name in STAGES:
+        sub.add_parser(name, help=HELP[name], aliases=[name.replace("_", "-")] if "_" in name else [])
+    v = sub.add_parser("validate", help="check driver-log files; one summary line per run")
+    v.add_argument("paths", nargs="+", metavar="PATH")
+    v.add_argument("--driver", help="driver name for a CSV/Parquet log (default: file stem)")
+    v.add_argument("--scenario", help="scenario label for a CSV/Parquet log")
+    v.add_argument("--columns", help="column mapping NAME=COLUMN,... (names: time, v_leader, v_follower, ...)")
+    v.add_argument("--units", default="m/s", choices=["m/s", "km/h", "ft/s"], help="velocity unit of the file")
+    f = sub.add_parser("fetch-paper-data", help="place the paper's G1.mat in data_raw/ (sha256-checked) and select it")
+    f.add_argument("--from", dest="source", metavar="PATH", help="copy from PATH instead of downloading")
+    sub.add_parser("make-default-data", help="rewrite data_raw/default_drivers.mat with the driver simulator")
+    return p
+
+
+def run(args):
+    if args.command == "validate":
+        try:
+            params = config.load_params()
+        except PipelineError:
+            params = None
+        return cmd_validate(args, params)
+    if args.command == "fetch-paper-data":
+        from pipeline.stages import fetch
+
+        target, origin = fetch.main(args.source)
+        print(f"{target}: verified sha256 {fetch.SHA256[:12]}... from {origin}; params.yaml now selects data.dataset = g1")
+        return 0
+    params = config.load_params()
+    if args.command == "make-default-data":
+        from pipeline.stages import make_default_data
+
+        print(f"wrote {make_default_data.main(params)}")
+        return 0
+    import importlib
+
+    name = args.command.replace("-", "_")
+    t0 = time.perf_counter()
+    importlib.import_module(STAGES[name]).main(params)
+    log.info("%s done in %.1f s", name, time.perf_counter() - t0)
+    return 0
+
+
+def main(argv=None):
+    args = build_parser().parse_args(argv)
+    level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
+    logging.basicConfig(level=level, format="%(message)s")
+    progress.ENABLED = not args.quiet
+    try:
+        return run(args)
+    except PipelineError as exc:
+        if args.verbose:
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130

@@ -1,0 +1,47 @@
+"""Reading params.yaml and the fixed output locations of the pipeline."""
+
+from pathlib import Path
+
+import yaml
+
+from pipeline.errors import PipelineError
+
+PARAMS_FILE = Path("params.yaml")
+
+RUNS = Path("data_processed/runs.parquet")
+AVERAGES = Path("data_processed/averages.parquet")
+DATA_QUALITY = Path("reports/data_quality.json")
+TF_JSON = Path("models/transfer_function.json")
+ARX_JSON = Path("models/arx.json")
+IDENTIFY_METRICS = Path("reports/metrics/identify.json")
+FIGURES = Path("reports/figures")
+
+
+def load_params(path=PARAMS_FILE):
+    """The whole params file as a dict."""
+    path = Path(path)
+    if not path.exists():
+        raise PipelineError(f"{path}: not found; run the command from the repository root")
+    try:
+        return yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise PipelineError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+
+
+def section(params, *keys):
+    """``params[k1][k2]...`` with a clear error when a key is missing."""
+    node = params
+    for i, k in enumerate(keys):
+        if not isinstance(node, dict) or k not in node:
+            raise PipelineError(f"{PARAMS_FILE}: missing key {'.'.join(map(str, keys[: i + 1]))}")
+        node = node[k]
+    return node
+
+
+def dataset(params):
+    """The selected dataset entry of ``data.datasets``, with its name under ``name``."""
+    name = section(params, "data", "dataset")
+    sets = section(params, "data", "datasets")
+    if name not in sets:
+        raise PipelineError(f"{PARAMS_FILE}: data.dataset = {name!r} is not one of {', '.join(sets)}")
+    return {"name": name, **sets[name]}

@@ -1,0 +1,1 @@
+"""Driver-log formats, validation, resampling and the tidy table schema."""

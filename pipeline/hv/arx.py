@@ -1,0 +1,112 @@
+"""The ARX human-response model, eq. (3) of the paper.
+
+This module holds the only implementation of the ARX recursion in the code
+base.  Identification, GP discrepancy data, the MPC prediction (with CasADi
+symbols) and the closed-loop plant all call :meth:`ARX.step`.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+ORDER = 4
+
+
+@dataclass(frozen=True)
+class ARX:
+    r"""Fourth-order ARX model of the HV velocity, eq. (3).
+
+    .. math::
+        v^H_k = -\sum_{i=1}^4 c_i v^H_{k-i} + \sum_{i=1}^4 b_i v^{N_a}_{k-i}
+
+    Parameters
+    ----------
+    c : sequence of 4 float
+        Denominator coefficients c1..c4 of eq. (2) (monic, leading 1 dropped).
+    b : sequence of 4 float
+        Numerator coefficients b1..b4 of eq. (2).
+
+    Examples
+    --------
+    >>> m = ARX(c=(-0.5, 0.0, 0.0, 0.0), b=(0.5, 0.0, 0.0, 0.0))
+    >>> m.step([0.0] * 4, [1.0] * 4)
+    0.5
+    """
+
+    c: tuple
+    b: tuple
+
+    def __post_init__(self):
+        c = tuple(float(x) for x in self.c)
+        b = tuple(float(x) for x in self.b)
+        if len(c) != ORDER or len(b) != ORDER:
+            raise ValueError(f"ARX needs {ORDER} c and {ORDER} b coefficients, got {len(c)} and {len(b)}")
+        object.__setattr__(self, "c", c)
+        object.__setattr__(self, "b", b)
+
+    def step(self, vh_past, vl_past):
+        """One step of eq. (3).
+
+        Parameters
+        ----------
+        vh_past : sequence of 4
+            HV velocities ``(v^H_{k-1}, v^H_{k-2}, v^H_{k-3}, v^H_{k-4})``, newest first.
+        vl_past : sequence of 4
+            Velocities of the vehicle ahead ``(v^{N_a}_{k-1}, ..., v^{N_a}_{k-4})``.
+
+        Returns
+        -------
+        value
+            ``v^H_k``; floats, numpy arrays and CasADi symbols all work, since only
+            ``+`` and ``*`` are used.
+        """
+        c, b = self.c, self.b
+        return (
+            b[0] * vl_past[0] + b[1] * vl_past[1] + b[2] * vl_past[2] + b[3] * vl_past[3]
+            - c[0] * vh_past[0] - c[1] * vh_past[1] - c[2] * vh_past[2] - c[3] * vh_past[3]
+        )
+
+    def simulate(self, v_leader, correction=None):
+        """Open-loop (free-run) simulation driven by the leader velocity.
+
+        Histories before the first sample are zero, the paper's convention for
+        runs that start at rest.
+
+        Parameters
+        ----------
+        v_leader : array_like, shape (n,)
+            Velocity of the vehicle ahead of the human, on the model's grid.
+        correction : callable, optional
+            ``correction(k, vh_prev, vl_prev) -> float`` added to each ARX output,
+            e.g. the GP mean of eq. (9b) evaluated on the model's own history.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            Simulated HV velocity.
+
+        Examples
+        --------
+        >>> m = ARX(c=(-0.5, 0.0, 0.0, 0.0), b=(0.5, 0.0, 0.0, 0.0))
+        >>> m.simulate([1.0, 1.0, 1.0]).tolist()
+        [0.0, 0.5, 0.75]
+        """
+        u = np.asarray(v_leader, dtype=float).tolist()
+        out = [0.0] * len(u)
+        vh = [0.0] * ORDER
+        vl = [0.0] * ORDER
+        for k, uk in enumerate(u):
+            yk = self.step(vh, vl)
+            if correction is not None:
+                yk += correction(k, vh[0], vl[0])
+            out[k] = yk
+            vh = [yk, vh[0], vh[1], vh[2]]
+            vl = [uk, vl[0], vl[1], vl[2]]
+        return np.asarray(out)
+
+    def to_dict(self):
+        return {"c": list(self.c), "b": list(self.b)}
+
+    @classmethod
+    def from_dict(cls, d):
+        return cls(c=d["c"], b=d["b"])

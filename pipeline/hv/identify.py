@@ -1,0 +1,96 @@
+"""Output-error identification of eq. (1) from leader/follower velocity traces.
+
+For a parameter vector the model is discretised exactly as the later stages use
+it (Pade delay, ZOH at ``dt``, :meth:`HumanTF.discretise`), simulated open loop
+with :meth:`ARX.simulate`, and the residuals against the measured follower
+velocity are minimised by bounded least squares from several starts.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from pipeline.hv.tf import HumanTF
+
+
+@dataclass
+class FitResult:
+    """Outcome of :func:`fit_tf`.
+
+    Attributes
+    ----------
+    tf : HumanTF
+        Best parameters.
+    rmse : float
+        Output-error RMSE over all traces, m/s.
+    rmse_per_trace : list of float
+    starts : list of dict
+        Each start's initial point, final point, RMSE and optimiser status.
+    """
+
+    tf: HumanTF
+    rmse: float
+    rmse_per_trace: list
+    starts: list
+
+
+def output_error(tf, traces, dt, pade_order=2):
+    """Residuals ``ARX(tf) - measured`` for each ``(v_leader, v_follower)`` trace."""
+    arx = tf.discretise(dt, pade_order)
+    return [arx.simulate(u) - y for u, y in traces]
+
+
+def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nfev=400):
+    """Fit K, Tz, gamma, Tw, Td of eq. (1) by output-error least squares.
+
+    Parameters
+    ----------
+    traces : list of (ndarray, ndarray)
+        ``(v_leader, v_follower)`` pairs on a uniform grid of step ``dt``; each
+        starts at rest (zero histories).
+    dt : float
+        Sample time, s.
+    bounds : dict
+        ``{name: (low, high)}`` for each of :attr:`HumanTF.NAMES`.
+    initial : dict
+        First start; the other ``n_starts - 1`` are drawn uniformly inside the
+        bounds from ``numpy.random.default_rng(seed)``.
+    n_starts : int
+    seed : int
+    pade_order : int
+    max_nfev : int
+        Function-evaluation cap for each start.
+
+    Returns
+    -------
+    FitResult
+    """
+    names = HumanTF.NAMES
+    lo = np.array([bounds[n][0] for n in names], dtype=float)
+    hi = np.array([bounds[n][1] for n in names], dtype=float)
+    if np.any(lo >= hi):
+        raise ValueError("identification bounds need low < high for every parameter")
+    rng = np.random.default_rng(seed)
+    x0s = [np.clip([initial[n] for n in names], lo, hi)]
+    x0s += [lo + rng.random(len(names)) * (hi - lo) for _ in range(max(0, n_starts - 1))]
+    n_total = sum(len(y) for _, y in traces)
+
+    def residual(x):
+        try:
+            r = np.concatenate(output_error(HumanTF.from_array(x), traces, dt, pade_order))
+        except (ValueError, np.linalg.LinAlgError):
+            return np.full(n_total, 1e3)
+        return np.where(np.isfinite(r), r, 1e3)
+
+    starts, best = [], None
+    for x0 in x0s:
+        sol = least_squares(residual, x0, bounds=(lo, hi), x_scale=hi - lo, max_nfev=max_nfev, method="trf")
+        rmse = float(np.sqrt(np.mean(sol.fun**2)))
+        starts.append({"x0": dict(zip(names, map(float, x0))), "x": dict(zip(names, map(float, sol.x))),
+                       "rmse": rmse, "status": int(sol.status), "nfev": int(sol.nfev)})
+        if best is None or rmse < best[1]:
+            best = (sol.x, rmse)
+    tf = HumanTF.from_array(best[0])
+    per = [float(np.sqrt(np.mean(r**2))) for r in output_error(tf, traces, dt, pade_order)]
+    return FitResult(tf=tf, rmse=best[1], rmse_per_trace=per, starts=starts)

@@ -1,0 +1,1 @@
+"""DVC stages: each module's ``main(params)`` wires its params section to the domain and files."""

@@ -1,0 +1,53 @@
+"""Eq. (1) -> eq. (2)-(3): the paper's TF gives the paper's ARX coefficients."""
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from pipeline.hv.arx import ARX
+from pipeline.hv.tf import HumanTF
+
+EQ11 = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512)
+# Published in Sec. 2.4 of the paper.
+PAPER_ARX = {
+    "c1": -3.0227, "c2": 3.3543, "c3": -1.6329, "c4": 0.3014,
+    "b1": 0.0063, "b2": -0.0303, "b3": 0.0495, "b4": -0.0254,
+}
+
+
+@pytest.mark.parametrize("name,value", PAPER_ARX.items())
+def test_paper_tf_discretises_to_paper_coefficients(name, value):
+    arx = EQ11.discretise(dt=0.1, pade_order=2)
+    coeffs = arx.c if name[0] == "c" else arx.b
+    assert round(coeffs[int(name[1]) - 1], 4) == pytest.approx(value, abs=1e-12)
+
+
+def test_dc_gain_is_K():
+    # At z = 1 the discrete model keeps the continuous static gain K (ZOH, Pade has unit DC gain).
+    for K in (0.7, 1.0, 1.3):
+        arx = HumanTF(K=K, Tz=2.0, gamma=0.8, Tw=3.0, Td=0.6).discretise(0.1)
+        assert sum(arx.b) / (1 + sum(arx.c)) == pytest.approx(K, rel=1e-9)
+
+
+def test_simulate_matches_linear_filter():
+    # ARX.simulate (the step recursion) equals scipy's direct-form filter of eq. (2).
+    arx = EQ11.discretise(0.1)
+    u = np.random.default_rng(1).normal(10, 2, 500)
+    ref = scipy.signal.lfilter(np.r_[0.0, arx.b], np.r_[1.0, arx.c], u)
+    np.testing.assert_allclose(arx.simulate(u), ref, rtol=0, atol=1e-10)
+
+
+def test_step_response_matches_continuous_model():
+    # Sampled step response of the Pade-delayed continuous system equals the ARX response (ZOH is exact for steps).
+    import control
+
+    arx = EQ11.discretise(0.1)
+    t = np.arange(300) * 0.1
+    _, y = control.step_response(EQ11.continuous(2), T=t)
+    sim = arx.simulate(np.ones_like(t))
+    np.testing.assert_allclose(sim, np.squeeze(y), atol=1e-9)
+
+
+def test_arx_rejects_wrong_order():
+    with pytest.raises(ValueError):
+        ARX(c=(1.0, 2.0), b=(1.0, 2.0, 3.0, 4.0))

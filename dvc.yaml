@@ -73,3 +73,62 @@ stages:
     plots:
       - reports/figures/arx:
           cache: false
+
+  discrepancy:
+    cmd: python -m pipeline discrepancy
+    deps:
+      - pipeline/stages/discrepancy.py
+      - pipeline/gp/discrepancy.py
+      - pipeline/hv/arx.py
+      - data_processed/runs.parquet
+      - models/arx.json
+    params:
+      - gp_data
+      - hv_model.arx_source
+    outs:
+      - data_processed/discrepancy.parquet
+
+  train_gp:
+    foreach: ${gp.variants}
+    do:
+      cmd: python -m pipeline train_gp --variant ${item}
+      deps:
+        - pipeline/stages/train_gp.py
+        - pipeline/gp/models.py
+        - pipeline/gp/train.py
+        - pipeline/gp/export.py
+        - pipeline/gp/portable.py
+        - pipeline/gp/evaluate.py
+        - pipeline/tracking.py
+        - pipeline/hv/arx.py
+        - pipeline/plots.py
+        - data_processed/discrepancy.parquet
+        - data_processed/runs.parquet
+        - models/arx.json
+      params:
+        - seed
+        - gp.experiment
+        - gp.latency_repeats
+        - gp.${item}
+        - gp_data.subsample
+        - hv_model.arx_source
+        - data.dataset
+      outs:
+        - models/gp/${item}
+      metrics:
+        - reports/metrics/gp/${item}.json:
+            cache: false
+      plots:
+        - reports/figures/gp/${item}:
+            cache: false
+
+  gp_metrics:
+    cmd: python -m pipeline gp_metrics
+    deps:
+      - pipeline/stages/gp_metrics.py
+      - reports/metrics/gp
+    params:
+      - gp.variants
+    metrics:
+      - reports/metrics/gp.json:
+          cache: false

@@ -51,6 +51,37 @@ discretise:
 hv_model:
   arx_source: paper       # which ARX the GP and MPC stages use: paper | fitted
 
+gp_data:
+  subsample: 5            # every 5th point of each train run (the paper's 20%)
+  offset: 0
+
+gp:
+  experiment: hv-discrepancy   # MLflow experiment name
+  variants: [exact, sparse, svgp]
+  latency_repeats: 300
+  exact:
+    ard: false            # the paper's isotropic SE kernel; true = one lengthscale per input
+    optimizer: lbfgs      # adam | lbfgs (L-BFGS, strong Wolfe line search, 20 evaluations per step)
+    lr: 1.0
+    iterations: 30        # optimiser steps at most
+    tolerance: 1.0e-6     # stop when the loss changes less than this (relative) between steps
+    init: {lengthscale: 5.0, noise_fraction: 0.1}
+  sparse:
+    ard: false
+    num_inducing: 50
+    optimizer: adam
+    lr: 0.1
+    iterations: 200
+    tolerance: 1.0e-6
+    init: {lengthscale: 5.0, noise_fraction: 0.1}
+  svgp:
+    ard: false
+    num_inducing: 100
+    lr: 0.03
+    epochs: 60
+    batch_size: 256
+    init: {lengthscale: 5.0, noise_fraction: 0.1}
+
 simulator:
   # The stochastic driver model behind data_raw/default_drivers.mat
   # (`python -m pipeline make-default-data` rewrites that file).

@@ -20,6 +20,9 @@ STAGES = {
     "identify": "pipeline.stages.identify",
     "discretise": "pipeline.stages.discretise",
     "evaluate_arx": "pipeline.stages.evaluate_arx",
+    "discrepancy": "pipeline.stages.discrepancy",
+    "train_gp": "pipeline.stages.train_gp",
+    "gp_metrics": "pipeline.stages.gp_metrics",
 }
 
 HELP = {
@@ -28,6 +31,9 @@ HELP = {
     "identify": "fit the delayed 2nd-order TF (eq. 1) -> models/transfer_function.json",
     "discretise": "Pade + ZOH to the ARX model (eq. 2-3) -> models/arx.json",
     "evaluate_arx": "open-loop ARX RMSE per run -> reports/metrics/identify.json",
+    "discrepancy": "GP discrepancy datasets (eq. 9-10) -> data_processed/discrepancy.parquet",
+    "train_gp": "train, export, evaluate and track one GP variant -> models/gp/VARIANT/",
+    "gp_metrics": "gather the GP variants' metrics -> reports/metrics/gp.json",
 }
 
 
@@ -90,7 +96,9 @@ def build_parser():
     g.add_argument("-q", "--quiet", action="store_true", help="no progress bars, warnings only")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in STAGES:
-        sub.add_parser(name, help=HELP[name], aliases=[name.replace("_", "-")] if "_" in name else [])
+        sp = sub.add_parser(name, help=HELP[name], aliases=[name.replace("_", "-")] if "_" in name else [])
+        if name == "train_gp":
+            sp.add_argument("--variant", required=True, choices=["exact", "sparse", "svgp"])
     v = sub.add_parser("validate", help="check driver-log files; one summary line per run")
     v.add_argument("paths", nargs="+", metavar="PATH")
     v.add_argument("--driver", help="driver name for a CSV/Parquet log (default: file stem)")
@@ -126,7 +134,8 @@ def run(args):
 
     name = args.command.replace("-", "_")
     t0 = time.perf_counter()
-    importlib.import_module(STAGES[name]).main(params)
+    extra = {"variant": args.variant} if name == "train_gp" else {}
+    importlib.import_module(STAGES[name]).main(params, **extra)
     log.info("%s done in %.1f s", name, time.perf_counter() - t0)
     return 0
 

@@ -45,3 +45,8 @@ def dataset(params):
     if name not in sets:
         raise PipelineError(f"{PARAMS_FILE}: data.dataset = {name!r} is not one of {', '.join(sets)}")
     return {"name": name, **sets[name]}
+
+DISCREPANCY = Path("data_processed/discrepancy.parquet")
+GP_MODELS = Path("models/gp")
+GP_METRICS_DIR = Path("reports/metrics/gp")
+GP_METRICS = Path("reports/metrics/gp.json")

@@ -6,7 +6,7 @@ ENABLED = True
 
 
 def progress(iterable=None, **kwargs):
-    """``tqdm(iterable, **kwargs)``, disabled under ``--quiet``."""
-    kwargs.setdefault("disable", not ENABLED)
+    """``tqdm(iterable, **kwargs)``: off under ``--quiet`` and when stderr is not a terminal."""
+    kwargs.setdefault("disable", None if ENABLED else True)  # None: off when not a terminal
     kwargs.setdefault("leave", False)
     return tqdm(iterable, **kwargs)

@@ -1,0 +1,158 @@
+"""Fitting the GP variants: hyperparameters by maximising the (approximate) marginal likelihood."""
+
+import time
+from dataclasses import dataclass, field
+
+import gpytorch
+import numpy as np
+import torch
+from scipy.cluster.vq import kmeans2
+
+from pipeline.gp.models import build, kernel_of
+
+#: gpytorch switches to iterative (CG/Lanczos) solves above 800 points by
+#: default; the toolkit's datasets fit comfortably in dense Cholesky, which
+#: keeps training and prediction exact and reproducible.
+CHOLESKY_LIMIT = 100_000
+
+
+@dataclass
+class TrainResult:
+    model: object
+    likelihood: object
+    losses: list = field(default_factory=list)  # loss at every evaluation (Adam: every step/epoch)
+    seconds: float = 0.0
+    iterations: int = 0                          # number of loss evaluations
+    converged: bool = False
+
+
+def kmeans_inducing(X, M, seed):
+    """Deterministic k-means++ centres of ``X`` as initial inducing points."""
+    M = min(M, len(X))
+    centres, _ = kmeans2(X, M, seed=np.random.default_rng(seed), minit="++")
+    return centres
+
+
+def _initialise(model, likelihood, y, init):
+    kern = kernel_of(model)
+    var = float(np.var(y)) if len(y) > 1 else 1.0
+    kern.outputscale = init.get("outputscale", var)
+    kern.base_kernel.lengthscale = init.get("lengthscale", 5.0)
+    likelihood.noise = max(init.get("noise_fraction", 0.1) * var, 1e-3)
+    model.mean_module.constant.data.fill_(float(np.mean(y)))
+
+
+def _optimise_full(model, likelihood, x, y, p, bar):
+    mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+    params = list(model.parameters())
+    losses, converged = [], False
+    if p["optimizer"] == "lbfgs":
+        opt = torch.optim.LBFGS(params, lr=p.get("lr", 1.0), max_iter=20, line_search_fn="strong_wolfe")
+    elif p["optimizer"] == "adam":
+        opt = torch.optim.Adam(params, lr=p["lr"])
+    else:
+        raise ValueError(f"unknown optimizer {p['optimizer']!r}; use adam or lbfgs")
+
+    evaluations = []  # every loss evaluation (L-BFGS evaluates several per step)
+
+    def closure():
+        opt.zero_grad()
+        loss = -mll(model(x), y)
+        loss.backward()
+        evaluations.append(float(loss.detach()))
+        return loss
+
+    for _ in range(p["iterations"]):
+        opt.step(closure)
+        losses.append(evaluations[-1])
+        bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        bar.update(1)
+        if len(losses) > 1 and abs(losses[-2] - losses[-1]) < p["tolerance"] * max(1.0, abs(losses[-1])):
+            converged = True
+            break
+    return evaluations, converged
+
+
+def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
+    mll = gpytorch.mlls.VariationalELBO(likelihood, model, num_data=len(y))
+    opt = torch.optim.Adam(list(model.parameters()) + list(likelihood.parameters()), lr=p["lr"])
+    gen = torch.Generator().manual_seed(seed)
+    batch = min(p["batch_size"], len(y))
+    losses = []
+    for epoch in range(p["epochs"]):
+        perm = torch.randperm(len(y), generator=gen)
+        total = 0.0
+        for start in range(0, len(y), batch):
+            idx = perm[start:start + batch]
+            opt.zero_grad()
+            loss = -mll(model(x[idx]), y[idx])
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        losses.append(total / len(y))
+        bar.set_postfix(loss=f"{losses[-1]:.4f}")
+        bar.update(1)
+    return losses, True
+
+
+def fit(variant, X, y, p, seed, progress=None):
+    """Train one GP variant on ``(X, y)``.
+
+    Parameters
+    ----------
+    variant : {"exact", "sparse", "svgp"}
+    X : ndarray, shape (n, 2)
+    y : ndarray, shape (n,)
+    p : dict
+        The variant's params (``ard``, ``init``, optimiser settings,
+        ``num_inducing`` for sparse and svgp, ``epochs``/``batch_size`` for svgp).
+    seed : int
+    progress : callable, optional
+        ``progress(total=..., desc=...)`` returning a tqdm-like bar.
+
+    Returns
+    -------
+    TrainResult
+    """
+    torch.manual_seed(seed)
+    x_t = torch.tensor(X, dtype=torch.float64)
+    y_t = torch.tensor(y, dtype=torch.float64)
+    inducing = None
+    if variant in ("sparse", "svgp"):
+        inducing = torch.as_tensor(kmeans_inducing(X, p["num_inducing"], seed), dtype=torch.float64)
+    model, likelihood = build(variant, x_t, y_t, ard=p.get("ard", False), inducing=inducing)
+    _initialise(model, likelihood, y, p.get("init", {}))
+    model.train()
+    likelihood.train()
+    total = p["epochs"] if variant == "svgp" else p["iterations"]
+    bar = progress(total=total, desc=f"train {variant}", unit="it") if progress else _NullBar()
+    t0 = time.perf_counter()
+    with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
+        if variant == "svgp":
+            losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, p, seed, bar)
+        else:
+            losses, converged = _optimise_full(model, likelihood, x_t, y_t, p, bar)
+    seconds = time.perf_counter() - t0
+    bar.close()
+    model.eval()
+    likelihood.eval()
+    return TrainResult(model, likelihood, losses, seconds, len(losses), converged)
+
+
+class _NullBar:
+    def set_postfix(self, **_):
+        pass
+
+    def update(self, _):
+        pass
+
+    def close(self):
+        pass
+
+
+def hyperparameters(model, likelihood):
+    """Trained hyperparameters as plain floats (lengthscale a list under ARD)."""
+    kern = kernel_of(model)
+    ls = kern.base_kernel.lengthscale.detach().numpy().ravel().tolist()
+    return {"outputscale": float(kern.outputscale.detach()), "lengthscale": ls, "noise": float(likelihood.noise.detach()),
+            "mean_constant": float(model.mean_module.constant.detach())}

@@ -1,0 +1,133 @@
+"""Stage ``train_gp@<variant>``: train, export, evaluate and track one GP variant.
+
+Writes ``models/gp/<variant>/`` (``state_dict.pt`` + ``rebuild.npz`` +
+``model.json`` to rebuild the gpytorch model, ``portable.npz``/``portable.json``
+for torch-free prediction), ``reports/metrics/gp/<variant>.json`` and the
+Fig. 3-style figures in ``reports/figures/gp/<variant>/``, then logs one MLflow run.
+"""
+
+import hashlib
+import json
+import time
+
+import numpy as np
+import pandas as pd
+import torch
+
+from pipeline import config, plots
+from pipeline.atomic import Staged
+from pipeline.gp.discrepancy import training_arrays
+from pipeline.gp.evaluate import one_step, score_run, summarise
+from pipeline.gp.export import to_portable
+from pipeline.gp.models import VARIANTS
+from pipeline.gp.train import fit, hyperparameters
+from pipeline.errors import PipelineError
+from pipeline.progress import progress
+from pipeline.stages.discretise import load_arx
+from pipeline import tracking
+
+
+def file_md5(path):
+    h = hashlib.md5()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def latency(gp, a, repeats):
+    """Median wall time (ms) of one single-point predict call, and of a 1000-point batch."""
+    single = []
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        gp.predict(a[i % len(a)])
+        single.append(time.perf_counter() - t0)
+    batch = a[np.arange(1000) % len(a)]
+    t0 = time.perf_counter()
+    gp.predict(batch)
+    return {"predict_latency_ms_single_median": 1e3 * float(np.median(single)),
+            "predict_latency_ms_batch1000": 1e3 * (time.perf_counter() - t0)}
+
+
+def hp_flat(hp):
+    """Hyperparameters as scalars (``lengthscale_0``, ``lengthscale_1`` under ARD)."""
+    out = {}
+    for k, v in hp.items():
+        if isinstance(v, list):
+            out.update({f"{k}_{i}": x for i, x in enumerate(v)} if len(v) > 1 else {k: v[0]})
+        else:
+            out[k] = v
+    return out
+
+
+def evaluate(frame, table, gp, arx):
+    """Per-test-run metrics and the rows needed for figures."""
+    per_run, curves = {}, {}
+    for run_id, rows in frame[frame.split == "test"].groupby("run_id", sort=True):
+        rows = rows.sort_values("time")
+        u = table[table.run_id == run_id].sort_values("time").v_leader.to_numpy()
+        per_run[run_id] = score_run(rows, gp, arx, u)
+        curves[run_id] = (rows, *one_step(rows, gp))
+    return per_run, curves
+
+
+def main(params, variant):
+    if variant not in VARIANTS:
+        raise PipelineError(f"unknown GP variant {variant!r}; use one of {', '.join(VARIANTS)}")
+    p = config.section(params, "gp", variant)
+    seed = params["seed"]
+    frame = pd.read_parquet(config.DISCREPANCY)
+    table = pd.read_parquet(config.RUNS)
+    X, y = training_arrays(frame)
+    arx = load_arx(params)
+    res = fit(variant, X, y, p, seed=seed, progress=progress)
+    gp = to_portable(variant, res.model, res.likelihood, X)
+    per_run, curves = evaluate(frame, table, gp, arx)
+    test_inputs = frame[frame.split == "test"][["vh_prev", "vl_prev"]].to_numpy()
+    metrics = {
+        **summarise(per_run), "train_seconds": res.seconds, "iterations": res.iterations,
+        "converged": res.converged, "n_train": int(len(y)), "final_loss": res.losses[-1],
+        **latency(gp, test_inputs, config.section(params, "gp", "latency_repeats")),
+        "hyperparameters": hyperparameters(res.model, res.likelihood), "per_run": per_run,
+        "variance_convention": "coverage and NLPD use latent + noise variance",
+    }
+    out_dir = config.GP_MODELS / variant
+    fig_dir = config.FIGURES / "gp" / variant
+    metrics_path = config.GP_METRICS_DIR / f"{variant}.json"
+    with Staged() as out:
+        torch.save(res.model.state_dict(), out.path(out_dir / "state_dict.pt"))
+        torch.save(res.likelihood.state_dict(), out.path(out_dir / "likelihood_state_dict.pt"))
+        with open(out.path(out_dir / "rebuild.npz"), "wb") as f:
+            inducing = gp.Z if variant != "exact" else np.empty((0, X.shape[1]))
+            np.savez(f, train_x=X, train_y=y, inducing=inducing)
+        out.json(out_dir / "model.json", {"variant": variant, "params": p, "seed": seed, "n_train": int(len(y)),
+                                          "hyperparameters": metrics["hyperparameters"],
+                                          "rebuild": "pipeline.gp.export.load_gpytorch(directory)"})
+        gp.save_to(out.path(out_dir / "portable.npz"), out.path(out_dir / "portable.json"))
+        figures = []
+        for run_id, (rows, pred, var) in curves.items():
+            half = 2.0 * np.sqrt(var)
+            fig = plots.velocity_traces(
+                rows.time.to_numpy(), rows.v_follower.to_numpy(),
+                {f"ARX, RMSE {per_run[run_id]['rmse_arx']:.2f}": rows.v_arx.to_numpy(),
+                 f"ARX+GP ({variant}), RMSE {per_run[run_id]['rmse_arx_gp']:.2f}": pred},
+                title=f"{run_id}: ARX vs ARX+GP ({variant})", band=(pred, half, "ARX+GP +/- 2 sigma"))
+            plots.save(fig, out.path(fig_dir / f"{run_id}.png"))
+            figures.append(fig_dir / f"{run_id}.png")
+        out.json(metrics_path, metrics)
+    arx_data = json.loads(config.ARX_JSON.read_text())
+    source = config.section(params, "hv_model", "arx_source")
+    tracking.log_run(
+        experiment=config.section(params, "gp", "experiment"), run_name=f"gp-{variant}",
+        params={"variant": variant, "kernel": "SE (eq. 5)", **p, "seed": seed,
+                "subsample": config.section(params, "gp_data", "subsample"), "arx_source": source,
+                "arx_c": arx_data[source]["c"], "arx_b": arx_data[source]["b"],
+                "data_md5": file_md5(config.DISCREPANCY), "dataset": config.section(params, "data", "dataset")},
+        metrics={k: v for k, v in metrics.items() if k not in ("per_run", "hyperparameters")}
+        | {f"{r}.{k}": v for r, m in per_run.items() for k, v in m.items()}
+        | {f"hp.{k}": v for k, v in hp_flat(metrics["hyperparameters"]).items()},
+        series={"train_loss": res.losses},
+        artifacts=[metrics_path, *figures],
+        tags={"stage": f"train_gp@{variant}"},
+    )
+    return metrics

@@ -132,3 +132,81 @@ stages:
     metrics:
       - reports/metrics/gp.json:
           cache: false
+
+  mpc:
+    matrix:
+      scenario: ${mpc.run_scenarios}
+      controller: ${mpc.controllers}
+    cmd: python -m pipeline mpc --scenario ${item.scenario} --controller ${item.controller}
+    deps:
+      - pipeline/stages/mpc.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/scenario.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/arx.py
+      - pipeline/plots.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+    params:
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.scenarios.${item.scenario}
+    outs:
+      - reports/mpc/${item.scenario}_${item.controller}.json:
+          cache: false
+    plots:
+      - reports/mpc/${item.scenario}_${item.controller}.csv:
+          cache: false
+          x: time
+          y: gap_hv_av
+      - reports/figures/mpc/${item.scenario}_${item.controller}.png:
+          cache: false
+
+  mpc_metrics:
+    cmd: python -m pipeline mpc_metrics
+    deps:
+      - pipeline/stages/mpc_metrics.py
+      - reports/mpc
+    params:
+      - mpc.run_scenarios
+      - mpc.controllers
+    metrics:
+      - reports/metrics/mpc.json:
+          cache: false
+
+  bench_mpc:
+    cmd: python -m pipeline bench-mpc
+    deps:
+      - pipeline/stages/bench_mpc.py
+      - pipeline/mpc
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+    params:
+      - sample_time
+      - hv_model.arx_source
+      - mpc
+    metrics:
+      - reports/metrics/bench_mpc.json:
+          cache: false

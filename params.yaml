@@ -82,6 +82,39 @@ gp:
     batch_size: 256
     init: {lengthscale: 5.0, noise_fraction: 0.1}
 
+mpc:
+  # Paper Sec. 4.1; T is sample_time.
+  N: 10
+  Q1: 5.0
+  Q2: 5.0
+  R: 10.0
+  acc: [-5.0, 5.0]        # m/s^2
+  v: [-35.0, 35.0]        # m/s
+  p_def: 0.95
+  delta: 20.0             # m
+  delta_ext: 0.0          # m
+  n_av: 2                 # number of AVs ahead of the HV (any N_a >= 1)
+  initial_spacing: 20.0   # m: AV1 at 0, AV2 at -20, HV at -40
+  duration: 30.0          # s
+  exclude_start: 5.0      # s: the minimum gaps "after 5 s" skip the start, where the gap equals Delta
+  slack: {l1: 10000.0, l2: 100.0}   # exact L1 penalty (plus a small quadratic term) on the soft safety constraints
+  variance: plan          # plan: GP variance along the shifted previous plan | symbolic: in the decision variables
+  controller_gp: sparse   # GP inside the GP-MPC (closed form, CasADi)
+  plant_gp: exact         # GP of the simulated HV (eq. 13)
+  solver:
+    name: sqp             # sqp: CasADi sqpmethod + qrqp, IPOPT on the rare step it fails | ipopt
+    sqp_max_iter: 20
+    max_iter: 100         # IPOPT
+    tol: 1.0e-8
+  controllers: [nominal, gp, csm]
+  run_scenarios: [constant, braking]   # the matrix of the mpc stage: add a name here and under scenarios
+  scenarios:                           # piecewise-constant lead reference: [[t_start s, speed m/s], ...]
+    constant: [[0.0, 20.0]]
+    braking: [[0.0, 20.0], [15.0, 10.0]]
+  bench:
+    scenario: braking
+    reference_steps: 60   # steps of the (slow) reference formulation to time
+
 simulator:
   # The stochastic driver model behind data_raw/default_drivers.mat
   # (`python -m pipeline make-default-data` rewrites that file).

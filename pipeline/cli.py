@@ -23,6 +23,9 @@ STAGES = {
     "discrepancy": "pipeline.stages.discrepancy",
     "train_gp": "pipeline.stages.train_gp",
     "gp_metrics": "pipeline.stages.gp_metrics",
+    "mpc": "pipeline.stages.mpc",
+    "mpc_metrics": "pipeline.stages.mpc_metrics",
+    "bench_mpc": "pipeline.stages.bench_mpc",
 }
 
 HELP = {
@@ -34,6 +37,9 @@ HELP = {
     "discrepancy": "GP discrepancy datasets (eq. 9-10) -> data_processed/discrepancy.parquet",
     "train_gp": "train, export, evaluate and track one GP variant -> models/gp/VARIANT/",
     "gp_metrics": "gather the GP variants' metrics -> reports/metrics/gp.json",
+    "mpc": "one closed-loop run (scenario x controller) -> reports/mpc/",
+    "mpc_metrics": "gather the closed-loop runs beside the paper's Tables 1-3 -> reports/metrics/mpc.json",
+    "bench_mpc": "per-step controller wall time vs the published code's formulation -> reports/metrics/bench_mpc.json",
 }
 
 
@@ -99,6 +105,9 @@ def build_parser():
         sp = sub.add_parser(name, help=HELP[name], aliases=[name.replace("_", "-")] if "_" in name else [])
         if name == "train_gp":
             sp.add_argument("--variant", required=True, choices=["exact", "sparse", "svgp"])
+        if name == "mpc":
+            sp.add_argument("--scenario", required=True, help="a name under mpc.scenarios in params.yaml")
+            sp.add_argument("--controller", required=True, choices=["nominal", "gp", "csm"])
     v = sub.add_parser("validate", help="check driver-log files; one summary line per run")
     v.add_argument("paths", nargs="+", metavar="PATH")
     v.add_argument("--driver", help="driver name for a CSV/Parquet log (default: file stem)")
@@ -135,6 +144,8 @@ def run(args):
     name = args.command.replace("-", "_")
     t0 = time.perf_counter()
     extra = {"variant": args.variant} if name == "train_gp" else {}
+    if name == "mpc":
+        extra = {"scenario": args.scenario, "controller": args.controller}
     importlib.import_module(STAGES[name]).main(params, **extra)
     log.info("%s done in %.1f s", name, time.perf_counter() - t0)
     return 0

@@ -50,3 +50,7 @@ DISCREPANCY = Path("data_processed/discrepancy.parquet")
 GP_MODELS = Path("models/gp")
 GP_METRICS_DIR = Path("reports/metrics/gp")
 GP_METRICS = Path("reports/metrics/gp.json")
+
+MPC_RUNS = Path("reports/mpc")
+MPC_METRICS = Path("reports/metrics/mpc.json")
+BENCH_MPC = Path("reports/metrics/bench_mpc.json")

@@ -37,3 +37,33 @@ def velocity_traces(time, measured, models, title, band=None):
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     return fig
+
+
+def platoon(traj, title, delta):
+    """Velocities (HV with its 2 sigma band), positions and gaps, as in the paper's Figs. 4-7."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    t = traj["time"]
+    av_cols = [c for c in traj.columns if c.startswith("v_av")]
+    for c in av_cols:
+        axes[0].plot(t, traj[c], lw=1.1, label=f"AV {c[4:]}")
+    axes[0].plot(t, traj["v_hv"], color="k", lw=1.1, label="HV")
+    axes[0].fill_between(t, traj["v_hv"] - traj["v_hv_2sigma"], traj["v_hv"] + traj["v_hv_2sigma"],
+                         color="0.6", alpha=0.35, lw=0, label="HV +/- 2 sigma")
+    axes[0].plot(t, traj["v_ref"], "--", color="tab:red", lw=0.8, label="reference")
+    axes[0].set_ylabel("velocity [m/s]")
+    for c in [c for c in traj.columns if c.startswith("p_av")]:
+        axes[1].plot(t, traj[c], lw=1.1, label=f"AV {c[4:]}")
+    axes[1].plot(t, traj["p_hv"], color="k", lw=1.1, label="HV")
+    axes[1].set_ylabel("position [m]")
+    for c in [c for c in traj.columns if c.startswith("gap_")]:
+        label = "HV to last AV" if c == "gap_hv_av" else c[4:].replace("_", " to ")
+        axes[2].plot(t, traj[c], lw=1.1, label=label)
+    axes[2].axhline(delta, color="tab:red", ls="--", lw=0.8, label="Delta")
+    axes[2].axhline(0.0, color="k", lw=0.6)
+    axes[2].set_ylabel("gap [m]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(loc="best", fontsize=7)
+    axes[0].set_title(title)
+    return fig

@@ -1,0 +1,38 @@
+"""Stage ``mpc_metrics``: the closed-loop runs gathered beside the paper's Tables 1-3."""
+
+import json
+
+from pipeline import config
+from pipeline.atomic import write_json
+from pipeline.errors import PipelineError
+
+#: Tables 1-3 of the paper: final positions AV1, AV2, HV and the minimum HV-AV gap (m).
+PAPER = {
+    "constant": {"nominal": [508.62, 452.84, 423.33, 29.51], "gp": [513.81, 460.97, 431.33, 29.64],
+                 "csm": [504.66, 442.19, 406.30, 35.89]},
+    "braking": {"nominal": [404.94, 373.08, 348.42, 20.68], "gp": [409.21, 384.64, 356.54, 23.07],
+                "csm": [394.24, 346.29, 349.55, -3.26]},
+}
+
+
+def main(params):
+    p = config.section(params, "mpc")
+    runs, table = {}, []
+    for scenario in p["run_scenarios"]:
+        for controller in p["controllers"]:
+            path = config.MPC_RUNS / f"{scenario}_{controller}.json"
+            if not path.exists():
+                raise PipelineError(f"{path}: missing; run `dvc repro mpc` first")
+            m = json.loads(path.read_text())
+            runs[f"{scenario}/{controller}"] = m
+            row = {"scenario": scenario, "controller": controller,
+                   "ours": m["final_position_av"] + [m["final_position_hv"], m["min_gap_hv_av_after_5s"]]}
+            ref = PAPER.get(scenario, {}).get(controller)
+            if ref is not None:
+                row["paper"] = ref
+                row["difference"] = [round(a - b, 3) for a, b in zip(row["ours"], ref)] if len(row["ours"]) == len(ref) else None
+            table.append(row)
+    out = {"runs": runs, "table_columns": ["AV final positions ...", "HV final position", "min HV-AV gap after 5 s"],
+           "table": table}
+    write_json(config.MPC_METRICS, out)
+    return out

@@ -210,3 +210,24 @@ stages:
     metrics:
       - reports/metrics/bench_mpc.json:
           cache: false
+
+  report:
+    cmd: python -m pipeline report
+    deps:
+      - pipeline/stages/report.py
+      - reports/data_quality.json
+      - models/transfer_function.json
+      - models/arx.json
+      - reports/metrics/identify.json
+      - reports/metrics/gp.json
+      - reports/metrics/mpc.json
+      - reports/metrics/bench_mpc.json
+      - reports/figures/arx
+      - reports/figures/gp
+      - reports/figures/mpc
+    params:
+      - data.dataset
+      - gp.variants
+    outs:
+      - reports/report.md:
+          cache: false

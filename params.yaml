@@ -102,7 +102,8 @@ mpc:
   controller_gp: sparse   # GP inside the GP-MPC (closed form, CasADi)
   plant_gp: exact         # GP of the simulated HV (eq. 13)
   solver:
-    name: sqp             # sqp: CasADi sqpmethod + qrqp, IPOPT on the rare step it fails | ipopt
+    name: sqp             # sqp: CasADi sqpmethod + a QP solver, IPOPT on the rare step it fails | ipopt
+    qpsol: qpoases        # qpoases | daqp | qrqp | osqp (CasADi conic plugins)
     sqp_max_iter: 20
     max_iter: 100         # IPOPT
     tol: 1.0e-8

@@ -1,9 +1,10 @@
-"""Write outputs through a temporary file and an atomic rename.
+"""File helpers: outputs through a temporary file and an atomic rename; file digests.
 
 A stage that fails half-way leaves the previous outputs byte-identical.
 """
 
 import contextlib
+import hashlib
 import json
 import os
 import tempfile
@@ -99,3 +100,12 @@ class Staged:
         else:
             self.discard()
         return False
+
+
+def file_digest(path, algorithm="sha256"):
+    """Hex digest of a file, read in 1 MiB blocks (``md5`` equals DVC's file hash)."""
+    h = hashlib.new(algorithm)
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

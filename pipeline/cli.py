@@ -26,6 +26,7 @@ STAGES = {
     "mpc": "pipeline.stages.mpc",
     "mpc_metrics": "pipeline.stages.mpc_metrics",
     "bench_mpc": "pipeline.stages.bench_mpc",
+    "report": "pipeline.stages.report",
 }
 
 HELP = {
@@ -40,6 +41,7 @@ HELP = {
     "mpc": "one closed-loop run (scenario x controller) -> reports/mpc/",
     "mpc_metrics": "gather the closed-loop runs beside the paper's Tables 1-3 -> reports/metrics/mpc.json",
     "bench_mpc": "per-step controller wall time vs the published code's formulation -> reports/metrics/bench_mpc.json",
+    "report": "reports/report.md from the metrics and figures, beside the paper's numbers",
 }
 
 

@@ -15,6 +15,13 @@ TF_JSON = Path("models/transfer_function.json")
 ARX_JSON = Path("models/arx.json")
 IDENTIFY_METRICS = Path("reports/metrics/identify.json")
 FIGURES = Path("reports/figures")
+DISCREPANCY = Path("data_processed/discrepancy.parquet")
+GP_MODELS = Path("models/gp")
+GP_METRICS_DIR = Path("reports/metrics/gp")
+GP_METRICS = Path("reports/metrics/gp.json")
+MPC_RUNS = Path("reports/mpc")
+MPC_METRICS = Path("reports/metrics/mpc.json")
+BENCH_MPC = Path("reports/metrics/bench_mpc.json")
 
 
 def load_params(path=PARAMS_FILE):
@@ -45,12 +52,3 @@ def dataset(params):
     if name not in sets:
         raise PipelineError(f"{PARAMS_FILE}: data.dataset = {name!r} is not one of {', '.join(sets)}")
     return {"name": name, **sets[name]}
-
-DISCREPANCY = Path("data_processed/discrepancy.parquet")
-GP_MODELS = Path("models/gp")
-GP_METRICS_DIR = Path("reports/metrics/gp")
-GP_METRICS = Path("reports/metrics/gp.json")
-
-MPC_RUNS = Path("reports/mpc")
-MPC_METRICS = Path("reports/metrics/mpc.json")
-BENCH_MPC = Path("reports/metrics/bench_mpc.json")

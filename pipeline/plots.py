@@ -6,7 +6,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 
-
 def save(fig, path):
     """Save a figure as PNG (to a path from :class:`pipeline.atomic.Staged`) and close it."""
     fig.savefig(path, format="png", dpi=110, bbox_inches="tight")

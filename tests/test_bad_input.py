@@ -4,13 +4,11 @@ import os
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-
 from conftest import REPO, g1_like_log, write_mat
 
 GOOD = "good.mat"

@@ -84,6 +84,7 @@ def test_discrepancy_targets_match_independent_recomputation():
 
 def test_state_dict_round_trip(trained, data, tmp_path):
     import json
+
     import torch
 
     X, y = data

@@ -5,10 +5,10 @@ import pandas as pd
 import pytest
 
 from pipeline.data.average import average_table
+from pipeline.data.quality import resample
 from pipeline.hv.identify import fit_tf
 from pipeline.hv.simulator import G1_LIKE_PROFILES, DriverModel, simulate_run
 from pipeline.hv.tf import HumanTF
-from pipeline.data.quality import resample
 
 # Far from eq. (11) (K = 1, Tz = 6.96, gamma = 0.65, Tw = 4.76, Td = 0.512).
 TRUTH = HumanTF(K=0.85, Tz=3.0, gamma=0.5, Tw=1.5, Td=1.0)

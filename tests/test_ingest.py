@@ -3,8 +3,8 @@
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import g1_like_log, write_mat
+
 from pipeline.data.tidy import assign_split, load_runs
 from pipeline.errors import PipelineError
 

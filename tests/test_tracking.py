@@ -10,10 +10,8 @@ import time
 import urllib.request
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
-
 from conftest import REPO
 
 pytestmark = pytest.mark.slow
@@ -73,7 +71,14 @@ def tiny_params():
 def test_train_gp_logs_to_a_real_mlflow_server(tmp_path, mlflow_server, monkeypatch):
     from mlflow.tracking import MlflowClient
 
-    from pipeline.stages import average, discrepancy, discretise, identify, ingest, train_gp
+    from pipeline.stages import (
+        average,
+        discrepancy,
+        discretise,
+        identify,
+        ingest,
+        train_gp,
+    )
 
     work = tmp_path / "proj"
     (work / "data_raw").mkdir(parents=True)

@@ -5,7 +5,6 @@ isotropic one) and is rebuilt from :func:`build` plus its ``state_dict``.
 """
 
 import gpytorch
-import torch
 
 VARIANTS = ("exact", "sparse", "svgp")
 

@@ -79,7 +79,7 @@ def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
     gen = torch.Generator().manual_seed(seed)
     batch = min(p["batch_size"], len(y))
     losses = []
-    for epoch in range(p["epochs"]):
+    for _ in range(p["epochs"]):
         perm = torch.randperm(len(y), generator=gen)
         total = 0.0
         for start in range(0, len(y), batch):

@@ -2,9 +2,9 @@
 
 Each controller is one CasADi ``nlpsol`` built once; the measurements enter as
 solver parameters, and every call is warm-started from the previous solution
-shifted by one step (IPOPT: primal and dual; the SQP path: primal, see ``solve``).  The default solver is CasADi's
-``sqpmethod`` with the ``qrqp`` active-set QP solver (exact Hessian,
-regularised when indefinite): the problems are small and nearly quadratic, so
+shifted by one step (IPOPT: primal and dual; the SQP path: primal, see
+``solve``).  The default solver is CasADi's ``sqpmethod`` with the qpOASES
+active-set QP solver (exact Hessian, regularised when indefinite): the problems are small and nearly quadratic, so
 a warm-started SQP converges in one or two iterations.  Whenever it, or one of
 its QPs, fails the step is solved again by IPOPT from the same start (counted
 as a fallback), so every step returns the IPOPT answer at worst.
@@ -38,6 +38,12 @@ from scipy.stats import norm
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
 
 KINDS = ("nominal", "gp", "csm")
+QPSOL_OPTIONS = {
+    "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": True},
+    "qpoases": {"printLevel": "none", "error_on_fail": True},
+    "daqp": {"error_on_fail": True},
+    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True}, "error_on_fail": True},
+}
 
 
 @dataclass(frozen=True)
@@ -62,8 +68,9 @@ class Settings:
     variance: str = "plan"
     max_iter: int = 200
     tol: float = 1.0e-8
-    solver: str = "sqp"        # sqp (sqpmethod + qrqp, IPOPT fallback on failure) | ipopt
+    solver: str = "sqp"        # sqp (sqpmethod + qpOASES, IPOPT fallback on failure) | ipopt
     sqp_max_iter: int = 20     # SQP iterations before handing the step to IPOPT
+    qpsol: str = "qpoases"     # QP solver of the SQP path (CasADi conic plugin: qpoases, daqp, qrqp, osqp)
     jit: bool = False          # compile the NLP functions to C (needs a C compiler)
 
 
@@ -229,7 +236,7 @@ class Controller:
             }
         elif which == "sqp":
             opts = {
-                "qpsol": "qrqp", "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": True},
+                "qpsol": s.qpsol, "qpsol_options": QPSOL_OPTIONS.get(s.qpsol, {"error_on_fail": True}),
                 "print_header": False, "print_iteration": False, "print_time": False, "print_status": False,
                 "max_iter": s.sqp_max_iter, "tol_pr": s.tol, "tol_du": s.tol, "convexify_strategy": "regularize",
                 "error_on_fail": False,
@@ -294,7 +301,7 @@ class Controller:
                 sol = self.solver(**args)
             stats = self.solver.stats()
         except RuntimeError:
-            # qrqp reports a failed QP as an error (error_on_fail); never accept its step silently
+            # a failed QP is raised as an error (error_on_fail); never accept its step silently
             if s.solver != "sqp":
                 raise
             sol, stats = None, {"success": False}

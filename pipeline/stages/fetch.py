@@ -6,7 +6,6 @@ from ``--from PATH``, checked against its sha256, and ``data.dataset`` in
 params.yaml is switched to ``g1``.
 """
 
-import hashlib
 import re
 import shutil
 import urllib.error
@@ -14,21 +13,13 @@ import urllib.request
 from pathlib import Path
 
 from pipeline import config
-from pipeline.atomic import atomic_path
+from pipeline.atomic import atomic_path, file_digest
 from pipeline.errors import PipelineError
 
 URL = "https://raw.githubusercontent.com/CL2-UWaterloo/GP-MPC-of-Platooning/main/GP_training/G1.mat"
 PAGE = "https://github.com/CL2-UWaterloo/GP-MPC-of-Platooning (file GP_training/G1.mat)"
 SHA256 = "630db2e3f957435eee62c32b7dab35e97feb4faa3eb5f36b26904814da8fae96"
 TARGET = Path("data_raw/G1.mat")
-
-
-def sha256(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def select_dataset(name, params_file=config.PARAMS_FILE):
@@ -61,7 +52,7 @@ def main(source=None, timeout=30.0):
                     f"could not download G1.mat ({reason}); download it by hand from {PAGE} and run "
                     "`python -m pipeline fetch-paper-data --from PATH`") from None
             origin = URL
-        digest = sha256(tmp)
+        digest = file_digest(tmp, "sha256")
         if digest != SHA256:
             raise PipelineError(f"{origin}: sha256 {digest} does not match the published {SHA256}; not installed")
     select_dataset("g1")

@@ -5,7 +5,6 @@ Writes ``reports/mpc/<scenario>_<controller>.json`` (metrics), the trajectory
 figure ``reports/figures/mpc/<scenario>_<controller>.png``.
 """
 
-import json
 
 import numpy as np
 import pandas as pd
@@ -26,7 +25,7 @@ def settings(params, **overrides):
               acc_max=p["acc"][1], v_min=p["v"][0], v_max=p["v"][1], p_def=p["p_def"], delta=p["delta"],
               delta_ext=p["delta_ext"], n_av=p["n_av"], slack_l1=p["slack"]["l1"], slack_l2=p["slack"]["l2"],
               variance=p["variance"], solver=p["solver"]["name"], max_iter=p["solver"]["max_iter"],
-              sqp_max_iter=p["solver"]["sqp_max_iter"],
+              sqp_max_iter=p["solver"]["sqp_max_iter"], qpsol=p["solver"]["qpsol"],
               tol=p["solver"]["tol"])
     kw.update(overrides)
     return Settings(**kw)

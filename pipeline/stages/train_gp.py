@@ -6,7 +6,6 @@ for torch-free prediction), ``reports/metrics/gp/<variant>.json`` and the
 Fig. 3-style figures in ``reports/figures/gp/<variant>/``, then logs one MLflow run.
 """
 
-import hashlib
 import json
 import time
 
@@ -14,25 +13,16 @@ import numpy as np
 import pandas as pd
 import torch
 
-from pipeline import config, plots
-from pipeline.atomic import Staged
+from pipeline import config, plots, tracking
+from pipeline.atomic import Staged, file_digest
+from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import training_arrays
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.export import to_portable
 from pipeline.gp.models import VARIANTS
 from pipeline.gp.train import fit, hyperparameters
-from pipeline.errors import PipelineError
 from pipeline.progress import progress
 from pipeline.stages.discretise import load_arx
-from pipeline import tracking
-
-
-def file_md5(path):
-    h = hashlib.md5()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def latency(gp, a, repeats):
@@ -122,7 +112,7 @@ def main(params, variant):
         params={"variant": variant, "kernel": "SE (eq. 5)", **p, "seed": seed,
                 "subsample": config.section(params, "gp_data", "subsample"), "arx_source": source,
                 "arx_c": arx_data[source]["c"], "arx_b": arx_data[source]["b"],
-                "data_md5": file_md5(config.DISCREPANCY), "dataset": config.section(params, "data", "dataset")},
+                "data_md5": file_digest(config.DISCREPANCY, "md5"), "dataset": config.section(params, "data", "dataset")},
         metrics={k: v for k, v in metrics.items() if k not in ("per_run", "hyperparameters")}
         | {f"{r}.{k}": v for r, m in per_run.items() for k, v in m.items()}
         | {f"hp.{k}": v for k, v in hp_flat(metrics["hyperparameters"]).items()},

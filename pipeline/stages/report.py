@@ -1,0 +1,174 @@
+"""Stage ``report``: reports/report.md from the metrics and figures, beside the paper's numbers.
+
+Every number comes from a metrics file; a missing file or key stops the stage
+with a message naming it (no silent blanks).
+"""
+
+import json
+import subprocess
+from pathlib import Path
+
+from pipeline import config
+from pipeline.atomic import file_digest, write_text
+from pipeline.errors import PipelineError
+from pipeline.stages.mpc_metrics import PAPER as PAPER_TABLES
+
+PAPER_TF = {"K": 1.0, "Tz": 6.96, "gamma": 0.65, "Tw": 4.76, "Td": 0.512}
+PAPER_RMSE = {"arx": 1.88, "arx_gp": 1.21, "improvement_pct": 35.64}
+REPORT = Path("reports/report.md")
+
+
+class Metrics:
+    """A metrics file whose missing keys are errors naming the file and the key."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.exists():
+            raise PipelineError(f"{self.path}: missing; the report needs it (run `dvc repro`)")
+        self.data = json.loads(self.path.read_text())
+
+    def get(self, *keys):
+        node = self.data
+        for i, k in enumerate(keys):
+            if not isinstance(node, dict) or k not in node:
+                raise PipelineError(f"{self.path}: missing key {'.'.join(map(str, keys[: i + 1]))}; the report needs it")
+            node = node[k]
+        return node
+
+
+def revision():
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = "unknown", ""
+    lock = file_digest("dvc.lock", "md5")[:12] if Path("dvc.lock").exists() else "none"
+    return f"git {commit}{' (with uncommitted changes)' if dirty else ''}, dvc.lock md5 {lock}"
+
+
+def fmt(x, nd=2):
+    return "n/a" if x is None else f"{x:.{nd}f}"
+
+
+def table(header, rows):
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def figure(path, caption):
+    rel = Path(path).relative_to("reports") if str(path).startswith("reports") else Path(path)
+    if not Path(path).exists():
+        raise PipelineError(f"{path}: figure missing; the report needs it")
+    return f"![{caption}]({rel.as_posix()})"
+
+
+def section_data(dq):
+    runs = dq.get("runs")
+    rows = []
+    for run_id, r in sorted(runs.items()):
+        flags = ", ".join(f"{k} {n}" for k, n in sorted(r["flags"].items())) or "none"
+        rows.append([run_id, r["driver"], r["scenario"], r["split"], r["samples"], fmt(r["duration_s"], 1), flags])
+    return "\n".join([
+        "## Data and data quality", "",
+        f"Dataset `{dq.get('dataset')}`, quality policy `{dq.get('policy')}`, {dq.get('n_flags')} flags "
+        "(details in `reports/data_quality.json`).", "",
+        table(["run", "driver", "scenario", "split", "samples", "duration s", "flags"], rows)])
+
+
+def section_tf(tf, arx, ident, test_runs):
+    fitted = tf.get("fitted")
+    rows = [[k, fmt(fitted[k], 3), fmt(PAPER_TF[k], 3), fmt(100 * (fitted[k] - PAPER_TF[k]) / PAPER_TF[k], 1) + " %"]
+            for k in PAPER_TF]
+    coef = [[name] + [fmt(x, 4) for x in arx.get(src, "c") + arx.get(src, "b")] for name, src in
+            (("fitted", "fitted"), ("paper eq. (11)", "paper"))]
+    rmse_rows = [[r] + [fmt(ident.get("per_run", r, k), 3) for k in ("rmse_arx_paper", "rmse_arx_fitted", "rmse_csm")]
+                 for r in test_runs]
+    rmse_rows.append(["**mean (test)**", fmt(ident.get("rmse_arx_paper_test_mean"), 3),
+                      fmt(ident.get("rmse_arx_fitted_test_mean"), 3), fmt(ident.get("rmse_csm_test_mean"), 3)])
+    figs = "\n".join(figure(config.FIGURES / "arx" / f"{r}.png", f"ARX on {r}") for r in test_runs)
+    return "\n".join([
+        "## Identified transfer function (eq. 1) against eq. (11)", "",
+        f"Output-error fit to the averaged `{tf.get('subset')}` traces ({len(tf.get('traces'))} traces), "
+        f"fit RMSE {fmt(tf.get('fit_rmse'), 3)} m/s; the paper's TF on the same traces: "
+        f"{fmt(tf.get('paper_rmse_on_same_traces'), 3)} m/s.", "",
+        table(["parameter", "fitted", "paper", "difference"], rows), "",
+        "ARX coefficients (eq. 2-3, Pade(2) + ZOH at T):", "",
+        table(["source", "c1", "c2", "c3", "c4", "b1", "b2", "b3", "b4"], coef), "",
+        "Open-loop ARX velocity RMSE on the test runs (m/s); the paper reports 1.88 for its ARX:", "",
+        table(["test run", "ARX (paper TF)", "ARX (fitted TF)", "constant speed model"], rmse_rows), "",
+        f"Difference to the paper's 1.88: {fmt(ident.get('rmse_arx_paper_test_mean') - PAPER_RMSE['arx'], 3)} m/s. "
+        "On G1 the same eq. (11) ARX reproduces 1.88 to rounding (resampling onto the 0.1 s grid is the only "
+        "difference); on another dataset the number is that dataset's, not the paper's. The fitted TF minimises "
+        "the error on the averaged train traces; scored run by run on held-out drivers it need not beat eq. (11).",
+        "", figs])
+
+
+def section_gp(gp, variants):
+    rows = []
+    for v in variants:
+        rows.append([v, fmt(gp.get(v, "rmse_arx_mean"), 3), fmt(gp.get(v, "rmse_arx_gp_mean"), 3),
+                     fmt(gp.get(v, "improvement_pct"), 1) + " %", fmt(gp.get(v, "coverage_2sigma_mean"), 3),
+                     fmt(gp.get(v, "nlpd_mean"), 3), fmt(gp.get(v, "rmse_free_run_mean"), 3),
+                     fmt(gp.get(v, "train_seconds"), 1), fmt(gp.get(v, "predict_latency_ms_single_median"), 3)])
+    figs = []
+    for v in variants:
+        for run_id in sorted(gp.get(v, "per_run")):
+            figs.append(figure(config.FIGURES / "gp" / v / f"{run_id}.png", f"{v} on {run_id}"))
+    best = min(variants, key=lambda v: gp.get(v, "rmse_arx_gp_mean"))
+    diff = gp.get(best, "rmse_arx_gp_mean") - PAPER_RMSE["arx_gp"]
+    return "\n".join([
+        "## ARX+GP hold-out accuracy (Sec. 2.4) and the GP variants", "",
+        f"Paper: ARX {PAPER_RMSE['arx']} -> ARX+GP {PAPER_RMSE['arx_gp']} m/s ({PAPER_RMSE['improvement_pct']} %). "
+        f"Best here: `{best}`, {fmt(gp.get(best, 'rmse_arx_gp_mean'), 3)} m/s ({fmt(diff, 3)} m/s from the paper's).", "",
+        table(["variant", "ARX", "ARX+GP", "improvement", "coverage +/-2 sigma", "NLPD", "free-run RMSE",
+               "train s", "predict ms"], rows), "",
+        "ARX+GP is eq. (9b) with the measured previous state (the paper's protocol). The GP is trained afresh "
+        "(our optimiser, initialisation and float64 Cholesky, not the paper's MATLAB fit), so a few hundredths "
+        "of a m/s either way are expected. The free-run column feeds the model its own predictions, as the MPC "
+        "does over its horizon: most of the one-step gain comes from the measured previous HV velocity, which "
+        "a free run does not have.", "", *figs])
+
+
+def section_mpc(mpc, bench):
+    rows = []
+    for row in mpc.get("table"):
+        ours = row["ours"]
+        paper = row.get("paper")
+        rows.append([row["scenario"], row["controller"], " / ".join(fmt(x) for x in ours),
+                     " / ".join(fmt(x) for x in paper) if paper else "n/a",
+                     " / ".join(fmt(x) for x in row["difference"]) if row.get("difference") else "n/a"])
+    figs = [figure(config.FIGURES / "mpc" / f"{r['scenario']}_{r['controller']}.png", f"{r['scenario']} {r['controller']}")
+            for r in mpc.get("table")]
+    brow = [[name] + [fmt(bench.get("controllers", name, k)) for k in ("median_ms", "p95_ms", "max_ms")]
+            for name in bench.get("controllers")]
+    return "\n".join([
+        "## Closed loop against Tables 1-3", "",
+        "Each cell: final positions of AV1 / AV2 / HV and the minimum HV-AV gap after 5 s (m).", "",
+        table(["scenario", "controller", "ours", "paper", "ours - paper"], rows), "",
+        "The plant is ARX + the GP mean learnt here (eq. 13), so absolute positions differ from the paper's, "
+        "whose plant carried its own GP; what carries over is the ordering between controllers in each scenario.",
+        "", *figs, "",
+        "## MPC benchmark", "",
+        f"Per-step wall time of the controller call, {bench.get('scenario')} scenario, N = {bench.get('N')}; "
+        f"GP-MPC against the published code's formulation: {fmt(bench.get('speedup_gp_vs_reference_median'), 0)}x "
+        "faster (median).", "",
+        table(["controller", "median ms", "p95 ms", "max ms"], brow)])
+
+
+def main(params):
+    dq, tf, arx = Metrics(config.DATA_QUALITY), Metrics(config.TF_JSON), Metrics(config.ARX_JSON)
+    ident, gp = Metrics(config.IDENTIFY_METRICS), Metrics(config.GP_METRICS)
+    mpc, bench = Metrics(config.MPC_METRICS), Metrics(config.BENCH_MPC)
+    variants = config.section(params, "gp", "variants")
+    parts = [
+        "# Study report", "",
+        f"Built from {revision()} on dataset `{config.section(params, 'data', 'dataset')}`. "
+        "Generated by `python -m pipeline report`; do not edit by hand.", "",
+        section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "",
+        section_gp(gp, variants), "", section_mpc(mpc, bench), "",
+    ]
+    write_text(REPORT, "\n".join(parts))
+    return REPORT

@@ -1,0 +1,53 @@
+"""The report stage: built from the tracked metrics, and loud about anything missing."""
+
+import json
+import shutil
+
+import pytest
+import yaml
+from conftest import REPO
+
+from pipeline.errors import PipelineError
+from pipeline.stages import report
+
+
+@pytest.fixture
+def work(tmp_path, monkeypatch):
+    for d in ("reports", "models"):
+        shutil.copytree(REPO / d, tmp_path / d, ignore=shutil.ignore_patterns("gp", "report.md") if d == "models" else None)
+    shutil.copy(REPO / "dvc.lock", tmp_path / "dvc.lock")
+    monkeypatch.chdir(tmp_path)
+    return tmp_path, yaml.safe_load((REPO / "params.yaml").read_text())
+
+
+def test_report_has_every_section_and_the_paper_numbers(work):
+    tmp, params = work
+    text = report.main(params).read_text()
+    for heading in ("## Data and data quality", "## Identified transfer function", "## ARX+GP hold-out accuracy",
+                    "## Closed loop against Tables 1-3", "## MPC benchmark"):
+        assert heading in text
+    gp = json.loads((tmp / "reports/metrics/gp.json").read_text())
+    assert f"{gp['exact']['rmse_arx_gp_mean']:.3f}" in text
+    assert "508.62" in text and "23.07" in text and "1.88" in text
+
+
+@pytest.mark.parametrize("path,key", [("reports/metrics/gp.json", ("exact", "nlpd_mean")),
+                                      ("reports/metrics/mpc.json", ("table",)),
+                                      ("reports/metrics/bench_mpc.json", None)])
+def test_report_fails_loudly_on_missing_metrics(work, path, key):
+    tmp, params = work
+    target = tmp / path
+    if key is None:
+        target.unlink()
+        match = f"{path}: missing"
+    else:
+        data = json.loads(target.read_text())
+        node = data
+        for k in key[:-1]:
+            node = node[k]
+        del node[key[-1]]
+        target.write_text(json.dumps(data))
+        match = f"{path}: missing key {'.'.join(key)}"
+    with pytest.raises(PipelineError, match=match):
+        report.main(params)
+    assert not (tmp / "reports/report.md").exists() or "Study report" in (tmp / "reports/report.md").read_text()

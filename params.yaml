@@ -103,7 +103,7 @@ mpc:
   plant_gp: exact         # GP of the simulated HV (eq. 13)
   solver:
     name: sqp             # sqp: CasADi sqpmethod + a QP solver, IPOPT on the rare step it fails | ipopt
-    qpsol: qpoases        # qpoases | daqp | qrqp | osqp (CasADi conic plugins)
+    qpsol: daqp           # daqp | qpoases | qrqp | osqp (CasADi conic plugins)
     sqp_max_iter: 20
     max_iter: 100         # IPOPT
     tol: 1.0e-8

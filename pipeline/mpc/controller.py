@@ -3,8 +3,8 @@
 Each controller is one CasADi ``nlpsol`` built once; the measurements enter as
 solver parameters, and every call is warm-started from the previous solution
 shifted by one step (IPOPT: primal and dual; the SQP path: primal, see
-``solve``).  The default solver is CasADi's ``sqpmethod`` with the qpOASES
-active-set QP solver (exact Hessian, regularised when indefinite): the problems are small and nearly quadratic, so
+``solve``).  The default solver is CasADi's ``sqpmethod`` with the DAQP
+dual active-set QP solver (exact Hessian, regularised when indefinite): the problems are small and nearly quadratic, so
 a warm-started SQP converges in one or two iterations.  Whenever it, or one of
 its QPs, fails the step is solved again by IPOPT from the same start (counted
 as a fallback), so every step returns the IPOPT answer at worst.
@@ -68,9 +68,9 @@ class Settings:
     variance: str = "plan"
     max_iter: int = 200
     tol: float = 1.0e-8
-    solver: str = "sqp"        # sqp (sqpmethod + qpOASES, IPOPT fallback on failure) | ipopt
+    solver: str = "sqp"        # sqp (sqpmethod + a QP solver, IPOPT fallback on failure) | ipopt
     sqp_max_iter: int = 20     # SQP iterations before handing the step to IPOPT
-    qpsol: str = "qpoases"     # QP solver of the SQP path (CasADi conic plugin: qpoases, daqp, qrqp, osqp)
+    qpsol: str = "daqp"        # QP solver of the SQP path (CasADi conic plugin: daqp, qpoases, qrqp, osqp)
     jit: bool = False          # compile the NLP functions to C (needs a C compiler)
 
 

@@ -1,8 +1,9 @@
 """Command/stage ``bench-mpc``: per-step wall time of the controller call -> reports/metrics/bench_mpc.json.
 
 One closed-loop braking run per controller (``gp`` with the sparse GP, N = 10,
-in both variance modes; ``nominal``; ``csm``), timed around the full
-``Controller.solve`` call, in one process.  The reference formulation (the
+in both variance modes and with IPOPT; ``nominal``; ``csm``), timed around the
+full ``Controller.solve`` call, in one process; the final positions of each run
+show what the variance mode and the solver change in the outcome.  The reference formulation (the
 published code's approach, :mod:`pipeline.mpc.reference`) is timed on the
 measurements of the ``gp`` run at ``reference_steps`` evenly spaced steps,
 rebuilt and cold-started each time as that code does; its first control is
@@ -49,7 +50,8 @@ def closed_loop(ctrl, params, scenario, plant_gp, keep_measurements=False):
             meas.append(m)
             controls.append(acc)
         plant.step(acc)
-    return times, iters, meas, controls
+    outcome = {"final_position_av": [round(float(x), 4) for x in plant.p_av], "final_position_hv": round(plant.p_h, 4)}
+    return times, iters, meas, controls, outcome
 
 
 def main(params):
@@ -67,11 +69,12 @@ def main(params):
         t0 = time.perf_counter()
         ctrl = Controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
         build = time.perf_counter() - t0
-        times, iters, meas, controls = closed_loop(ctrl, params, scenario, plant_gp, keep_measurements=(name == "gp"))
+        times, iters, meas, controls, outcome = closed_loop(ctrl, params, scenario, plant_gp,
+                                                            keep_measurements=(name == "gp"))
         if name == "gp":
             gp_meas, gp_controls = meas, controls
         out["controllers"][name] = {**_summary(times), "build_s": build, "iterations_median": float(np.median(iters)),
-                                    "solver": s.solver, "variance": s.variance if kind == "gp" else None}
+                                    "solver": s.solver, "variance": s.variance if kind == "gp" else None, **outcome}
     ref = ReferenceController(settings(params), arx, sparse)
     idx = np.unique(np.linspace(0, len(gp_meas) - 1, p["bench"]["reference_steps"]).astype(int))
     times, diffs = [], []

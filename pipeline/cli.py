@@ -119,6 +119,13 @@ def build_parser():
     f = sub.add_parser("fetch-paper-data", help="place the paper's G1.mat in data_raw/ (sha256-checked) and select it")
     f.add_argument("--from", dest="source", metavar="PATH", help="copy from PATH instead of downloading")
     sub.add_parser("make-default-data", help="rewrite data_raw/default_drivers.mat with the driver simulator")
+    a = sub.add_parser("add-dataset", help="validate a driver log, copy it into data_raw/ and record it for ingest")
+    a.add_argument("path", metavar="PATH")
+    a.add_argument("--driver", required=True, help="driver name")
+    a.add_argument("--scenario", help="scenario label (CSV/Parquet)")
+    a.add_argument("--split", choices=["train", "test"], help="force the split of its runs (default: train)")
+    a.add_argument("--columns", help="column mapping NAME=COLUMN,... (names: time, v_leader, v_follower, ...)")
+    a.add_argument("--units", default="m/s", choices=["m/s", "km/h", "ft/s"], help="velocity unit of the file")
     return p
 
 
@@ -136,6 +143,15 @@ def run(args):
         print(f"{target}: verified sha256 {fetch.SHA256[:12]}... from {origin}; params.yaml now selects data.dataset = g1")
         return 0
     params = config.load_params()
+    if args.command == "add-dataset":
+        from pipeline.stages import add_dataset
+
+        target, runs, stages = add_dataset.main(params, args.path, args.driver, scenario=args.scenario, split=args.split,
+                                                columns=parse_mapping(args.columns), units=args.units)
+        print(f"added {target} (runs: {', '.join(runs)}) to dataset {config.dataset(params)['name']!r} "
+              f"in {config.MANIFEST}")
+        print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing (is dvc installed?)"))
+        return 0
     if args.command == "make-default-data":
         from pipeline.stages import make_default_data
 

@@ -7,6 +7,7 @@ import yaml
 from pipeline.errors import PipelineError
 
 PARAMS_FILE = Path("params.yaml")
+MANIFEST = Path("data_raw/manifest.yaml")
 
 RUNS = Path("data_processed/runs.parquet")
 AVERAGES = Path("data_processed/averages.parquet")
@@ -45,10 +46,27 @@ def section(params, *keys):
     return node
 
 
+def load_manifest(path=MANIFEST):
+    """``{dataset name: [source entries]}`` added by ``add-dataset`` (empty when there is none)."""
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise PipelineError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return data.get("datasets", {}) or {}
+
+
 def dataset(params):
-    """The selected dataset entry of ``data.datasets``, with its name under ``name``."""
+    """The selected dataset entry of ``data.datasets``, with its name under ``name``.
+
+    Sources recorded for it in ``data_raw/manifest.yaml`` (by ``add-dataset``) are appended.
+    """
     name = section(params, "data", "dataset")
     sets = section(params, "data", "datasets")
     if name not in sets:
         raise PipelineError(f"{PARAMS_FILE}: data.dataset = {name!r} is not one of {', '.join(sets)}")
-    return {"name": name, **sets[name]}
+    ds = {"name": name, **sets[name]}
+    ds["sources"] = list(ds.get("sources", [])) + list(load_manifest().get(name, []))
+    return ds

@@ -46,6 +46,7 @@ class RawRun:
     scenario: str
     source: str
     frame: pd.DataFrame = field(repr=False)
+    split: str = None  # a split fixed by the source entry (add-dataset), else the dataset's lists decide
 
 
 def _to_si(frame, units, path):
@@ -183,8 +184,12 @@ def read_source(spec):
     units = spec.get("units", "m/s")
     suffix = path.suffix.lower()
     if suffix == ".mat":
-        return read_mat(path, units=units)
-    if suffix in (".csv", ".parquet"):
-        return read_table(path, driver=spec.get("driver"), scenario=spec.get("scenario"),
+        runs = read_mat(path, units=units)
+    elif suffix in (".csv", ".parquet"):
+        runs = read_table(path, driver=spec.get("driver"), scenario=spec.get("scenario"),
                           run=spec.get("run"), columns=spec.get("columns"), units=units)
-    raise DataError(path, f"unsupported file type {suffix!r}; use .mat, .csv or .parquet")
+    else:
+        raise DataError(path, f"unsupported file type {suffix!r}; use .mat, .csv or .parquet")
+    for run in runs:
+        run.split = spec.get("split")
+    return runs

@@ -99,7 +99,9 @@ def load_runs(sources, dt, max_gap, quality_params, train=(), test=(), progress=
         Runs that went to train because no split named them.
     """
     raws = read_all(sources)
-    split, unnamed = assign_split([r.run_id for r in raws], list(train), list(test))
+    train = list(train) + [r.run_id for r in raws if r.split == "train"]
+    test = list(test) + [r.run_id for r in raws if r.split == "test"]
+    split, unnamed = assign_split([r.run_id for r in raws], train, test)
     frames, flags = [], []
     for raw in progress(raws) if progress else raws:
         grid, fl = process_run(raw, dt, max_gap, quality_params)

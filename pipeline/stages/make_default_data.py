@@ -2,7 +2,9 @@
 
 The shipped default dataset is the output of this command with the
 ``simulator`` section of params.yaml; it is committed so that the pipeline
-runs offline.  Runs are named like G1's (``logdata{S}_{D}``).
+runs offline.  Runs are named like G1's (``logdata{S}_{D}``).  It also writes
+``examples/driver_30hz.csv``, one more driver logged at 30 Hz in km/h with its
+own column names, for trying ``add-dataset``.
 """
 
 from pathlib import Path
@@ -16,6 +18,7 @@ from pipeline.hv.simulator import G1_LIKE_PROFILES, DriverModel, simulate_run
 from pipeline.hv.tf import HumanTF
 
 TARGET = Path("data_raw/default_drivers.mat")
+EXAMPLE = Path("examples/driver_30hz.csv")
 
 
 def driver_model(p):
@@ -39,9 +42,22 @@ def simulate_dataset(p):
     return logs, truth
 
 
-def main(params, target=TARGET):
-    logs, _ = simulate_dataset(config.section(params, "simulator"))
+def example_30hz(p):
+    """A 30 Hz log of one more simulated driver in km/h with its own column names (for add-dataset)."""
+    import pandas as pd
+
+    rng = np.random.default_rng(np.random.SeedSequence([p["seed"], 30]))
+    log, _ = simulate_run(G1_LIKE_PROFILES[2], driver_model(p), rng, duration=p["duration"], log_dt=1 / 30,
+                          clock_jitter=0.002)
+    return pd.DataFrame({"t_s": log[:, 0], "lead_kmh": log[:, 4] * 3.6, "own_kmh": log[:, 7] * 3.6})
+
+
+def main(params, target=TARGET, example=EXAMPLE):
+    p = config.section(params, "simulator")
+    logs, _ = simulate_dataset(p)
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as f:
             scipy.io.savemat(f, logs, do_compression=True)
+    with atomic_path(example) as tmp:
+        example_30hz(p).to_csv(tmp, index=False, float_format="%.4f")
     return target

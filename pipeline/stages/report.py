@@ -11,7 +11,6 @@ from pathlib import Path
 from pipeline import config
 from pipeline.atomic import file_digest, write_text
 from pipeline.errors import PipelineError
-from pipeline.stages.mpc_metrics import PAPER as PAPER_TABLES
 
 PAPER_TF = {"K": 1.0, "Tz": 6.96, "gamma": 0.65, "Tw": 4.76, "Td": 0.512}
 PAPER_RMSE = {"arx": 1.88, "arx_gp": 1.21, "improvement_pct": 35.64}

@@ -108,7 +108,7 @@ def run(controller, plant, segments, duration, T, N):
     return out
 
 
-def metrics(rec, exclude_start=5.0, noise=0.0):
+def metrics(rec, exclude_start=5.0):
     """Safety, efficiency and solver figures of one closed-loop record."""
     t = rec["t"]
     gap_hv = rec["p_av"][:, -1] - rec["ph"]

@@ -74,9 +74,12 @@ class Settings:
     jit: bool = False          # compile the NLP functions to C (needs a C compiler)
 
 
-def tightening(p_def, variance):
-    """The chance-constraint margin of eq. (20)/(21h): ``phi^-1(p_def) sqrt(Sigma)``."""
-    return norm.ppf(p_def) * np.sqrt(np.maximum(variance, 0.0))
+def tightening(p_def, variance, sqrt=np.sqrt):
+    """The chance-constraint margin of eq. (20)/(21h): ``phi^-1(p_def) sqrt(Sigma)``.
+
+    ``sqrt`` is ``numpy.sqrt`` for numbers and ``casadi.sqrt`` inside the controller.
+    """
+    return float(norm.ppf(p_def)) * sqrt(variance)
 
 
 @dataclass
@@ -183,11 +186,10 @@ class Controller:
                     var.append(var[i] + T**2 * sd)
                 mu.append(step)
             if self.kind == "gp":
-                z = float(norm.ppf(s.p_def))
-                margin = [s.delta + s.delta_ext + z * ca.sqrt(var[i] + 1e-12) for i in range(1, N + 1)]
+                margin = [s.delta + s.delta_ext + tightening(s.p_def, var[i] + 1e-12, sqrt=ca.sqrt)
+                          for i in range(1, N + 1)]
                 # Sigma^d along a given plan, for "plan" mode and for reporting
                 self._var_fn = ca.Function("var_d", [acc, v0, vh_hist, vl_hist], [ca.vertcat(*var_terms)])
-                self._sigma_fn = ca.vertcat(*var[1:])
             else:
                 margin = [s.delta for _ in range(N)]
                 self._var_fn = None
@@ -219,7 +221,6 @@ class Controller:
         self.solver = self._make_solver(s.solver)
         self._fallback = self._make_solver("ipopt") if s.solver == "sqp" else None
         self.nx, self.ng = x.shape[0], g.shape[0]
-        self._P = P
         extras = [self._vh_pred] if self.kind != "csm" else []
         self._traj = ca.Function("traj", [x, P], [ca.vertcat(*[p[i][na - 1] for i in range(1, N + 1)]),
                                                  ca.vertcat(*mu[1:]), ca.vertcat(*margin)] + extras)

@@ -78,6 +78,7 @@ stages:
     cmd: python -m pipeline discrepancy
     deps:
       - pipeline/stages/discrepancy.py
+      - pipeline/stages/discretise.py
       - pipeline/gp/discrepancy.py
       - pipeline/hv/arx.py
       - data_processed/runs.parquet
@@ -94,6 +95,9 @@ stages:
       cmd: python -m pipeline train_gp --variant ${item}
       deps:
         - pipeline/stages/train_gp.py
+        - pipeline/stages/discretise.py
+        - pipeline/gp/discrepancy.py
+        - pipeline/metrics.py
         - pipeline/gp/models.py
         - pipeline/gp/train.py
         - pipeline/gp/export.py
@@ -140,6 +144,7 @@ stages:
     cmd: python -m pipeline mpc --scenario ${item.scenario} --controller ${item.controller}
     deps:
       - pipeline/stages/mpc.py
+      - pipeline/stages/discretise.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/gp_casadi.py
@@ -199,7 +204,10 @@ stages:
     cmd: python -m pipeline bench-mpc
     deps:
       - pipeline/stages/bench_mpc.py
+      - pipeline/stages/mpc.py
+      - pipeline/stages/discretise.py
       - pipeline/mpc
+      - pipeline/gp/portable.py
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
@@ -215,6 +223,7 @@ stages:
     cmd: python -m pipeline report
     deps:
       - pipeline/stages/report.py
+      - pipeline/stages/mpc_metrics.py
       - reports/data_quality.json
       - models/transfer_function.json
       - models/arx.json

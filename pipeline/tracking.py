@@ -16,9 +16,18 @@ from pathlib import Path
 DEFAULT_DB = "mlflow.db"
 
 
-def repo_root():
-    """The repository the stage runs in (DVC runs stages from the root)."""
-    return Path.cwd()
+def repo_root(cwd=None):
+    """The repository the stage belongs to (DVC runs stages from the root).
+
+    A queued ``dvc exp run`` executes in a temporary copy under
+    ``<repo>/.dvc/tmp/exps/``; its runs belong to ``<repo>``'s store, not the copy's.
+    """
+    cwd = Path(cwd or Path.cwd()).resolve()
+    parts = cwd.parts
+    for i in range(len(parts) - 2):
+        if parts[i] == ".dvc" and parts[i + 1] == "tmp" and parts[i + 2] == "exps":
+            return Path(*parts[:i])
+    return cwd
 
 
 def tracking_uri():

@@ -155,3 +155,13 @@ def test_run_cache_restore_creates_no_mlflow_run(tmp_path):
     assert "skipping run" in log or "is cached" in log, log
     assert n_runs() == 2
     assert json.loads((work / "reports/metrics/gp/sparse.json").read_text()) != first
+
+
+def test_queued_experiment_workspace_logs_to_the_repository_store(tmp_path):
+    from pipeline.tracking import repo_root
+
+    repo = tmp_path / "project"
+    queued = repo / ".dvc" / "tmp" / "exps" / "tmpab12cd"
+    queued.mkdir(parents=True)
+    assert repo_root(queued) == repo.resolve()
+    assert repo_root(repo) == repo.resolve()

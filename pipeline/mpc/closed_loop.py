@@ -75,17 +75,24 @@ def initial_positions(n_av, spacing):
     return -spacing * np.arange(n_av, dtype=float), -spacing * n_av
 
 
-def run(controller, plant, segments, duration, T, N):
-    """Run one closed loop; return the per-step record (dict of arrays)."""
+def run(controller, plant, segments, duration, T, N, keep_measurements=False):
+    """Run one closed loop; return the per-step record (dict of arrays).
+
+    With ``keep_measurements`` the record also holds each step's :class:`Measurement`
+    under ``"measurements"`` (the benchmark re-solves them with another formulation).
+    """
     steps = int(round(duration / T))
     n_av = len(plant.p_av)
     rec = {k: [] for k in ("t", "v_ref", "vh", "ph", "var", "solve_s", "iterations", "slack_sum", "slack_max", "success",
                            "margin", "fallback")}
     rec.update({"v_av": [], "p_av": [], "acc": [], "status": []})
+    measurements = []
     for k in range(steps):
         t = k * T
         ref = float(reference_speed(segments, t))
         m = plant.measure(np.full(N, ref))
+        if keep_measurements:
+            measurements.append(m)
         t0 = time.perf_counter()
         acc, info = controller.solve(m)
         rec["solve_s"].append(time.perf_counter() - t0)
@@ -105,6 +112,8 @@ def run(controller, plant, segments, duration, T, N):
     out["status"] = rec["status"]
     out["final"] = rec["final"]
     out["n_av"] = n_av
+    if keep_measurements:
+        out["measurements"] = measurements
     return out
 
 

@@ -17,41 +17,18 @@ import numpy as np
 
 from pipeline import config
 from pipeline.atomic import write_json
-from pipeline.mpc.closed_loop import Plant, initial_positions
+from pipeline.mpc.closed_loop import run
 from pipeline.mpc.controller import Controller
 from pipeline.mpc.reference import ReferenceController
-from pipeline.mpc.scenario import reference_speed
 from pipeline.progress import progress
 from pipeline.stages.discretise import load_arx
-from pipeline.stages.mpc import load_gp, segments_of, settings
+from pipeline.stages.mpc import load_gp, make_plant, segments_of, settings
 
 
 def _summary(seconds):
     ms = 1e3 * np.asarray(seconds)
     return {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
             "mean_ms": float(ms.mean()), "steps": int(len(ms))}
-
-
-def closed_loop(ctrl, params, scenario, plant_gp, keep_measurements=False):
-    p = config.section(params, "mpc")
-    s = ctrl.s
-    arx = load_arx(params)
-    p_av, p_h = initial_positions(s.n_av, p["initial_spacing"])
-    plant = Plant(arx=arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h)
-    segs = segments_of(params, scenario)
-    times, iters, meas, controls = [], [], [], []
-    for k in progress(range(int(round(p["duration"] / s.T))), desc=f"bench {ctrl.kind}", unit="step"):
-        m = plant.measure(np.full(s.N, float(reference_speed(segs, k * s.T))))
-        t0 = time.perf_counter()
-        acc, info = ctrl.solve(m)
-        times.append(time.perf_counter() - t0)
-        iters.append(info["iterations"])
-        if keep_measurements:
-            meas.append(m)
-            controls.append(acc)
-        plant.step(acc)
-    outcome = {"final_position_av": [round(float(x), 4) for x in plant.p_av], "final_position_hv": round(plant.p_h, 4)}
-    return times, iters, meas, controls, outcome
 
 
 def main(params):
@@ -69,11 +46,14 @@ def main(params):
         t0 = time.perf_counter()
         ctrl = Controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
         build = time.perf_counter() - t0
-        times, iters, meas, controls, outcome = closed_loop(ctrl, params, scenario, plant_gp,
-                                                            keep_measurements=(name == "gp"))
+        rec = run(ctrl, make_plant(params, s, plant_gp), segments_of(params, scenario), p["duration"], s.T, s.N,
+                  keep_measurements=(name == "gp"))
         if name == "gp":
-            gp_meas, gp_controls = meas, controls
-        out["controllers"][name] = {**_summary(times), "build_s": build, "iterations_median": float(np.median(iters)),
+            gp_meas, gp_controls = rec["measurements"], rec["acc"]
+        outcome = {"final_position_av": [round(float(x), 4) for x in rec["final"]["p_av"]],
+                   "final_position_hv": round(float(rec["final"]["p_h"]), 4)}
+        out["controllers"][name] = {**_summary(rec["solve_s"]), "build_s": build,
+                                    "iterations_median": float(np.median(rec["iterations"])),
                                     "solver": s.solver, "variance": s.variance if kind == "gp" else None, **outcome}
     ref = ReferenceController(settings(params), arx, sparse)
     idx = np.unique(np.linspace(0, len(gp_meas) - 1, p["bench"]["reference_steps"]).astype(int))

@@ -45,6 +45,12 @@ def segments_of(params, scenario):
     return scen[scenario]
 
 
+def make_plant(params, s, plant_gp):
+    """The eq. (12)-(13) plant at the paper's initial conditions (``mpc.initial_spacing``)."""
+    p_av, p_h = initial_positions(s.n_av, config.section(params, "mpc", "initial_spacing"))
+    return Plant(arx=load_arx(params), gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h)
+
+
 def simulate(params, scenario, controller_kind, s=None, plant_gp=None, controller_gp=None):
     """Run one closed loop with the params' settings; return ``(record, metrics, plant_gp)``."""
     p = config.section(params, "mpc")
@@ -53,9 +59,7 @@ def simulate(params, scenario, controller_kind, s=None, plant_gp=None, controlle
     cgp = controller_gp if controller_gp is not None else (load_gp(p["controller_gp"]) if controller_kind == "gp" else None)
     pgp = plant_gp if plant_gp is not None else load_gp(p["plant_gp"])
     ctrl = Controller(controller_kind, s, arx=arx, gp=cgp)
-    p_av, p_h = initial_positions(s.n_av, p["initial_spacing"])
-    plant = Plant(arx=arx, gp=pgp, T=s.T, p_av=p_av, p_h=p_h)
-    rec = run(ctrl, plant, segments_of(params, scenario), p["duration"], s.T, s.N)
+    rec = run(ctrl, make_plant(params, s, pgp), segments_of(params, scenario), p["duration"], s.T, s.N)
     return rec, metrics(rec, exclude_start=p["exclude_start"]), pgp
 
 

@@ -32,7 +32,10 @@ stages:
       - pipeline/hv/identify.py
       - pipeline/hv/tf.py
       - pipeline/hv/arx.py
+      - pipeline/metrics.py
+      - pipeline/progress.py
       - data_processed/averages.parquet
+      - data_processed/runs.parquet
     params:
       - sample_time
       - seed
@@ -62,6 +65,7 @@ stages:
     deps:
       - pipeline/stages/evaluate_arx.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
       - pipeline/metrics.py
       - pipeline/plots.py
       - data_processed/runs.parquet

@@ -35,6 +35,10 @@ identify:
   traces: scenarios       # scenarios: fit jointly to each scenario's average; pooled: the one pooled average
   n_starts: 8
   max_nfev: 400
+  # One model per driver, per dataset and per leave-one-driver-out group, each fitted
+  # jointly to the group's individual runs (all splits); reported, and selectable below.
+  groups:
+    n_starts: 4
   initial: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
   bounds:
     K: [0.5, 1.5]
@@ -49,7 +53,9 @@ discretise:
   paper_tf: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
 
 hv_model:
-  arx_source: paper       # which ARX the GP and MPC stages use: paper | fitted
+  # Which ARX the GP and MPC stages use: paper (eq. 11) | fitted (pooled fit) |
+  # driver:NAME (that driver's own fit, e.g. driver:SA) | dataset:FILE | without:NAME
+  arx_source: paper
 
 gp_data:
   subsample: 5            # every 5th point of each train run (the paper's 20%)

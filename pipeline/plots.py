@@ -66,3 +66,29 @@ def platoon(traj, title, delta):
         ax.legend(loc="best", fontsize=7)
     axes[0].set_title(title)
     return fig
+
+
+def parameter_spread(fits, pooled, paper, names):
+    """One panel per TF parameter: each driver's value, with the pooled fit and eq. (11) as lines.
+
+    Parameters
+    ----------
+    fits : dict
+        ``{driver: {parameter: value}}``.
+    pooled, paper : dict
+        ``{parameter: value}``.
+    names : sequence of str
+    """
+    fig, axes = plt.subplots(1, len(names), figsize=(2.2 * len(names), 3.0))
+    drivers = sorted(fits)
+    for ax, name in zip(axes, names):
+        ax.plot(range(len(drivers)), [fits[d][name] for d in drivers], "o", color="tab:blue")
+        ax.axhline(pooled[name], color="tab:green", lw=1.0, label="pooled fit")
+        ax.axhline(paper[name], color="tab:red", ls="--", lw=1.0, label="eq. (11)")
+        ax.set_xticks(range(len(drivers)), drivers, rotation=45, fontsize=8)
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.suptitle("Eq. (1) parameters per driver")
+    fig.tight_layout()
+    return fig

@@ -50,3 +50,57 @@ def test_fit_is_exact_on_noise_free_model_output():
     fit = fit_tf([(u, y)], dt=0.1, bounds=BOUNDS, initial=PAPER, n_starts=2, seed=0)
     assert fit.rmse < 1e-4
     np.testing.assert_allclose(fit.tf.as_array(), TRUTH.as_array(), rtol=1e-3)
+
+
+@pytest.mark.slow
+def test_per_driver_fits_recover_each_drivers_parameters():
+    """Two simulated drivers with different eq. (1) parameters: each group fit finds its own driver's."""
+    from pipeline.stages.identify import fit_groups, spread
+
+    truth = {"DA": TRUTH, "DB": HumanTF(K=1.2, Tz=5.0, gamma=0.9, Tw=3.5, Td=0.4)}
+    frames = []
+    for i, (name, tf) in enumerate(truth.items()):
+        model = DriverModel(tf=tf, param_cv=0.0, td_sd=0.0, distraction_rate=0.0, disturbance_sd=0.05, noise_sd=0.02)
+        t = simulated_table(model, drivers=1, seed=11 + i)
+        t["run_id"] = name + "_" + t["run_id"]
+        t["driver"], t["source"] = name, f"{name}.mat"
+        frames.append(t)
+    runs = pd.concat(frames, ignore_index=True)
+    p = {"bounds": BOUNDS, "max_nfev": 400, "groups": {"n_starts": 3}}
+    fits = fit_groups(runs, HumanTF(**PAPER), HumanTF(**PAPER), 0.1, p, seed=0, pade_order=2)
+    assert set(fits["drivers"]) == {"DA", "DB"} and set(fits["datasets"]) == {"DA.mat", "DB.mat"}
+    # leave one driver out leaves the other driver's runs only
+    assert fits["leave_one_driver_out"]["DA"]["runs"] == fits["drivers"]["DB"]["runs"]
+    for name, tf in truth.items():
+        got = fits["drivers"][name]["tf"]
+        for k in HumanTF.NAMES:
+            assert got[k] == pytest.approx(getattr(tf, k), rel=0.1), (name, k)
+        assert fits["drivers"][name]["rmse"] < fits["drivers"][name]["rmse_pooled"]
+    s = spread(fits["drivers"])
+    assert s["K"]["min"] == pytest.approx(min(fits["drivers"][d]["tf"]["K"] for d in truth))
+    assert s["Td"]["std"] == pytest.approx(np.std([fits["drivers"][d]["tf"]["Td"] for d in truth], ddof=1))
+
+
+def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
+    """``hv_model.arx_source: driver:NAME`` loads that driver's ARX; an unknown name is a one-line error."""
+    import json
+
+    from pipeline import config
+    from pipeline.errors import PipelineError
+    from pipeline.stages import discretise
+
+    a, b = HumanTF(**PAPER), TRUTH
+    tf_json = {"fitted": a.to_dict(), "drivers": {"DA": {"tf": b.to_dict()}}, "datasets": {},
+               "leave_one_driver_out": {"DB": {"tf": b.to_dict()}}}
+    monkeypatch.setattr(config, "TF_JSON", tmp_path / "tf.json")
+    monkeypatch.setattr(config, "ARX_JSON", tmp_path / "arx.json")
+    config.TF_JSON.write_text(json.dumps(tf_json))
+    discretise.main({"sample_time": 0.1, "discretise": {"pade_order": 2, "paper_tf": PAPER}})
+    got = discretise.load_arx(source="driver:DA")
+    want = b.discretise(0.1, 2)
+    np.testing.assert_allclose(got.c, want.c, rtol=1e-12)
+    np.testing.assert_allclose(discretise.load_arx(source="without:DB").b, want.b, rtol=1e-12)
+    with pytest.raises(PipelineError, match="no driver 'XX' \\(has DA\\)"):
+        discretise.load_arx(source="driver:XX")
+    with pytest.raises(PipelineError, match="use paper, fitted"):
+        discretise.load_arx(source="pooled")

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pipeline.hv.tf import HumanTF
+from pipeline.metrics import rms
 
 
 @dataclass
@@ -36,9 +37,17 @@ class FitResult:
 
 
 def output_error(tf, traces, dt, pade_order=2):
-    """Residuals ``ARX(tf) - measured`` for each ``(v_leader, v_follower)`` trace."""
+    """Residuals ``ARX(tf) - measured`` for each ``(v_leader, v_follower[, valid])`` trace.
+
+    A trace's optional third item is a boolean mask: only those samples are scored
+    (the simulation still runs through the others).
+    """
     arx = tf.discretise(dt, pade_order)
-    return [arx.simulate(u) - y for u, y in traces]
+    out = []
+    for u, y, *ok in traces:
+        r = arx.simulate(u) - y
+        out.append(r[ok[0]] if ok else r)
+    return out
 
 
 def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nfev=400):
@@ -46,9 +55,10 @@ def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nf
 
     Parameters
     ----------
-    traces : list of (ndarray, ndarray)
-        ``(v_leader, v_follower)`` pairs on a uniform grid of step ``dt``; each
-        starts at rest (zero histories).
+    traces : list of tuple
+        ``(v_leader, v_follower)`` pairs, or ``(v_leader, v_follower, valid)``
+        triples with a boolean mask of the samples to score, on a uniform grid
+        of step ``dt``; each starts at rest (zero histories).
     dt : float
         Sample time, s.
     bounds : dict
@@ -74,7 +84,7 @@ def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nf
     rng = np.random.default_rng(seed)
     x0s = [np.clip([initial[n] for n in names], lo, hi)]
     x0s += [lo + rng.random(len(names)) * (hi - lo) for _ in range(max(0, n_starts - 1))]
-    n_total = sum(len(y) for _, y in traces)
+    n_total = sum(int(np.sum(t[2])) if len(t) > 2 else len(t[1]) for t in traces)
 
     def residual(x):
         try:
@@ -86,11 +96,11 @@ def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nf
     starts, best = [], None
     for x0 in x0s:
         sol = least_squares(residual, x0, bounds=(lo, hi), x_scale=hi - lo, max_nfev=max_nfev, method="trf")
-        rmse = float(np.sqrt(np.mean(sol.fun**2)))
+        rmse = rms(sol.fun)
         starts.append({"x0": dict(zip(names, map(float, x0))), "x": dict(zip(names, map(float, sol.x))),
                        "rmse": rmse, "status": int(sol.status), "nfev": int(sol.nfev)})
         if best is None or rmse < best[1]:
             best = (sol.x, rmse)
     tf = HumanTF.from_array(best[0])
-    per = [float(np.sqrt(np.mean(r**2))) for r in output_error(tf, traces, dt, pade_order)]
+    per = [rms(r) for r in output_error(tf, traces, dt, pade_order)]
     return FitResult(tf=tf, rmse=best[1], rmse_per_trace=per, starts=starts)

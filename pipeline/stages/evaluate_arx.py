@@ -2,6 +2,9 @@
 
 Both ARX sources (fitted and paper eq. 11) and the constant speed model (HV
 velocity = leader velocity) are scored on every run; means are over test runs.
+Each driver's own model (``identify``'s per-driver fits) is scored on that
+driver's runs (in sample: they are the runs it was fitted to) next to the pooled
+and the paper's models, and the parameter spread is drawn.
 """
 
 import json
@@ -12,6 +15,7 @@ import pandas as pd
 from pipeline import config, plots
 from pipeline.atomic import Staged
 from pipeline.hv.arx import ARX
+from pipeline.hv.tf import HumanTF
 from pipeline.metrics import rmse
 
 MODELS = ("fitted", "paper")
@@ -45,7 +49,21 @@ def main(params):
         **{f"{k}_test_mean": float(np.mean([per_run[r][k] for r in test])) if test else None for k in keys},
         **{f"{k}_train_mean": float(np.mean([per_run[r][k] for r in train])) if train else None for k in keys},
     }
+    metrics["drivers"] = {}
+    for driver, entry in arx_data.get("drivers", {}).items():
+        models = {**arx, "own": ARX.from_dict(entry)}
+        runs = [g for _, g in table[table.driver == driver].groupby("run_id", sort=True)]
+        u = [g.v_leader.to_numpy() for g in runs]
+        y, ok = np.concatenate([g.v_follower.to_numpy() for g in runs]), np.concatenate([g.valid.to_numpy() for g in runs])
+        metrics["drivers"][driver] = {
+            "tf": entry["tf"], "runs": [g.run_id.iloc[0] for g in runs],
+            # over all the driver's samples, the identification objective
+            **{f"rmse_arx_{m}": rmse(np.concatenate([model.simulate(x) for x in u]), y, ok) for m, model in models.items()}}
     with Staged() as out:
+        if metrics["drivers"]:
+            fig = plots.parameter_spread({d: v["tf"] for d, v in metrics["drivers"].items()},
+                                         arx_data["fitted"]["tf"], arx_data["paper"]["tf"], HumanTF.NAMES)
+            plots.save(fig, out.path(config.FIGURES / "arx" / "drivers.png"))
         for run_id in test:
             g = table[table.run_id == run_id]
             u = g.v_leader.to_numpy()

@@ -1,13 +1,26 @@
-"""Stage ``identify``: fit eq. (1) to the averaged traces -> models/transfer_function.json."""
+"""Stage ``identify``: fit eq. (1) -> models/transfer_function.json.
+
+The *pooled* model is fitted to the averaged traces of ``identify.subset`` (the
+model the later stages use by default).  Besides it, one model per driver, one
+per dataset (source file) and, for each driver, one from every *other* driver's
+runs (leave-one-driver-out, used by the Monte-Carlo mismatch plant) are fitted
+jointly to the individual runs of the group, all splits (a driver's runs are
+split across train and test, so the train runs alone would leave scenarios
+out), with the first start at the pooled fit.
+"""
+
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from pipeline import config
+from pipeline.progress import progress
 from pipeline.atomic import write_json
 from pipeline.errors import PipelineError
 from pipeline.hv.identify import fit_tf, output_error
 from pipeline.hv.tf import HumanTF
+from pipeline.metrics import rms
 
 
 def select_traces(avg, subset, traces):
@@ -28,6 +41,45 @@ def select_traces(avg, subset, traces):
     return out
 
 
+def run_groups(runs):
+    """``{kind: {name: [run_id, ...]}}`` for the per-driver, per-dataset and leave-one-out fits."""
+    drivers = sorted(runs.driver.unique())
+    by = {"drivers": {d: sorted(runs[runs.driver == d].run_id.unique()) for d in drivers},
+          "datasets": {Path(s).name: sorted(runs[runs.source == s].run_id.unique()) for s in sorted(runs.source.unique())}}
+    by["leave_one_driver_out"] = {d: sorted(runs[runs.driver != d].run_id.unique()) for d in drivers} if len(drivers) > 1 else {}
+    return by
+
+
+def fit_groups(runs, pooled, paper, dt, p, seed, pade_order):
+    """Fit eq. (1) to each group of :func:`run_groups`; ``{kind: {name: fit}}``.
+
+    ``p`` is the ``identify`` params section (bounds, ``max_nfev``, ``groups.n_starts``).
+    """
+    per_run = {r: (g.v_leader.to_numpy(), g.v_follower.to_numpy(), g.valid.to_numpy()) for r, g in runs.groupby("run_id")}
+    groups = run_groups(runs)
+    out = {kind: {} for kind in groups}
+    todo = [(kind, name, ids) for kind, named in groups.items() for name, ids in named.items()]
+    for kind, name, ids in progress(todo, desc="identify per driver", unit="fit"):
+        tr = [per_run[r] for r in ids]
+        # first start at the pooled fit, so a group's model is never worse than it on the group's runs
+        f = fit_tf(tr, dt=dt, bounds=p["bounds"], initial=pooled.to_dict(), n_starts=p["groups"]["n_starts"],
+                   seed=seed, pade_order=pade_order, max_nfev=p["max_nfev"])
+        out[kind][name] = {"tf": f.tf.to_dict(), "runs": ids, "rmse": f.rmse,
+                           "rmse_paper": rms(np.concatenate(output_error(paper, tr, dt, pade_order))),
+                           "rmse_pooled": rms(np.concatenate(output_error(pooled, tr, dt, pade_order)))}
+    return out
+
+
+def spread(fits):
+    """Mean, standard deviation, min and max of each TF parameter over the per-driver fits."""
+    out = {}
+    for name in HumanTF.NAMES:
+        x = np.array([f["tf"][name] for f in fits.values()])
+        out[name] = {"mean": float(x.mean()), "std": float(x.std(ddof=1)) if len(x) > 1 else 0.0,
+                     "min": float(x.min()), "max": float(x.max())}
+    return out
+
+
 def main(params):
     p = config.section(params, "identify")
     dt = params["sample_time"]
@@ -44,11 +96,13 @@ def main(params):
         "fitted": fit.tf.to_dict(),
         "paper_eq11": paper.to_dict(),
         "fit_rmse": fit.rmse,
-        "paper_rmse_on_same_traces": float(np.sqrt(np.mean(np.concatenate(paper_res) ** 2))),
-        "traces": [{"group": g, "runs": runs, "samples": int(len(u)), "rmse_fitted": r,
-                    "rmse_paper": float(np.sqrt(np.mean(e**2)))}
+        "paper_rmse_on_same_traces": rms(np.concatenate(paper_res)),
+        "traces": [{"group": g, "runs": runs, "samples": int(len(u)), "rmse_fitted": r, "rmse_paper": rms(e)}
                    for (g, runs, u, _), r, e in zip(chosen, fit.rmse_per_trace, paper_res)],
         "subset": p["subset"], "sample_time": dt, "pade_order": pade_order, "starts": fit.starts,
     }
+
+    result.update(fit_groups(pd.read_parquet(config.RUNS), fit.tf, paper, dt, p, params["seed"], pade_order))
+    result["driver_spread"] = spread(result["drivers"])
     write_json(config.TF_JSON, result)
     return result

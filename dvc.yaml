@@ -223,6 +223,189 @@ stages:
       - reports/metrics/bench_mpc.json:
           cache: false
 
+  plant_models:
+    cmd: python -m pipeline plant_models
+    deps:
+      - pipeline/stages/plant_models.py
+      - pipeline/stages/discretise.py
+      - pipeline/stages/mpc.py
+      - pipeline/gp/discrepancy.py
+      - pipeline/gp/train.py
+      - pipeline/gp/models.py
+      - pipeline/gp/export.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/arx.py
+      - data_processed/runs.parquet
+      - data_processed/discrepancy.parquet
+      - models/arx.json
+      - models/gp/exact
+    params:
+      - seed
+      - gp_data
+      - gp.exact
+      - gp.sparse
+      - montecarlo.mismatch_gp
+      - mpc.plant_gp
+    outs:
+      - models/plants
+
+  montecarlo:
+    cmd: python -m pipeline montecarlo
+    deps:
+      - pipeline/stages/montecarlo.py
+      - pipeline/stages/mpc.py
+      - pipeline/stages/discretise.py
+      - pipeline/stages/plant_models.py
+      - pipeline/mpc
+      - pipeline/stats.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/arx.py
+      - pipeline/plots.py
+      - pipeline/tracking.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+      - models/plants
+    params:
+      - seed
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.scenarios
+      - montecarlo.rollouts
+      - montecarlo.workers
+      - montecarlo.backend
+      - montecarlo.chunk
+      - montecarlo.scenarios
+      - montecarlo.controllers
+      - montecarlo.include_noise
+      - montecarlo.plants
+      - montecarlo.confidence
+      - montecarlo.bootstrap_resamples
+      - data.dataset
+    outs:
+      - reports/montecarlo
+    metrics:
+      - reports/metrics/montecarlo.json:
+          cache: false
+    plots:
+      - reports/figures/montecarlo:
+          cache: false
+
+  montecarlo_sweep:
+    cmd: python -m pipeline montecarlo_sweep
+    deps:
+      - pipeline/stages/montecarlo.py
+      - pipeline/stages/mpc.py
+      - pipeline/stages/discretise.py
+      - pipeline/stages/plant_models.py
+      - pipeline/mpc
+      - pipeline/stats.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/arx.py
+      - pipeline/plots.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+      - models/plants
+      - reports/metrics/montecarlo.json
+    params:
+      - seed
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.scenarios
+      - montecarlo.sweep
+      - montecarlo.workers
+      - montecarlo.backend
+      - montecarlo.chunk
+      - montecarlo.include_noise
+      - montecarlo.plants
+      - montecarlo.confidence
+      - montecarlo.bootstrap_resamples
+    metrics:
+      - reports/metrics/montecarlo_sweep.json:
+          cache: false
+    plots:
+      - reports/figures/montecarlo_sweep:
+          cache: false
+
+  bench_montecarlo:
+    cmd: python -m pipeline bench-montecarlo
+    deps:
+      - pipeline/stages/bench_montecarlo.py
+      - pipeline/stages/montecarlo.py
+      - pipeline/mpc
+      - pipeline/gp/portable.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+      - models/plants
+    params:
+      - seed
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.scenarios
+      - montecarlo.bench
+      - montecarlo.backend
+      - montecarlo.plants
+      - montecarlo.include_noise
+    metrics:
+      - reports/metrics/bench_montecarlo.json:
+          cache: false
+
   report:
     cmd: python -m pipeline report
     deps:
@@ -235,12 +418,20 @@ stages:
       - reports/metrics/gp.json
       - reports/metrics/mpc.json
       - reports/metrics/bench_mpc.json
+      - reports/metrics/montecarlo.json
+      - reports/metrics/montecarlo_sweep.json
+      - reports/metrics/bench_montecarlo.json
       - reports/figures/arx
       - reports/figures/gp
       - reports/figures/mpc
+      - reports/figures/montecarlo
+      - reports/figures/montecarlo_sweep
     params:
       - data.dataset
       - gp.variants
+      - montecarlo.plants
+      - montecarlo.scenarios
+      - montecarlo.controllers
     outs:
       - reports/report.md:
           cache: false

@@ -86,6 +86,7 @@ gp:
     lr: 0.03
     epochs: 60
     batch_size: 256
+    device: cpu           # torch device of training: cpu | cuda | cuda:N (a CUDA build of torch)
     init: {lengthscale: 5.0, noise_fraction: 0.1}
 
 mpc:
@@ -138,3 +139,33 @@ simulator:
   disturbance_sd: 0.4
   disturbance_tau: 3.0
   noise_sd: 0.05
+
+montecarlo:
+  # Closed loop with uncertain and mismatched human drivers (stages plant_models,
+  # montecarlo, montecarlo_sweep, bench_montecarlo).  Every rollout's random draws
+  # come from (seed, scenario, plant, rollout index): all controllers face the same
+  # draws (common random numbers) and the numbers do not depend on `workers`.
+  rollouts: 200             # S per scenario x controller x plant
+  workers: 2                # joblib processes; 1 runs in this process
+  backend: loky             # joblib backend: loky (process pool) | dask (a cluster, see README)
+  chunk: 10                 # rollouts per task: one controller build per task
+  scenarios: [constant, braking]
+  controllers: [nominal, gp, csm]
+  include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
+  plants:
+    # model: own (the controller's ARX + the mpc.plant_gp GP) | leave_one_driver_out |
+    #        fitted_tf (pooled fitted TF + its own GP, controller keeps hv_model.arx_source)
+    # correlation: AR(1) coefficient of the standardised draws; `estimated` = from the data
+    own: {model: own, correlation: 0.0}
+    own_correlated: {model: own, correlation: estimated}
+    lodo: {model: leave_one_driver_out, correlation: 0.0}
+    fitted_tf: {model: fitted_tf, correlation: 0.0}
+  mismatch_gp: {plant: exact, controller: sparse}   # GP variants trained by plant_models
+  confidence: 0.95
+  bootstrap_resamples: 2000
+  sweep:                    # the safety-efficiency trade-off of GP-MPC over p_def
+    p_def: [0.5, 0.8, 0.9, 0.95, 0.99]
+    scenario: braking
+    plant: own_correlated
+    rollouts: 100
+  bench: {rollouts: 12, repeats: 3, workers: [1, 2], scenario: braking, plant: own, controller: gp}

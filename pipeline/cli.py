@@ -26,6 +26,10 @@ STAGES = {
     "mpc": "pipeline.stages.mpc",
     "mpc_metrics": "pipeline.stages.mpc_metrics",
     "bench_mpc": "pipeline.stages.bench_mpc",
+    "plant_models": "pipeline.stages.plant_models",
+    "montecarlo": "pipeline.stages.montecarlo",
+    "montecarlo_sweep": "pipeline.stages.montecarlo:main_sweep",
+    "bench_montecarlo": "pipeline.stages.bench_montecarlo",
     "report": "pipeline.stages.report",
 }
 
@@ -41,6 +45,11 @@ HELP = {
     "mpc": "one closed-loop run (scenario x controller) -> reports/mpc/",
     "mpc_metrics": "gather the closed-loop runs beside the paper's Tables 1-3 -> reports/metrics/mpc.json",
     "bench_mpc": "per-step controller wall time vs the published code's formulation -> reports/metrics/bench_mpc.json",
+    "plant_models": "HV models of the Monte-Carlo mismatch plants (fitted TF, leave one driver out) -> models/plants/",
+    "montecarlo": "seeded closed-loop rollouts against stochastic and mismatched HVs -> reports/metrics/montecarlo.json",
+    "montecarlo_sweep": "GP-MPC over montecarlo.sweep.p_def: the safety-efficiency trade-off -> "
+                        "reports/metrics/montecarlo_sweep.json",
+    "bench_montecarlo": "rollouts per second with 1 and 2 workers -> reports/metrics/bench_montecarlo.json",
     "report": "reports/report.md from the metrics and figures, beside the paper's numbers",
 }
 
@@ -164,7 +173,8 @@ def run(args):
     extra = {"variant": args.variant} if name == "train_gp" else {}
     if name == "mpc":
         extra = {"scenario": args.scenario, "controller": args.controller}
-    importlib.import_module(STAGES[name]).main(params, **extra)
+    module, _, func = STAGES[name].partition(":")
+    getattr(importlib.import_module(module), func or "main")(params, **extra)
     log.info("%s done in %.1f s", name, time.perf_counter() - t0)
     return 0
 

@@ -17,12 +17,17 @@ ARX_JSON = Path("models/arx.json")
 IDENTIFY_METRICS = Path("reports/metrics/identify.json")
 FIGURES = Path("reports/figures")
 DISCREPANCY = Path("data_processed/discrepancy.parquet")
+MODELS = Path("models")
 GP_MODELS = Path("models/gp")
 GP_METRICS_DIR = Path("reports/metrics/gp")
 GP_METRICS = Path("reports/metrics/gp.json")
 MPC_RUNS = Path("reports/mpc")
 MPC_METRICS = Path("reports/metrics/mpc.json")
 BENCH_MPC = Path("reports/metrics/bench_mpc.json")
+MONTECARLO = Path("reports/montecarlo")
+MONTECARLO_METRICS = Path("reports/metrics/montecarlo.json")
+MONTECARLO_SWEEP_METRICS = Path("reports/metrics/montecarlo_sweep.json")
+BENCH_MONTECARLO = Path("reports/metrics/bench_montecarlo.json")
 
 
 def load_params(path=PARAMS_FILE):

@@ -4,6 +4,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 
 def save(fig, path):
@@ -91,4 +92,77 @@ def parameter_spread(fits, pooled, paper, names):
     axes[0].legend(fontsize=7, loc="best")
     fig.suptitle("Eq. (1) parameters per driver")
     fig.tight_layout()
+    return fig
+
+
+CONTROLLER_COLORS = {"nominal": "tab:blue", "gp": "tab:orange", "csm": "tab:green"}
+
+
+def min_gap_histograms(frame, plants, controllers, delta, title):
+    """Histogram of the per-rollout minimum HV-AV gap, one panel per plant, one colour per controller."""
+    fig, axes = plt.subplots(1, len(plants), figsize=(3.6 * len(plants), 3.2), sharey=True, squeeze=False)
+    for ax, plant in zip(axes[0], plants):
+        sub = frame[frame.plant == plant]
+        lo, hi = min(sub.min_gap.min(), 0.0), max(sub.min_gap.max(), delta) + 0.5
+        bins = np.linspace(lo, hi, 31)
+        for c in controllers:
+            ax.hist(sub[sub.controller == c].min_gap, bins=bins, alpha=0.5, color=CONTROLLER_COLORS.get(c), label=c)
+        ax.axvline(delta, color="tab:red", ls="--", lw=0.9, label="Delta")
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_title(f"plant {plant}", fontsize=9)
+        ax.set_xlabel("minimum gap [m]")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("rollouts")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def gap_fan(t, traces, delta, title):
+    """Fan chart of the HV-AV gap over time: median, 25-75 % and 5-95 % bands per controller."""
+    fig, axes = plt.subplots(1, len(traces), figsize=(3.6 * len(traces), 3.2), sharey=True, squeeze=False)
+    for ax, (c, g) in zip(axes[0], traces.items()):
+        q = np.percentile(g, [5, 25, 50, 75, 95], axis=0)
+        color = CONTROLLER_COLORS.get(c, "tab:gray")
+        ax.fill_between(t, q[0], q[4], color=color, alpha=0.2, lw=0, label="5-95 %")
+        ax.fill_between(t, q[1], q[3], color=color, alpha=0.4, lw=0, label="25-75 %")
+        ax.plot(t, q[2], color=color, lw=1.2, label="median")
+        ax.axhline(delta, color="tab:red", ls="--", lw=0.9, label="Delta")
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.set_title(f"{c} ({len(g)} rollouts)", fontsize=9)
+        ax.set_xlabel("time [s]")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("HV-AV gap [m]")
+    axes[0][0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def tradeoff(gp, others, title):
+    """Minimum-gap 5th percentile against distance travelled: GP-MPC over p_def, nominal and CSM points.
+
+    ``gp``: ``{p_def label: summary}``; ``others``: ``{controller: summary}`` (:func:`pipeline.mpc.montecarlo.summarise`).
+    """
+    def xy(m):
+        x, y = m["distance_av1"], m["min_gap_p5"]
+        return (x["value"], y["value"], [[x["value"] - x["ci_low"]], [x["ci_high"] - x["value"]]],
+                [[y["value"] - y["ci_low"]], [y["ci_high"] - y["value"]]])
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    pts = [xy(m) for m in gp.values()]
+    ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", color=CONTROLLER_COLORS["gp"], lw=1.0)
+    for label, (x, y, xe, ye) in zip(gp, pts):
+        ax.errorbar(x, y, xerr=xe, yerr=ye, fmt="o", color=CONTROLLER_COLORS["gp"], ms=4, capsize=2)
+        ax.annotate(f"p_def {label}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    for c, m in others.items():
+        x, y, xe, ye = xy(m)
+        ax.errorbar(x, y, xerr=xe, yerr=ye, fmt="s", color=CONTROLLER_COLORS.get(c, "k"), ms=5, capsize=2, label=c)
+    ax.plot([], [], "o-", color=CONTROLLER_COLORS["gp"], label="GP-MPC")
+    ax.set_xlabel("distance travelled by AV1 [m] (mean, 95 % CI)")
+    ax.set_ylabel("minimum HV-AV gap, 5th percentile [m]")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
     return fig

@@ -97,3 +97,19 @@ def test_state_dict_round_trip(trained, data, tmp_path):
     model, lik = load_gpytorch(tmp_path)
     a = np.random.default_rng(2).uniform(0, 25, (20, 2))
     np.testing.assert_allclose(torch_predict(model, lik, a)[0], gp.predict(a)[0], atol=1e-8)
+
+
+def test_svgp_device_param(data):
+    """``device: cpu`` trains the same model as no device; a device torch cannot use is refused up front."""
+    from pipeline.gp.train import device_of
+
+    X, y = data
+    p = dict(PARAMS["svgp"], epochs=5)
+    a, b = fit("svgp", X, y, p, seed=0), fit("svgp", X, y, dict(p, device="cpu"), seed=0)
+    assert a.losses == b.losses
+    with pytest.raises(ValueError, match="not a torch device"):
+        device_of({"device": "gpu0"})
+    import torch
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="sees no CUDA GPU"):
+            device_of({"device": "cuda"})

@@ -24,16 +24,23 @@ def test_report_has_every_section_and_the_paper_numbers(work):
     tmp, params = work
     text = report.main(params).read_text()
     for heading in ("## Data and data quality", "## Identified transfer function", "## ARX+GP hold-out accuracy",
-                    "## Closed loop against Tables 1-3", "## MPC benchmark"):
+                    "## Closed loop against Tables 1-3", "## MPC benchmark", "## Per-driver models",
+                    "## Safety under uncertain and mismatched drivers", "### Does the GP-MPC deliver p_def?"):
         assert heading in text
     gp = json.loads((tmp / "reports/metrics/gp.json").read_text())
     assert f"{gp['exact']['rmse_arx_gp_mean']:.3f}" in text
     assert "508.62" in text and "23.07" in text and "1.88" in text
+    mc = json.loads((tmp / "reports/metrics/montecarlo.json").read_text())
+    g = mc["results"]["braking"]["own"]["gp"]["p_step_gap_ok"]
+    assert f"{g['value']:.3f} [{g['ci_low']:.3f}, {g['ci_high']:.3f}]" in text
 
 
 @pytest.mark.parametrize("path,key", [("reports/metrics/gp.json", ("exact", "nlpd_mean")),
                                       ("reports/metrics/mpc.json", ("table",)),
-                                      ("reports/metrics/bench_mpc.json", None)])
+                                      ("reports/metrics/bench_mpc.json", None),
+                                      ("reports/metrics/montecarlo.json", ("results", "braking", "own", "csm")),
+                                      ("reports/metrics/bench_montecarlo.json", ("workers",)),
+                                      ("reports/metrics/montecarlo_sweep.json", None)])
 def test_report_fails_loudly_on_missing_metrics(work, path, key):
     tmp, params = work
     target = tmp / path

@@ -95,6 +95,19 @@ def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
     return losses, True
 
 
+def device_of(p):
+    """The torch device of a variant's params (``device``, default ``cpu``); an unusable one is a ValueError."""
+    name = str(p.get("device", "cpu"))
+    try:
+        dev = torch.device(name)
+    except RuntimeError:
+        raise ValueError(f"device {name!r} is not a torch device (use cpu, cuda or cuda:N)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r}: this torch build sees no CUDA GPU (install a CUDA build of torch, "
+                         "or set device: cpu)")
+    return dev
+
+
 def fit(variant, X, y, p, seed, progress=None):
     """Train one GP variant on ``(X, y)``.
 
@@ -107,6 +120,8 @@ def fit(variant, X, y, p, seed, progress=None):
         The variant's params (``ard``, ``init``, optimiser settings,
         ``num_inducing`` for sparse and svgp, ``epochs``/``batch_size`` for svgp).
     seed : int
+        ``device`` (default ``cpu``) is the torch device training runs on,
+        e.g. ``cuda`` for svgp on a GPU; the returned model is on the CPU.
     progress : callable, optional
         ``progress(total=..., desc=...)`` returning a tqdm-like bar.
 
@@ -115,12 +130,14 @@ def fit(variant, X, y, p, seed, progress=None):
     TrainResult
     """
     torch.manual_seed(seed)
-    x_t = torch.tensor(X, dtype=torch.float64)
-    y_t = torch.tensor(y, dtype=torch.float64)
+    dev = device_of(p)
+    x_t = torch.tensor(X, dtype=torch.float64, device=dev)
+    y_t = torch.tensor(y, dtype=torch.float64, device=dev)
     inducing = None
     if variant in ("sparse", "svgp"):
-        inducing = torch.as_tensor(kmeans_inducing(X, p["num_inducing"], seed), dtype=torch.float64)
+        inducing = torch.as_tensor(kmeans_inducing(X, p["num_inducing"], seed), dtype=torch.float64, device=dev)
     model, likelihood = build(variant, x_t, y_t, ard=p.get("ard", False), inducing=inducing)
+    model, likelihood = model.to(dev), likelihood.to(dev)
     _initialise(model, likelihood, y, p.get("init", {}))
     model.train()
     likelihood.train()
@@ -134,6 +151,10 @@ def fit(variant, X, y, p, seed, progress=None):
             losses, converged = _optimise_full(model, likelihood, x_t, y_t, p, bar)
     seconds = time.perf_counter() - t0
     bar.close()
+    if dev.type != "cpu":
+        model, likelihood = model.cpu(), likelihood.cpu()
+        if variant != "svgp":   # exact/sparse keep their training data inside the model
+            model.set_train_data(x_t.cpu(), y_t.cpu(), strict=False)
     model.eval()
     likelihood.eval()
     return TrainResult(model, likelihood, losses, seconds, len(losses), converged)

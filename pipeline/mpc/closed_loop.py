@@ -7,6 +7,15 @@ position integrates that velocity.  It is the model of the MPC's horizon
 (21d)-(21e) with the plant's GP (the exact one by default).  The ARX history
 must not be fed the compensated velocity: with ``1 + sum(c) ~ 1e-4`` that loop
 integrates the GP's bias (see :mod:`pipeline.gp.evaluate`).  Histories start at zero.
+
+Stochastic HV (the Monte-Carlo plants): given a random generator the plant adds
+to the GP mean a draw of the GP's predictive distribution at the same state,
+``sqrt(Sigma + sigma^2) z_k`` (latent variance plus the observation noise, or
+the latent variance alone), with standard normal ``z_k`` that are independent
+(``correlation = 0``) or a stationary AR(1) sequence
+``z_k = rho z_{k-1} + sqrt(1 - rho^2) e_k`` (temporally correlated human
+deviations).  Without a generator, or with zero variance, the plant is the
+deterministic eq. (13).
 """
 
 import time
@@ -38,6 +47,10 @@ class Plant:
     vl_hist: list = field(default_factory=lambda: [0.0] * 4)   # v^{N_a}_{k-1}, ..., v^{N_a}_{k-4}
     vh_actual: float = 0.0   # v~_k
     var: float = 0.0         # GP latent variance behind v~_k
+    rng: object = None       # numpy Generator: draw the HV's deviation from the GP predictive (see module doc)
+    correlation: float = 0.0 # AR(1) coefficient rho of the standardised draws
+    include_noise: bool = True
+    z: float = None          # last standardised draw
 
     def __post_init__(self):
         self.p_av = np.asarray(self.p_av, dtype=float).copy()
@@ -49,6 +62,11 @@ class Plant:
         if self.gp is not None:
             m, v = self.gp.predict([[self.vh_hist[1], self.vl_hist[0]]])
             corr, var = float(m[0]), float(v[0])
+            if self.rng is not None:
+                e = float(self.rng.standard_normal())
+                rho = self.correlation
+                self.z = e if self.z is None else rho * self.z + np.sqrt(1.0 - rho * rho) * e
+                corr += np.sqrt(var + (self.gp.noise if self.include_noise else 0.0)) * self.z
         self.vh_actual = max(0.0, self.vh_hist[0] + corr)
         self.var = var
 
@@ -83,6 +101,7 @@ def run(controller, plant, segments, duration, T, N, keep_measurements=False):
     """
     steps = int(round(duration / T))
     n_av = len(plant.p_av)
+    controller.reset()   # no warm start carried over from an earlier run
     rec = {k: [] for k in ("t", "v_ref", "vh", "ph", "var", "solve_s", "iterations", "slack_sum", "slack_max", "success",
                            "margin", "fallback")}
     rec.update({"v_av": [], "p_av": [], "acc": [], "status": []})

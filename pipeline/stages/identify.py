@@ -15,12 +15,12 @@ import numpy as np
 import pandas as pd
 
 from pipeline import config
-from pipeline.progress import progress
 from pipeline.atomic import write_json
 from pipeline.errors import PipelineError
 from pipeline.hv.identify import fit_tf, output_error
 from pipeline.hv.tf import HumanTF
 from pipeline.metrics import rms
+from pipeline.progress import progress
 
 
 def select_traces(avg, subset, traces):

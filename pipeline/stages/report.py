@@ -180,10 +180,81 @@ def section_mpc(mpc, bench):
         table(["controller", "median ms", "p95 ms", "max ms"], brow)])
 
 
+def ci(m, nd=2, pct=False):
+    """``value [low, high]`` of a metric with an interval."""
+    k = 100.0 if pct else 1.0
+    unit = " %" if pct else ""
+    return f"{fmt(k * m['value'], nd)} [{fmt(k * m['ci_low'], nd)}, {fmt(k * m['ci_high'], nd)}]{unit}"
+
+
+def section_montecarlo(mc, sweep, bench, params):
+    p = config.section(params, "montecarlo")
+    res = mc.get("results")
+    p_def, delta = mc.get("p_def"), mc.get("delta")
+    parts = ["## Safety under uncertain and mismatched drivers (Monte Carlo)", "",
+             f"{mc.get('rollouts_total')} seeded rollouts ({p['rollouts']} per scenario x plant x controller, "
+             f"{mc.get('workers')} {mc.get('backend')} workers, {fmt(mc.get('rollouts_per_second'), 2)} rollouts/s). "
+             f"The HV deviates from its model by draws of the plant GP's predictive distribution "
+             f"({'latent + noise' if p['include_noise'] else 'latent'} variance) each step; plants: "
+             + "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)})"
+                         for name, d in p["plants"].items())
+             + ". All controllers face the same draws. Intervals are "
+             f"{int(100 * p['confidence'])} %: {mc.get('ci_method')}. Gap statistics leave out the first "
+             f"{config.section(params, 'mpc', 'exclude_start')} s. *P(step)*: share of steps with HV-AV gap >= "
+             f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
+             "below Delta.", ""]
+    answers = []
+    for scenario in p["scenarios"]:
+        rows = []
+        for plant in p["plants"]:
+            for c in p["controllers"]:
+                m = mc.get("results", scenario, plant, c)
+                rows.append([plant, c, ci(m["collision_rate"], 1, pct=True), ci(m["p_step_gap_ok"], 3),
+                             ci(m["p_run_gap_ok"], 2), ci(m["min_gap_p5"]), ci(m["min_gap_median"]),
+                             ci(m["distance_av1"], 1), ci(m["slack_total"], 1)])
+            g = res[scenario][plant].get("gp")
+            if g is not None:
+                q = g["p_step_gap_ok"]
+                verdict = ("consistent with at least p_def" if q["meets_p_def"] else "below p_def (the interval "
+                           "excludes it)")
+                answers.append(f"- {scenario}, plant `{plant}`: GP-MPC P(step) {ci(q, 3)}, {verdict}; "
+                               f"collision rate {ci(g['collision_rate'], 1, pct=True)}; nominal "
+                               f"{ci(res[scenario][plant]['nominal']['p_step_gap_ok'], 3) if 'nominal' in res[scenario][plant] else 'n/a'}.")
+        parts += [f"### {scenario}", "",
+                  table(["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
+                         "min gap median m", "AV1 distance m", "slack (sum)"], rows), "",
+                  figure(config.FIGURES / "montecarlo" / f"min_gap_{scenario}.png", f"minimum gap, {scenario}"), "",
+                  *[figure(config.FIGURES / "montecarlo" / f"gap_fan_{scenario}_{plant}.png", f"gap fan {scenario} {plant}")
+                    for plant in p["plants"]], ""]
+    parts += ["### Does the GP-MPC deliver p_def?", "",
+              "The chance constraint (21h) is set per predicted step with p_def = " f"{p_def}; the answer per plant:",
+              "", *answers, ""]
+    srows = [[f"GP-MPC, p_def {k}", ci(v["min_gap_p5"]), ci(v["distance_av1"], 1), ci(v["p_step_gap_ok"], 3),
+              ci(v["collision_rate"], 1, pct=True)] for k, v in sweep.get("gp").items()]
+    srows += [[c, ci(v["min_gap_p5"]), ci(v["distance_av1"], 1), ci(v["p_step_gap_ok"], 3),
+               ci(v["collision_rate"], 1, pct=True)] for c, v in sweep.get("others").items()]
+    ws = bench.get("workers")
+    parts += ["### Safety-efficiency trade-off over p_def", "",
+              f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
+              "point (nominal and CSM: the main run's rollouts).", "",
+              table(["controller", "min gap p5 m", "AV1 distance m", "P(step)", "collision rate"], srows), "",
+              figure(config.FIGURES / "montecarlo_sweep" / "tradeoff.png", "trade-off"), "",
+              "### Monte-Carlo throughput", "",
+              f"`bench-montecarlo`: {bench.get('rollouts')} rollouts ({bench.get('scenario')}, plant "
+              f"`{bench.get('plant')}`, {bench.get('controller')}) x {bench.get('repeats')} repeats on "
+              f"{bench.get('cpu_count')} CPUs: " + ", ".join(
+                  f"{w} worker(s) {fmt(v['rollouts_per_second_median'], 2)} rollouts/s" for w, v in ws.items())
+              + (f"; speed-up {fmt(bench.get('speedup'), 2)}x" if "speedup" in bench.data else "")
+              + f"; identical results across worker counts: {bench.get('identical_results')}."]
+    return "\n".join(parts)
+
+
 def main(params):
     dq, tf, arx = Metrics(config.DATA_QUALITY), Metrics(config.TF_JSON), Metrics(config.ARX_JSON)
     ident, gp = Metrics(config.IDENTIFY_METRICS), Metrics(config.GP_METRICS)
     mpc, bench = Metrics(config.MPC_METRICS), Metrics(config.BENCH_MPC)
+    mc, sweep = Metrics(config.MONTECARLO_METRICS), Metrics(config.MONTECARLO_SWEEP_METRICS)
+    bench_mc = Metrics(config.BENCH_MONTECARLO)
     variants = config.section(params, "gp", "variants")
     parts = [
         "# Study report", "",
@@ -191,6 +262,7 @@ def main(params):
         "Generated by `python -m pipeline report`; do not edit by hand.", "",
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_gp(gp, variants), "", section_mpc(mpc, bench), "",
+        section_montecarlo(mc, sweep, bench_mc, params), "",
     ]
     write_text(REPORT, "\n".join(parts))
     return REPORT

@@ -20,7 +20,7 @@ from pipeline.gp.discrepancy import training_arrays
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.export import to_portable
 from pipeline.gp.models import VARIANTS
-from pipeline.gp.train import fit, hyperparameters
+from pipeline.gp.train import device_of, fit, hyperparameters
 from pipeline.progress import progress
 from pipeline.stages.discretise import load_arx
 
@@ -66,6 +66,10 @@ def main(params, variant):
         raise PipelineError(f"unknown GP variant {variant!r}; use one of {', '.join(VARIANTS)}")
     p = config.section(params, "gp", variant)
     seed = params["seed"]
+    try:
+        device_of(p)
+    except ValueError as e:
+        raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
     frame = pd.read_parquet(config.DISCREPANCY)
     table = pd.read_parquet(config.RUNS)
     X, y = training_arrays(frame)

@@ -1,0 +1,88 @@
+"""Stage ``plant_models``: the HV models of the Monte-Carlo mismatch plants -> models/plants/.
+
+``fitted_tf/``
+    the pooled fitted TF's ARX with an exact-form GP (``montecarlo.mismatch_gp.plant``)
+    trained on its own discrepancies (eq. 10) of the train runs: a human that is
+    modelled as well as the controller's, but by another structure.
+``lodo/<driver>/plant`` and ``lodo/<driver>/controller``
+    leave one driver out: the plant is that driver's own TF (``identify``'s
+    per-driver fit) with a GP trained on that driver's runs only; the controller
+    gets the TF fitted to every other driver and a GP
+    (``montecarlo.mismatch_gp.controller``) trained on their runs.
+``noise.json``
+    the lag-1 autocorrelation of the plant GP's standardised one-step residuals
+    on the train runs at the sample rate: the AR(1) coefficient that
+    ``correlation: estimated`` uses for temporally correlated draws.
+
+Each model directory holds ``arx.json`` (eq. 3 coefficients) and the GP's
+``portable.npz``/``portable.json``.  GP training data are every
+``gp_data.subsample``-th sample of the group's runs (all splits).
+"""
+
+import json
+
+import numpy as np
+import pandas as pd
+
+from pipeline import config
+from pipeline.atomic import Staged
+from pipeline.gp.discrepancy import INPUTS, discrepancy_frame, training_arrays
+from pipeline.gp.export import to_portable
+from pipeline.gp.train import fit
+from pipeline.progress import progress
+from pipeline.stages.discretise import arx_entry, load_arx
+from pipeline.stages.mpc import load_gp
+
+PLANTS = config.MODELS / "plants"
+
+
+def train_model(runs, arx, variant, params, all_splits):
+    """ARX ``arx`` and a GP of ``variant`` trained on the eq. (10) discrepancies of ``runs``."""
+    table = runs.assign(split="train") if all_splits else runs
+    frame = discrepancy_frame(table, arx, subsample=config.section(params, "gp_data", "subsample"),
+                              offset=config.section(params, "gp_data", "offset"))
+    X, y = training_arrays(frame)
+    res = fit(variant, X, y, config.section(params, "gp", variant), seed=params["seed"])
+    return to_portable(variant, res.model, res.likelihood, X), int(len(y))
+
+
+def residual_correlation(frame, gp):
+    """Lag-1 autocorrelation of ``(d - mu) / sqrt(Sigma + sigma^2)`` within each train run, pooled."""
+    num = den = 0.0
+    for _, rows in frame[(frame.split == "train") & frame.valid].groupby("run_id"):
+        mean, var = gp.predict(rows[list(INPUTS)].to_numpy(), include_noise=True)
+        z = (rows.d.to_numpy() - mean) / np.sqrt(var)
+        z = z - z.mean()
+        num += float(np.sum(z[1:] * z[:-1]))
+        den += float(np.sum(z * z))
+    return num / den
+
+
+def main(params):
+    mc = config.section(params, "montecarlo")
+    variants = mc["mismatch_gp"]
+    runs = pd.read_parquet(config.RUNS)
+    arx_data = json.loads(config.ARX_JSON.read_text())
+    drivers = sorted(runs.driver.unique())
+    jobs = [("fitted_tf", runs, "fitted", variants["plant"], False)]
+    if len(drivers) > 1:
+        for d in drivers:
+            jobs.append((f"lodo/{d}/plant", runs[runs.driver == d], f"driver:{d}", variants["plant"], True))
+            jobs.append((f"lodo/{d}/controller", runs[runs.driver != d], f"without:{d}", variants["controller"], True))
+    summary = {"drivers": drivers, "models": {}}
+    with Staged() as out:
+        for name, part, source, variant, all_splits in progress(jobs, desc="plant models", unit="model"):
+            entry = arx_entry(arx_data, source)
+            gp, n = train_model(part, load_arx(source=source), variant, params, all_splits)
+            directory = PLANTS / name
+            out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
+            gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
+            summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": n,
+                                       "runs": sorted(part.run_id.unique()), "noise": gp.noise}
+        own_gp = load_gp(config.section(params, "mpc", "plant_gp"))
+        rho = residual_correlation(pd.read_parquet(config.DISCREPANCY), own_gp)
+        summary["correlation"] = {"estimated": rho, "of": f"models/gp/{config.section(params, 'mpc', 'plant_gp')}",
+                                  "method": "lag-1 autocorrelation of standardised one-step residuals, train runs"}
+        out.json(PLANTS / "noise.json", summary["correlation"])
+        out.json(PLANTS / "summary.json", summary)
+    return summary

@@ -5,8 +5,14 @@ is set (e.g. ``http://127.0.0.1:5000`` for a shared ``mlflow server``).  A run
 is opened only once training and evaluation have succeeded, and everything is
 logged in a few batched calls, so a failed stage leaves no empty run and a
 stage restored from DVC's run cache (which executes nothing) adds none.
+
+With the sqlite file, writers on one machine (parallel ``dvc queue`` workers)
+take turns through a file lock beside the database (``mlflow.db.lock``), so two
+stages finishing at once cannot both create the schema or hit "database is
+locked".  Several machines need a shared ``mlflow server`` instead.
 """
 
+import contextlib
 import logging
 import os
 import subprocess
@@ -71,13 +77,22 @@ def log_run(experiment, run_name, params, metrics, series=None, artifacts=(), ta
         Files to attach (figures, the metrics JSON).
     tags : dict, optional
     """
-    from mlflow.entities import Metric, Param
-    from mlflow.tracking import MlflowClient
-
     for name in ("alembic", "mlflow"):
         logging.getLogger(name).setLevel(logging.WARNING)
 
     uri = tracking_uri()
+    lock = contextlib.nullcontext()
+    if uri.startswith("sqlite:///"):
+        from filelock import FileLock
+        lock = FileLock(uri[len("sqlite:///"):] + ".lock", timeout=600)
+    with lock:
+        return _log(uri, experiment, run_name, params, metrics, series, artifacts, tags)
+
+
+def _log(uri, experiment, run_name, params, metrics, series, artifacts, tags):
+    from mlflow.entities import Metric, Param
+    from mlflow.tracking import MlflowClient
+
     client = MlflowClient(tracking_uri=uri)
     exp = client.get_experiment_by_name(experiment)
     if exp is None:

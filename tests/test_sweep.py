@@ -47,8 +47,8 @@ def test_queued_sweep_gives_two_experiments_and_two_mlflow_runs(repo):  # noqa: 
     run(repo, DVC, "repro", "-q", "discrepancy")          # the shared upstream, once, into the cache
     run(repo, "git", "add", "-A")
     run(repo, "git", "-c", "user.name=ci", "-c", "user.email=ci@example.org", "commit", "-qm", "baseline")
-    for m in (8, 24):
-        run(repo, DVC, "exp", "run", "--queue", "train_gp@sparse", "-S", f"gp.sparse.num_inducing={m}")
+    # the README's form: one command, comma-separated values -> one queued experiment per value
+    run(repo, DVC, "exp", "run", "--queue", "train_gp@sparse", "-S", "gp.sparse.num_inducing=8,24")
     run(repo, DVC, "queue", "start", "-j", "2")
     deadline = time.time() + 900
     while True:

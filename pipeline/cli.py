@@ -159,7 +159,10 @@ def run(args):
                                                 columns=parse_mapping(args.columns), units=args.units)
         print(f"added {target} (runs: {', '.join(runs)}) to dataset {config.dataset(params)['name']!r} "
               f"in {config.MANIFEST}")
-        print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing (is dvc installed?)"))
+        if isinstance(stages, str):
+            print(f"`dvc repro` will rerun the stages that read the data; {stages}: run `dvc status` to see them")
+        else:
+            print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing"))
         return 0
     if args.command == "make-default-data":
         from pipeline.stages import make_default_data

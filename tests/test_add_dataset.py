@@ -29,6 +29,7 @@ def repo(tmp_path):
     params = yaml.safe_load((work / "params.yaml").read_text())
     params["data"]["dataset"] = "default"
     params["identify"]["n_starts"] = 2
+    params["identify"]["groups"]["n_starts"] = 1   # per-driver fits start at the pooled one anyway
     (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     sh(work, "git", "init", "-q")
     return work

@@ -41,7 +41,6 @@ def experiments(show):
 @pytest.mark.slow
 def test_queued_sweep_gives_two_experiments_and_two_mlflow_runs(repo):  # noqa: F811
     params = yaml.safe_load((repo / "params.yaml").read_text())
-    params["identify"]["groups"]["n_starts"] = 1
     params["gp"]["sparse"]["iterations"] = 40
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     run(repo, DVC, "repro", "-q", "discrepancy")          # the shared upstream, once, into the cache

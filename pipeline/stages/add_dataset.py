@@ -11,6 +11,7 @@ that fails validation is refused with nothing written.
 import json
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import yaml
@@ -64,9 +65,20 @@ def main(params, path, driver, scenario=None, split=None, columns=None, units="m
 
 
 def stages_to_rerun():
-    """Stage names ``dvc status`` reports as changed (empty when DVC is not available)."""
+    """Stage names ``dvc status`` reports as changed, or the reason DVC could not tell (a string).
+
+    DVC is run from this interpreter's environment, so the answer does not depend
+    on whether the virtual environment is on ``PATH``.
+    """
     try:
-        out = subprocess.run(["dvc", "status", "--json"], capture_output=True, text=True, timeout=120)
+        out = subprocess.run([sys.executable, "-m", "dvc", "status", "--json"], capture_output=True, text=True,
+                             timeout=120)
+    except (OSError, subprocess.SubprocessError) as e:
+        return f"could not run dvc ({e})"
+    if out.returncode != 0:
+        lines = [ln for ln in (out.stderr or out.stdout).splitlines() if ln.strip()]
+        return f"dvc status failed ({lines[0].strip() if lines else 'no message'})"
+    try:
         return sorted(json.loads(out.stdout or "{}"))
-    except (OSError, subprocess.SubprocessError, ValueError):
-        return []
+    except ValueError:
+        return "dvc status printed no JSON"

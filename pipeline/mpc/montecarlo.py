@@ -13,7 +13,7 @@ import zlib
 import numpy as np
 
 from pipeline import stats
-from pipeline.mpc.closed_loop import Plant, initial_positions, run
+from pipeline.mpc.closed_loop import Plant, initial_positions, metrics, run
 
 
 def rollout_rng(seed, scenario, plant, index):
@@ -63,17 +63,16 @@ def rollout(controller, plant_arx, plant_gp, s, segments, duration, spacing, rng
     plant = Plant(arx=plant_arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h, rng=rng, correlation=correlation,
                   include_noise=include_noise)
     rec = run(controller, plant, segments, duration, s.T, s.N)
+    m = metrics(rec, exclude_start)
     gap = rec["p_av"][:, -1] - rec["ph"]
-    late = rec["t"] >= exclude_start
-    av_gaps = rec["p_av"][:, :-1] - rec["p_av"][:, 1:] if s.n_av > 1 else np.full((len(gap), 1), np.inf)
-    ok = gap[late] >= s.delta
+    ok = gap[rec["t"] >= exclude_start] >= s.delta
+    av_av = m["min_gap_av_av_after_5s"]
     summary = {
-        "min_gap": float(gap[late].min()), "min_gap_av_av": float(av_gaps[late].min()),
-        "collision": bool(gap.min() <= 0.0 or av_gaps.min() <= 0.0),
-        "frac_steps_gap_ok": float(ok.mean()), "run_gap_ok": bool(ok.all()),
+        "min_gap": m["min_gap_hv_av_after_5s"], "min_gap_av_av": np.inf if av_av is None else av_av,
+        "collision": m["collision"], "frac_steps_gap_ok": float(ok.mean()), "run_gap_ok": bool(ok.all()),
         "distance_av1": float(rec["final"]["p_av"][0] - p_av[0]), "distance_hv": float(rec["final"]["p_h"] - p_h),
-        "slack_total": float(rec["slack_sum"].sum()), "steps_with_slack": int((rec["slack_max"] > 1e-6).sum()),
-        "solver_failures": int((~rec["success"].astype(bool)).sum()), "seconds": float(rec["solve_s"].sum()),
+        "slack_total": m["slack_total"], "steps_with_slack": m["steps_with_slack"],
+        "solver_failures": m["solver_failures"], "seconds": float(rec["solve_s"].sum()),
     }
     return summary, gap
 

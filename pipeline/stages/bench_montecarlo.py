@@ -8,6 +8,7 @@ second and their ratio are reported, with a check that every worker count
 returned the same rollouts.
 """
 
+import dataclasses
 import os
 import platform
 
@@ -23,29 +24,23 @@ def main(params):
     b = mc["bench"]
     out = {"scenario": b["scenario"], "plant": b["plant"], "controller": b["controller"], "rollouts": b["rollouts"],
            "repeats": b["repeats"], "cpu_count": os.cpu_count(), "python": platform.python_version(), "workers": {}}
-    reference = None
+    min_gaps = []
     for w in b["workers"]:
         rates = []
         for _ in range(b["repeats"]):
             # one task per rollout, so every worker count can balance the load
-            tasks = [t for t0 in make_tasks(params, b["scenario"], b["plant"], b["controller"], b["rollouts"])
-                     for t in _split(t0)]
+            tasks = [dataclasses.replace(t, indices=(i,))
+                     for t in make_tasks(params, b["scenario"], b["plant"], b["controller"], b["rollouts"])
+                     for i in t.indices]
             results, seconds = execute(tasks, w, mc["backend"], desc=f"bench {w} worker(s)")
             frame, _ = collect(tasks, results)
             rates.append(len(frame) / seconds)
-            mins = frame.min_gap.to_numpy()
-            if reference is None:
-                reference = mins
-            out.setdefault("identical_results", True)
-            out["identical_results"] &= bool(np.array_equal(mins, reference))
+            min_gaps.append(frame.min_gap.to_numpy())
         out["workers"][str(w)] = {"rollouts_per_second_median": float(np.median(rates)), "all": rates}
+    out["identical_results"] = all(np.array_equal(g, min_gaps[0]) for g in min_gaps)
     ws = [str(w) for w in b["workers"]]
     if len(ws) > 1:
         out["speedup"] = out["workers"][ws[-1]]["rollouts_per_second_median"] / out["workers"][ws[0]]["rollouts_per_second_median"]
     write_json(config.BENCH_MONTECARLO, out)
     return out
 
-
-def _split(task):
-    import dataclasses
-    return [dataclasses.replace(task, indices=(i,)) for i in task.indices]

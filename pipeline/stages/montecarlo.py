@@ -192,12 +192,13 @@ def _numbered(n, task):
 
 
 def _connect_dask():
+    import os
+
     try:
         from dask.distributed import Client
     except ImportError:
         raise PipelineError("montecarlo.backend: dask needs `pip install 'dask[distributed]'` and a scheduler "
                             "(DASK_SCHEDULER_ADDRESS); or use backend: loky") from None
-    import os
     Client(os.environ.get("DASK_SCHEDULER_ADDRESS"))
 
 
@@ -213,12 +214,16 @@ def collect(tasks, results):
     return frame, {k: np.stack([v[i] for i in sorted(v)]) for k, v in gaps.items()}
 
 
+def summarise_group(g, mc, seed):
+    """:func:`summarise` of one configuration's rows of the :func:`collect` frame."""
+    rows = g.drop(columns=["scenario", "plant", "controller", "p_def", "rollout", "fold"]).to_dict("records")
+    return summarise(rows, float(g.p_def.iloc[0]), mc["confidence"], mc["bootstrap_resamples"], seed)
+
+
 def summaries(frame, mc, seed):
     out = {}
-    for (scenario, plant, controller, p_def), g in frame.groupby(["scenario", "plant", "controller", "p_def"], sort=True):
-        rows = g.drop(columns=["scenario", "plant", "controller", "p_def", "rollout", "fold"]).to_dict("records")
-        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise(
-            rows, p_def, mc["confidence"], mc["bootstrap_resamples"], seed)
+    for (scenario, plant, controller, _), g in frame.groupby(["scenario", "plant", "controller", "p_def"], sort=True):
+        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise_group(g, mc, seed)
     return out
 
 
@@ -280,10 +285,7 @@ def main_sweep(params):
     tasks = [t for p_def in sw["p_def"] for t in make_tasks(params, scenario, plant, "gp", sw["rollouts"], p_def)]
     results, seconds = execute(tasks, mc["workers"], mc["backend"], desc="p_def sweep")
     frame, _ = collect(tasks, results)
-    gp = {}
-    for p_def, g in frame.groupby("p_def", sort=True):
-        rows = g.drop(columns=["scenario", "plant", "controller", "p_def", "rollout", "fold"]).to_dict("records")
-        gp[f"{p_def:g}"] = summarise(rows, float(p_def), mc["confidence"], mc["bootstrap_resamples"], params["seed"])
+    gp = {f"{p_def:g}": summarise_group(g, mc, params["seed"]) for p_def, g in frame.groupby("p_def", sort=True)}
     metrics = {"scenario": scenario, "plant": plant, "rollouts": sw["rollouts"], "gp": gp, "others": others,
                "wall_seconds": seconds, "rollouts_per_second": len(frame) / seconds}
     path = config.FIGURES / "montecarlo_sweep" / "tradeoff.png"

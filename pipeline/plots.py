@@ -98,6 +98,15 @@ def parameter_spread(fits, pooled, paper, names):
 CONTROLLER_COLORS = {"nominal": "tab:blue", "gp": "tab:orange", "csm": "tab:green"}
 
 
+def _gap_panel(ax, mark, delta, title, xlabel):
+    """Delta (dashed) and zero lines drawn by ``mark`` (``ax.axvline`` or ``ax.axhline``), title, label, grid."""
+    mark(delta, color="tab:red", ls="--", lw=0.9, label="Delta")
+    mark(0.0, color="k", lw=0.8)
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel(xlabel)
+    ax.grid(alpha=0.3)
+
+
 def min_gap_histograms(frame, plants, controllers, delta, title):
     """Histogram of the per-rollout minimum HV-AV gap, one panel per plant, one colour per controller."""
     fig, axes = plt.subplots(1, len(plants), figsize=(3.6 * len(plants), 3.2), sharey=True, squeeze=False)
@@ -107,11 +116,7 @@ def min_gap_histograms(frame, plants, controllers, delta, title):
         bins = np.linspace(lo, hi, 31)
         for c in controllers:
             ax.hist(sub[sub.controller == c].min_gap, bins=bins, alpha=0.5, color=CONTROLLER_COLORS.get(c), label=c)
-        ax.axvline(delta, color="tab:red", ls="--", lw=0.9, label="Delta")
-        ax.axvline(0.0, color="k", lw=0.8)
-        ax.set_title(f"plant {plant}", fontsize=9)
-        ax.set_xlabel("minimum gap [m]")
-        ax.grid(alpha=0.3)
+        _gap_panel(ax, ax.axvline, delta, f"plant {plant}", "minimum gap [m]")
     axes[0][0].set_ylabel("rollouts")
     axes[0][0].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
@@ -128,11 +133,7 @@ def gap_fan(t, traces, delta, title):
         ax.fill_between(t, q[0], q[4], color=color, alpha=0.2, lw=0, label="5-95 %")
         ax.fill_between(t, q[1], q[3], color=color, alpha=0.4, lw=0, label="25-75 %")
         ax.plot(t, q[2], color=color, lw=1.2, label="median")
-        ax.axhline(delta, color="tab:red", ls="--", lw=0.9, label="Delta")
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_title(f"{c} ({len(g)} rollouts)", fontsize=9)
-        ax.set_xlabel("time [s]")
-        ax.grid(alpha=0.3)
+        _gap_panel(ax, ax.axhline, delta, f"{c} ({len(g)} rollouts)", "time [s]")
     axes[0][0].set_ylabel("HV-AV gap [m]")
     axes[0][0].legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)

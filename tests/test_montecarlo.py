@@ -54,25 +54,25 @@ def test_zero_variance_plant_reproduces_the_deterministic_closed_loop():
     assert np.abs(noisy - gap).max() > 1e-3
 
 
+def deviations(gp, steps=20000, **plant_kw):
+    """The plant HV's deviation from ARX + GP mean over ``steps`` steps with the AV at rest."""
+    plant = Plant(arx=ARX, gp=gp, T=0.1, p_av=[0.0], p_h=-20.0, rng=np.random.default_rng(3), **plant_kw)
+    dev = []
+    for _ in range(steps):
+        plant.step([0.0])
+        dev.append(plant.vh_actual - plant.vh_hist[0] - gp.mean_constant)
+    return np.asarray(dev)
+
+
 @pytest.mark.parametrize("rho", [0.0, 0.8])
 def test_plant_draws_have_the_predictive_spread_and_correlation(rho):
     # mean 10 m/s keeps the clamp at 0 away; sd = sqrt(0.3 + 0.2)
     gp = far_gp(10.0, 0.3, 0.2)
-    plant = Plant(arx=ARX, gp=gp, T=0.1, p_av=[0.0], p_h=-20.0, rng=np.random.default_rng(3), correlation=rho)
-    dev = []
-    for _ in range(20000):
-        plant.step([0.0])
-        dev.append(plant.vh_actual - plant.vh_hist[0] - 10.0)
-    dev = np.asarray(dev)
+    dev = deviations(gp, correlation=rho)
     assert dev.std() == pytest.approx(np.sqrt(0.5), rel=0.03)
     assert np.corrcoef(dev[1:], dev[:-1])[0, 1] == pytest.approx(rho, abs=0.03)
     # latent variance only
-    plant = Plant(arx=ARX, gp=gp, T=0.1, p_av=[0.0], p_h=-20.0, rng=np.random.default_rng(3), include_noise=False)
-    d2 = []
-    for _ in range(20000):
-        plant.step([0.0])
-        d2.append(plant.vh_actual - plant.vh_hist[0] - 10.0)
-    assert np.std(d2) == pytest.approx(np.sqrt(0.3), rel=0.03)
+    assert deviations(gp, include_noise=False).std() == pytest.approx(np.sqrt(0.3), rel=0.03)
 
 
 def tiny_task(tmp_path, indices):

@@ -2,10 +2,19 @@ stages:
   ingest:
     cmd: python -m pipeline ingest
     deps:
-      - pipeline/stages/ingest.py
-      - pipeline/data
+      - pipeline/__init__.py
+      - pipeline/__main__.py
       - pipeline/atomic.py
+      - pipeline/cli.py
       - pipeline/config.py
+      - pipeline/data/__init__.py
+      - pipeline/data/quality.py
+      - pipeline/data/readers.py
+      - pipeline/data/tidy.py
+      - pipeline/errors.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/ingest.py
       - data_raw
     params:
       - sample_time
@@ -19,8 +28,17 @@ stages:
   average:
     cmd: python -m pipeline average
     deps:
-      - pipeline/stages/average.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/data/__init__.py
       - pipeline/data/average.py
+      - pipeline/errors.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/average.py
       - data_processed/runs.parquet
     outs:
       - data_processed/averages.parquet
@@ -28,12 +46,20 @@ stages:
   identify:
     cmd: python -m pipeline identify
     deps:
-      - pipeline/stages/identify.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
       - pipeline/hv/identify.py
       - pipeline/hv/tf.py
-      - pipeline/hv/arx.py
       - pipeline/metrics.py
       - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/identify.py
       - data_processed/averages.parquet
       - data_processed/runs.parquet
     params:
@@ -49,9 +75,21 @@ stages:
   discretise:
     cmd: python -m pipeline discretise
     deps:
-      - pipeline/stages/discretise.py
-      - pipeline/hv/tf.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/discretise.py
       - models/transfer_function.json
     params:
       - sample_time
@@ -63,11 +101,20 @@ stages:
   evaluate_arx:
     cmd: python -m pipeline evaluate_arx
     deps:
-      - pipeline/stages/evaluate_arx.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/metrics.py
       - pipeline/plots.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/evaluate_arx.py
       - data_processed/runs.parquet
       - reports/data_quality.json
       - models/arx.json
@@ -81,10 +128,22 @@ stages:
   discrepancy:
     cmd: python -m pipeline discrepancy
     deps:
-      - pipeline/stages/discrepancy.py
-      - pipeline/stages/discretise.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/discrepancy.py
       - data_processed/runs.parquet
       - models/arx.json
     params:
@@ -98,18 +157,29 @@ stages:
     do:
       cmd: python -m pipeline train_gp --variant ${item}
       deps:
-        - pipeline/stages/train_gp.py
-        - pipeline/stages/discretise.py
+        - pipeline/__init__.py
+        - pipeline/__main__.py
+        - pipeline/artifacts.py
+        - pipeline/atomic.py
+        - pipeline/cli.py
+        - pipeline/config.py
+        - pipeline/errors.py
+        - pipeline/gp/__init__.py
         - pipeline/gp/discrepancy.py
-        - pipeline/metrics.py
-        - pipeline/gp/models.py
-        - pipeline/gp/train.py
-        - pipeline/gp/export.py
-        - pipeline/gp/portable.py
         - pipeline/gp/evaluate.py
-        - pipeline/tracking.py
+        - pipeline/gp/export.py
+        - pipeline/gp/models.py
+        - pipeline/gp/portable.py
+        - pipeline/gp/train.py
+        - pipeline/hv/__init__.py
         - pipeline/hv/arx.py
+        - pipeline/hv/tf.py
+        - pipeline/metrics.py
         - pipeline/plots.py
+        - pipeline/progress.py
+        - pipeline/stages/__init__.py
+        - pipeline/stages/train_gp.py
+        - pipeline/tracking.py
         - data_processed/discrepancy.parquet
         - data_processed/runs.parquet
         - models/arx.json
@@ -133,6 +203,14 @@ stages:
   gp_metrics:
     cmd: python -m pipeline gp_metrics
     deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/gp_metrics.py
       - reports/metrics/gp
     params:
@@ -147,15 +225,33 @@ stages:
       controller: ${mpc.controllers}
     cmd: python -m pipeline mpc --scenario ${item.scenario} --controller ${item.controller}
     deps:
-      - pipeline/stages/mpc.py
-      - pipeline/stages/discretise.py
-      - pipeline/mpc/controller.py
-      - pipeline/mpc/closed_loop.py
-      - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/scenario.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
       - pipeline/plots.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/mpc.py
+      - pipeline/study.py
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
@@ -195,6 +291,14 @@ stages:
   mpc_metrics:
     cmd: python -m pipeline mpc_metrics
     deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/mpc_metrics.py
       - reports/mpc
     params:
@@ -207,11 +311,34 @@ stages:
   bench_mpc:
     cmd: python -m pipeline bench-mpc
     deps:
-      - pipeline/stages/bench_mpc.py
-      - pipeline/stages/mpc.py
-      - pipeline/stages/discretise.py
-      - pipeline/mpc
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/dompc.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/reference.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/bench_mpc.py
+      - pipeline/study.py
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
@@ -226,15 +353,26 @@ stages:
   plant_models:
     cmd: python -m pipeline plant_models
     deps:
-      - pipeline/stages/plant_models.py
-      - pipeline/stages/discretise.py
-      - pipeline/stages/mpc.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
-      - pipeline/gp/train.py
-      - pipeline/gp/models.py
       - pipeline/gp/export.py
+      - pipeline/gp/grid.py
+      - pipeline/gp/models.py
       - pipeline/gp/portable.py
+      - pipeline/gp/train.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/plant_models.py
       - data_processed/runs.parquet
       - data_processed/discrepancy.parquet
       - models/arx.json
@@ -244,7 +382,9 @@ stages:
       - gp_data
       - gp.exact
       - gp.sparse
+      - hv_model.arx_source
       - montecarlo.mismatch_gp
+      - montecarlo.plant_gp
       - mpc.plant_gp
     outs:
       - models/plants
@@ -252,15 +392,37 @@ stages:
   montecarlo:
     cmd: python -m pipeline montecarlo
     deps:
-      - pipeline/stages/montecarlo.py
-      - pipeline/stages/mpc.py
-      - pipeline/stages/discretise.py
-      - pipeline/stages/plant_models.py
-      - pipeline/mpc
-      - pipeline/stats.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/distribute.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/grid.py
+      - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
       - pipeline/plots.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/montecarlo.py
+      - pipeline/stats.py
+      - pipeline/study.py
       - pipeline/tracking.py
       - models/arx.json
       - models/gp/sparse
@@ -292,7 +454,9 @@ stages:
       - montecarlo.rollouts
       - montecarlo.workers
       - montecarlo.backend
+      - montecarlo.scheduler
       - montecarlo.chunk
+      - montecarlo.plant_gp
       - montecarlo.scenarios
       - montecarlo.controllers
       - montecarlo.include_noise
@@ -312,15 +476,38 @@ stages:
   montecarlo_sweep:
     cmd: python -m pipeline montecarlo_sweep
     deps:
-      - pipeline/stages/montecarlo.py
-      - pipeline/stages/mpc.py
-      - pipeline/stages/discretise.py
-      - pipeline/stages/plant_models.py
-      - pipeline/mpc
-      - pipeline/stats.py
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/distribute.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/grid.py
+      - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
       - pipeline/plots.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/montecarlo.py
+      - pipeline/stats.py
+      - pipeline/study.py
+      - pipeline/tracking.py
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
@@ -352,7 +539,9 @@ stages:
       - montecarlo.sweep
       - montecarlo.workers
       - montecarlo.backend
+      - montecarlo.scheduler
       - montecarlo.chunk
+      - montecarlo.plant_gp
       - montecarlo.include_noise
       - montecarlo.plants
       - montecarlo.confidence
@@ -363,14 +552,42 @@ stages:
     plots:
       - reports/figures/montecarlo_sweep:
           cache: false
+    outs:
+      - reports/montecarlo_sweep
 
   bench_montecarlo:
     cmd: python -m pipeline bench-montecarlo
     deps:
-      - pipeline/stages/bench_montecarlo.py
-      - pipeline/stages/montecarlo.py
-      - pipeline/mpc
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/distribute.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/grid.py
+      - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/bench_montecarlo.py
+      - pipeline/stats.py
+      - pipeline/study.py
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
@@ -400,17 +617,101 @@ stages:
       - mpc.scenarios
       - montecarlo.bench
       - montecarlo.backend
+      - montecarlo.chunk
+      - montecarlo.plant_gp
+      - montecarlo.plants
+      - montecarlo.include_noise
+      - montecarlo.controllers
+      - montecarlo.confidence
+      - montecarlo.bootstrap_resamples
+    metrics:
+      - reports/metrics/bench_montecarlo.json:
+          cache: false
+
+  bench_scale:
+    cmd: python -m pipeline bench-scale
+    deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/distribute.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/grid.py
+      - pipeline/gp/kernels.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/bench_montecarlo.py
+      - pipeline/stats.py
+      - pipeline/study.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+      - models/plants
+    params:
+      - seed
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.scenarios
+      - montecarlo.bench.scale
+      - montecarlo.workers
+      - montecarlo.backend
+      - montecarlo.scheduler
+      - montecarlo.chunk
+      - montecarlo.plant_gp
       - montecarlo.plants
       - montecarlo.include_noise
     metrics:
-      - reports/metrics/bench_montecarlo.json:
+      - reports/metrics/bench_scale.json:
           cache: false
 
   report:
     cmd: python -m pipeline report
     deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
       - pipeline/stages/report.py
-      - pipeline/stages/mpc_metrics.py
       - reports/data_quality.json
       - models/transfer_function.json
       - models/arx.json
@@ -421,6 +722,7 @@ stages:
       - reports/metrics/montecarlo.json
       - reports/metrics/montecarlo_sweep.json
       - reports/metrics/bench_montecarlo.json
+      - reports/metrics/bench_scale.json
       - reports/figures/arx
       - reports/figures/gp
       - reports/figures/mpc

@@ -109,8 +109,13 @@ mpc:
   controller_gp: sparse   # GP inside the GP-MPC (closed form, CasADi)
   plant_gp: exact         # GP of the simulated HV (eq. 13)
   solver:
-    name: sqp             # sqp: CasADi sqpmethod + a QP solver, IPOPT on the rare step it fails | ipopt
-    qpsol: daqp           # daqp | qpoases | qrqp | osqp (CasADi conic plugins)
+    # qp: each step a condensed QP solved by DAQP (pipeline/mpc/qp.py; the GP-MPC's mean linearised
+    #     and iterated, IPOPT on a step that does not converge) | sqp (CasADi sqpmethod) | ipopt:
+    #     the CasADi references (pipeline/mpc/controller.py)
+    name: qp
+    qp_max_iter: 20       # qp: QPs per GP-MPC step at most (1 = real-time iteration, no convergence test)
+    qp_tol: 1.0e-9        # qp: KKT tolerance of the GP-MPC step (m/s^2 on the accelerations, m on the HV gap)
+    qpsol: daqp           # sqp: daqp | qpoases | qrqp | osqp (CasADi conic plugins)
     sqp_max_iter: 20
     max_iter: 100         # IPOPT
     tol: 1.0e-8
@@ -121,6 +126,7 @@ mpc:
     braking: [[0.0, 20.0], [15.0, 10.0]]
   bench:
     scenario: braking
+    repeats: 5            # replays of the recorded closed loop per controller (per-step median)
     reference_steps: 60   # steps of the (slow) reference formulation to time
 
 simulator:
@@ -146,9 +152,14 @@ montecarlo:
   # come from (seed, scenario, plant, rollout index): all controllers face the same
   # draws (common random numbers) and the numbers do not depend on `workers`.
   rollouts: 200             # S per scenario x controller x plant
-  workers: 2                # joblib processes; 1 runs in this process
-  backend: loky             # joblib backend: loky (process pool) | dask (a cluster, see README)
-  chunk: 10                 # rollouts per task: one controller build per task
+  workers: 2                # worker processes; 1 runs in this process
+  backend: loky             # loky (joblib process pool) | dask (dask.distributed: scheduler below, or a LocalCluster)
+  scheduler: null           # dask: scheduler address (tcp://host:8786); null = $DASK_SCHEDULER_ADDRESS or a LocalCluster
+  chunk: 50                 # rollouts per task, run in lockstep (the numbers do not depend on it)
+  plant_gp:                 # how the plant HV's GP is evaluated at every step
+    form: grid              # grid: mean and variance tabulated and interpolated (error in models/plants/summary.json) | exact
+    spacing: 0.1            # m/s between grid lines
+    margin: 8.0             # lengthscales of grid beyond the GP's support points (exact prediction outside)
   scenarios: [constant, braking]
   controllers: [nominal, gp, csm]
   include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
@@ -168,4 +179,11 @@ montecarlo:
     scenario: braking
     plant: own_correlated
     rollouts: 100
-  bench: {rollouts: 12, repeats: 3, workers: [1, 2], scenario: braking, plant: own, controller: gp}
+  bench:                    # bench_montecarlo: throughput; bench_scale: one large configuration, streamed
+    rollouts: 100
+    repeats: 3
+    workers: [1, 2]
+    scenario: braking
+    plant: own
+    controller: gp
+    scale: {rollouts: 10000, scenario: braking, plant: own, controller: gp}

@@ -5,12 +5,13 @@ with exit code 1 and no traceback; ``--verbose`` adds the traceback.
 """
 
 import argparse
+import importlib
 import logging
 import sys
 import time
 
 from pipeline import config, progress
-from pipeline.errors import DataError, PipelineError
+from pipeline.errors import PipelineError
 
 log = logging.getLogger("pipeline")
 
@@ -30,6 +31,7 @@ STAGES = {
     "montecarlo": "pipeline.stages.montecarlo",
     "montecarlo_sweep": "pipeline.stages.montecarlo:main_sweep",
     "bench_montecarlo": "pipeline.stages.bench_montecarlo",
+    "bench_scale": "pipeline.stages.bench_montecarlo:main_scale",
     "report": "pipeline.stages.report",
 }
 
@@ -50,6 +52,8 @@ HELP = {
     "montecarlo_sweep": "GP-MPC over montecarlo.sweep.p_def: the safety-efficiency trade-off -> "
                         "reports/metrics/montecarlo_sweep.json",
     "bench_montecarlo": "rollouts per second with 1 and 2 workers -> reports/metrics/bench_montecarlo.json",
+    "bench_scale": "one configuration of many rollouts, streamed: wall time and peak memory -> "
+                   "reports/metrics/bench_scale.json",
     "report": "reports/report.md from the metrics and figures, beside the paper's numbers",
 }
 
@@ -67,45 +71,6 @@ def parse_mapping(text):
     return out
 
 
-def cmd_validate(args, params):
-    from pipeline.data import quality
-    from pipeline.data.readers import read_source
-    from pipeline.data.tidy import summarise_flags
-
-    q = config.section(params, "ingest", "quality") if params else {
-        "policy": "keep", "speed_min": 0.0, "speed_max": 70.0, "accel_max": 15.0}
-    max_gap = config.section(params, "ingest", "max_gap") if params else 1.0
-    failed, seen = False, {}
-    for path in args.paths:
-        spec = {"path": path, "driver": args.driver, "scenario": args.scenario,
-                "columns": parse_mapping(args.columns), "units": args.units}
-        try:
-            runs = read_source(spec)
-        except DataError as exc:
-            print(exc)
-            failed = True
-            continue
-        for run in runs:
-            try:
-                if run.run_id in seen:
-                    raise DataError(path, f"run id also defined in {seen[run.run_id]}", run=run.run_id)
-                seen[run.run_id] = path
-                quality.check_structure(run, max_gap=max_gap)
-                flags = quality.find_flags(run, q["speed_min"], q["speed_max"], q["accel_max"])
-                quality.apply_policy(run, flags, q["policy"])
-            except DataError as exc:
-                print(exc)
-                failed = True
-                continue
-            t = run.frame["time"].to_numpy()
-            rate = (len(t) - 1) / (t[-1] - t[0])
-            counts = summarise_flags(flags).get(run.run_id, {})
-            flag_text = ", ".join(f"{k} {n}" for k, n in counts.items()) or "none"
-            print(f"{path}: {run.run_id}: driver {run.driver}, scenario {run.scenario}, "
-                  f"{t[-1] - t[0]:.1f} s, {rate:.1f} Hz, {len(t)} samples; flags: {flag_text}")
-    return 1 if failed else 0
-
-
 def build_parser():
     p = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
     g = p.add_mutually_exclusive_group()
@@ -119,6 +84,8 @@ def build_parser():
         if name == "mpc":
             sp.add_argument("--scenario", required=True, help="a name under mpc.scenarios in params.yaml")
             sp.add_argument("--controller", required=True, choices=["nominal", "gp", "csm"])
+        if name == "bench_scale":
+            sp.add_argument("--rollouts", type=int, help="rollouts (default montecarlo.bench.scale.rollouts)")
     v = sub.add_parser("validate", help="check driver-log files; one summary line per run")
     v.add_argument("paths", nargs="+", metavar="PATH")
     v.add_argument("--driver", help="driver name for a CSV/Parquet log (default: file stem)")
@@ -144,16 +111,18 @@ def run(args):
             params = config.load_params()
         except PipelineError:
             params = None
-        return cmd_validate(args, params)
+        return importlib.import_module("pipeline.stages.validate").main(
+            args.paths, params, driver=args.driver, scenario=args.scenario, columns=parse_mapping(args.columns),
+            units=args.units)
     if args.command == "fetch-paper-data":
-        from pipeline.stages import fetch
+        fetch = importlib.import_module("pipeline.stages.fetch")
 
         target, origin = fetch.main(args.source)
         print(f"{target}: verified sha256 {fetch.SHA256[:12]}... from {origin}; params.yaml now selects data.dataset = g1")
         return 0
     params = config.load_params()
     if args.command == "add-dataset":
-        from pipeline.stages import add_dataset
+        add_dataset = importlib.import_module("pipeline.stages.add_dataset")
 
         target, runs, stages = add_dataset.main(params, args.path, args.driver, scenario=args.scenario, split=args.split,
                                                 columns=parse_mapping(args.columns), units=args.units)
@@ -165,17 +134,17 @@ def run(args):
             print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing"))
         return 0
     if args.command == "make-default-data":
-        from pipeline.stages import make_default_data
+        make_default_data = importlib.import_module("pipeline.stages.make_default_data")
 
         print(f"wrote {make_default_data.main(params)}")
         return 0
-    import importlib
-
     name = args.command.replace("-", "_")
     t0 = time.perf_counter()
     extra = {"variant": args.variant} if name == "train_gp" else {}
     if name == "mpc":
         extra = {"scenario": args.scenario, "controller": args.controller}
+    if name == "bench_scale":
+        extra = {"rollouts": args.rollouts}
     module, _, func = STAGES[name].partition(":")
     getattr(importlib.import_module(module), func or "main")(params, **extra)
     log.info("%s done in %.1f s", name, time.perf_counter() - t0)

@@ -27,7 +27,9 @@ BENCH_MPC = Path("reports/metrics/bench_mpc.json")
 MONTECARLO = Path("reports/montecarlo")
 MONTECARLO_METRICS = Path("reports/metrics/montecarlo.json")
 MONTECARLO_SWEEP_METRICS = Path("reports/metrics/montecarlo_sweep.json")
+MONTECARLO_SWEEP_ROWS = Path("reports/montecarlo_sweep/rollouts.parquet")
 BENCH_MONTECARLO = Path("reports/metrics/bench_montecarlo.json")
+BENCH_SCALE = Path("reports/metrics/bench_scale.json")
 
 
 def load_params(path=PARAMS_FILE):

@@ -124,16 +124,18 @@ def min_gap_histograms(frame, plants, controllers, delta, title):
     return fig
 
 
-def gap_fan(t, traces, delta, title):
-    """Fan chart of the HV-AV gap over time: median, 25-75 % and 5-95 % bands per controller."""
-    fig, axes = plt.subplots(1, len(traces), figsize=(3.6 * len(traces), 3.2), sharey=True, squeeze=False)
-    for ax, (c, g) in zip(axes[0], traces.items()):
-        q = np.percentile(g, [5, 25, 50, 75, 95], axis=0)
+def gap_fan(t, fans, delta, title):
+    """Fan chart of the HV-AV gap over time: median, 25-75 % and 5-95 % bands per controller.
+
+    ``fans``: ``{controller: (q, rollouts)}`` with ``q`` the 5, 25, 50, 75 and 95 % gap per step (5, steps).
+    """
+    fig, axes = plt.subplots(1, len(fans), figsize=(3.6 * len(fans), 3.2), sharey=True, squeeze=False)
+    for ax, (c, (q, n)) in zip(axes[0], fans.items()):
         color = CONTROLLER_COLORS.get(c, "tab:gray")
         ax.fill_between(t, q[0], q[4], color=color, alpha=0.2, lw=0, label="5-95 %")
         ax.fill_between(t, q[1], q[3], color=color, alpha=0.4, lw=0, label="25-75 %")
         ax.plot(t, q[2], color=color, lw=1.2, label="median")
-        _gap_panel(ax, ax.axhline, delta, f"{c} ({len(g)} rollouts)", "time [s]")
+        _gap_panel(ax, ax.axhline, delta, f"{c} ({n} rollouts)", "time [s]")
     axes[0][0].set_ylabel("HV-AV gap [m]")
     axes[0][0].legend(fontsize=7, loc="lower right")
     fig.suptitle(title, fontsize=10)

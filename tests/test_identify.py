@@ -85,7 +85,7 @@ def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
     """``hv_model.arx_source: driver:NAME`` loads that driver's ARX; an unknown name is a one-line error."""
     import json
 
-    from pipeline import config
+    from pipeline import artifacts, config
     from pipeline.errors import PipelineError
     from pipeline.stages import discretise
 
@@ -96,11 +96,11 @@ def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
     monkeypatch.setattr(config, "ARX_JSON", tmp_path / "arx.json")
     config.TF_JSON.write_text(json.dumps(tf_json))
     discretise.main({"sample_time": 0.1, "discretise": {"pade_order": 2, "paper_tf": PAPER}})
-    got = discretise.load_arx(source="driver:DA")
+    got = artifacts.load_arx(source="driver:DA")
     want = b.discretise(0.1, 2)
     np.testing.assert_allclose(got.c, want.c, rtol=1e-12)
-    np.testing.assert_allclose(discretise.load_arx(source="without:DB").b, want.b, rtol=1e-12)
+    np.testing.assert_allclose(artifacts.load_arx(source="without:DB").b, want.b, rtol=1e-12)
     with pytest.raises(PipelineError, match="no driver 'XX' \\(has DA\\)"):
-        discretise.load_arx(source="driver:XX")
+        artifacts.load_arx(source="driver:XX")
     with pytest.raises(PipelineError, match="use paper, fitted"):
-        discretise.load_arx(source="pooled")
+        artifacts.load_arx(source="pooled")

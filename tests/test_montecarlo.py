@@ -7,13 +7,13 @@ import pytest
 from joblib import Parallel, delayed
 from scipy import stats as sps
 
-from pipeline import stats
+from pipeline import distribute, stats
 from pipeline.gp.portable import PortableGP
 from pipeline.hv.tf import HumanTF
-from pipeline.mpc.closed_loop import Plant, initial_positions, run
-from pipeline.mpc.controller import Controller, Settings
-from pipeline.mpc.montecarlo import rollout, rollout_rng, summarise
-from pipeline.stages import montecarlo as stage
+from pipeline.mpc.closed_loop import Plant, initial_positions, make_controller, run_one
+from pipeline.mpc.montecarlo import rollout_rng, rollouts, summarise
+from pipeline.mpc.settings import Settings
+from pipeline.study import HVModel
 from tests.test_mpc import make_gp
 
 ARX = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
@@ -42,25 +42,25 @@ def far_gp(mean, outputscale, noise):
 def test_zero_variance_plant_reproduces_the_deterministic_closed_loop():
     gp = make_gp()
     s = Settings()
-    ctrl = Controller("gp", s, arx=ARX, gp=gp)
+    ctrl = make_controller("gp", s, arx=ARX, gp=gp)
     p_av, p_h = initial_positions(2, 20.0)
-    det = run(ctrl, Plant(arx=ARX, gp=gp, T=0.1, p_av=p_av, p_h=p_h), BRAKING, 4.0, 0.1, s.N)
-    summary, gap = rollout(ctrl, ARX, ZeroVariance(gp), s, BRAKING, 4.0, 20.0, rng=np.random.default_rng(5),
-                           correlation=0.7, exclude_start=1.0)
-    np.testing.assert_array_equal(gap, det["p_av"][:, -1] - det["ph"])
-    assert summary["distance_hv"] == det["final"]["p_h"] - p_h
+    det = run_one(ctrl, Plant(arx=ARX, gp=gp, T=0.1, p_av=p_av, p_h=p_h), BRAKING, 4.0, 0.1, s.N)
+    summary, gap = rollouts(ctrl, ARX, ZeroVariance(gp), s, BRAKING, 4.0, 20.0, rngs=[np.random.default_rng(5)],
+                            correlation=0.7, exclude_start=1.0)
+    np.testing.assert_array_equal(gap[0], det["p_av"][:, -1] - det["ph"])
+    assert summary["distance_hv"][0] == det["final"]["p_h"] - p_h
     # and with variance the draws do move the HV
-    _, noisy = rollout(ctrl, ARX, gp, s, BRAKING, 4.0, 20.0, rng=np.random.default_rng(5), exclude_start=1.0)
+    _, noisy = rollouts(ctrl, ARX, gp, s, BRAKING, 4.0, 20.0, rngs=[np.random.default_rng(5)], exclude_start=1.0)
     assert np.abs(noisy - gap).max() > 1e-3
 
 
 def deviations(gp, steps=20000, **plant_kw):
     """The plant HV's deviation from ARX + GP mean over ``steps`` steps with the AV at rest."""
-    plant = Plant(arx=ARX, gp=gp, T=0.1, p_av=[0.0], p_h=-20.0, rng=np.random.default_rng(3), **plant_kw)
+    plant = Plant(arx=ARX, gp=gp, T=0.1, p_av=[0.0], p_h=-20.0, rngs=[np.random.default_rng(3)], **plant_kw)
     dev = []
     for _ in range(steps):
         plant.step([0.0])
-        dev.append(plant.vh_actual - plant.vh_hist[0] - gp.mean_constant)
+        dev.append(plant.vh_actual[0] - plant.vh_hist[0, 0] - gp.mean_constant)
     return np.asarray(dev)
 
 
@@ -78,26 +78,40 @@ def test_plant_draws_have_the_predictive_spread_and_correlation(rho):
 def tiny_task(tmp_path, indices):
     gp = make_gp()
     gp.save(tmp_path)
-    m = stage.HVModel("toy", ARX.c, ARX.b, str(tmp_path))
-    return stage.Task("braking", "own", "gp", Settings(), m, m, tuple(map(tuple, BRAKING)), 3.0, 20.0, 1.0,
-                      0.5, True, 0, tuple(indices))
+    m = HVModel("toy", ARX.c, ARX.b, str(tmp_path))
+    return distribute.Task("braking", "own", "gp", Settings(), m, m, tuple(map(tuple, BRAKING)), 3.0, 20.0, 1.0,
+                           0.5, True, 0, tuple(indices))
 
 
-def test_same_seed_same_rollout_in_a_worker_process_and_in_the_main_process(tmp_path):
+def same_rollouts(a, b):
+    """Two :class:`TaskResult` lists hold the same rollouts, bit for bit (timings aside)."""
+    ra = {i: (r.summary, r.gaps[k]) for r in a for k, i in enumerate(r.indices)}
+    rb = {i: (r.summary, r.gaps[k]) for r in b for k, i in enumerate(r.indices)}
+    assert sorted(ra) == sorted(rb)
+    for i in ra:
+        np.testing.assert_array_equal(ra[i][1], rb[i][1])
+    for ta in a:
+        for tb in b:
+            common = [i for i in ta.indices if i in tb.indices]
+            for i in common:
+                ka, kb = list(ta.indices).index(i), list(tb.indices).index(i)
+                for key in ta.summary:
+                    assert ta.summary[key][ka] == tb.summary[key][kb], (i, key)
+
+
+def test_same_seed_same_rollout_in_a_worker_process_in_the_main_process_and_in_any_chunk(tmp_path):
     task = tiny_task(tmp_path, [0, 1, 2])
-    main = stage.run_task(task)
-    worker = Parallel(n_jobs=2, backend="loky")(delayed(stage.run_task)(task) for _ in range(2))
-    # one task per rollout, in another order: the same numbers (no warm start carried between rollouts)
-    split = Parallel(n_jobs=2, backend="loky")(delayed(stage.run_task)(dataclasses.replace(task, indices=(i,)))
+    main = distribute.run_task(task)
+    worker = Parallel(n_jobs=2, backend="loky")(delayed(distribute.run_task)(task) for _ in range(2))
+    # one task per rollout, in another order: the same numbers (no warm start carried between rollouts,
+    # and a rollout's numbers do not depend on the other rollouts of its lockstep batch)
+    split = Parallel(n_jobs=2, backend="loky")(delayed(distribute.run_task)(dataclasses.replace(task, indices=(i,)))
                                                for i in (2, 0, 1))
-    by_index = {r[0][0]: r[0] for r in split}
-    for res in (*worker, [by_index[i] for i in (0, 1, 2)]):
-        for (i, s_main, g_main), (j, s_w, g_w) in zip(main, res):
-            assert i == j
-            np.testing.assert_array_equal(g_main, g_w)
-            assert s_main == {**s_w, "seconds": s_main["seconds"]}
+    for res in worker:
+        same_rollouts([main], [res])
+    same_rollouts([main], split)
     # different rollouts differ
-    assert not np.array_equal(main[0][2], main[1][2])
+    assert not np.array_equal(main.gaps[0], main.gaps[1])
 
 
 def test_rollout_streams_depend_on_scenario_plant_and_index_only():

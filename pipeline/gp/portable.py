@@ -17,7 +17,9 @@ NLPD of measured velocities use latent + noise.
 
 For ``exact`` the quadratic form is evaluated through the Cholesky factor ``L``
 of ``K + sigma^2 I`` (``A = (LL^T)^{-1}``) for accuracy; ``j`` is the jitter that
-gpytorch adds to the SVGP predictive covariance (0 for the others).
+gpytorch adds to the SVGP predictive covariance (0 for the others).  Where many
+states are predicted at once at small cost (the Monte-Carlo plant) see
+:mod:`pipeline.gp.grid`.
 """
 
 import json
@@ -59,11 +61,26 @@ class PortableGP:
     L: np.ndarray = None
     A: np.ndarray = None
 
+    def __post_init__(self):
+        self._Zs = np.ascontiguousarray((np.asarray(self.Z, dtype=float) / self.lengthscale).T)  # (d, m)
+
     def cross_kernel(self, a):
         """``k(a, Z)``, shape (n, m)."""
-        a = np.atleast_2d(np.asarray(a, dtype=float))
-        diff = (a[:, None, :] - self.Z[None, :, :]) / self.lengthscale
-        return self.outputscale * np.exp(-0.5 * np.sum(diff**2, axis=-1))
+        a = np.atleast_2d(np.asarray(a, dtype=float)) / self.lengthscale
+        sq = None
+        for i, zi in enumerate(self._Zs):   # d is 2: one broadcast per input dimension, no temporaries of n x m x d
+            t = (a[:, i:i + 1] - zi) ** 2
+            sq = t if sq is None else sq + t
+        return self.outputscale * np.exp(-0.5 * sq)
+
+    def variance_from_kernel(self, k):
+        """Latent variance given ``k = k(a, Z)`` (see :meth:`predict`)."""
+        if self.L is not None:
+            v = solve_triangular(self.L, k.T, lower=True, check_finite=False)
+            quad = np.sum(v**2, axis=0)
+        else:
+            quad = np.sum((k @ self.A) * k, axis=1)
+        return np.maximum(self.outputscale + self.jitter - quad, 0.0)
 
     def predict(self, a, include_noise=False):
         """Mean and variance at inputs ``a``.
@@ -88,20 +105,15 @@ class PortableGP:
         (1.0, 0.5)
         """
         k = self.cross_kernel(a)
-        mean = self.mean_constant + k @ self.w
-        if self.L is not None:
-            v = solve_triangular(self.L, k.T, lower=True, check_finite=False)
-            quad = np.sum(v**2, axis=0)
-        else:
-            quad = np.einsum("ij,jk,ik->i", k, self.A, k)
-        var = np.maximum(self.outputscale + self.jitter - quad, 0.0)
+        mean = self.mean_constant + (k * self.w).sum(axis=1)
+        var = self.variance_from_kernel(k)
         if include_noise:
             var = var + self.noise
         return mean, var
 
     def mean(self, a):
         """Mean only (cheaper: no quadratic form)."""
-        return self.mean_constant + self.cross_kernel(a) @ self.w
+        return self.mean_constant + (self.cross_kernel(a) * self.w).sum(axis=1)
 
     # -- persistence --------------------------------------------------------
     def save(self, directory):

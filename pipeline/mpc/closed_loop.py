@@ -1,4 +1,12 @@
-"""Closed-loop simulation of the platoon: AVs by eq. (12), the HV by eq. (13).
+"""The closed-loop engine: AVs by eq. (12), the HV by eq. (13), many rollouts in lockstep.
+
+One engine runs every closed loop of the study (the ``mpc`` runs, the Monte
+Carlo, the sweeps and the benchmarks): :func:`run` advances a :class:`Plant`
+of ``B`` rollouts one step at a time together, the controller solving the
+``B`` steps in one call (:class:`pipeline.mpc.qp.QPController`, or the CasADi
+reference :class:`pipeline.mpc.controller.Controller`, see :func:`make_controller`),
+so the plant GP, the linearisations and the QP data are evaluated as batches.
+A single closed loop is the batch of one (:func:`run_one`).
 
 Plant HV, eq. (13) as written: the ARX recursion (eq. 3) runs on its own
 velocity states, driven by the last AV; the GP mean, evaluated at the previous
@@ -8,83 +16,121 @@ position integrates that velocity.  It is the model of the MPC's horizon
 must not be fed the compensated velocity: with ``1 + sum(c) ~ 1e-4`` that loop
 integrates the GP's bias (see :mod:`pipeline.gp.evaluate`).  Histories start at zero.
 
-Stochastic HV (the Monte-Carlo plants): given a random generator the plant adds
-to the GP mean a draw of the GP's predictive distribution at the same state,
-``sqrt(Sigma + sigma^2) z_k`` (latent variance plus the observation noise, or
-the latent variance alone), with standard normal ``z_k`` that are independent
-(``correlation = 0``) or a stationary AR(1) sequence
+Stochastic HV (the Monte-Carlo plants): given one random generator per rollout
+the plant adds to the GP mean a draw of the GP's predictive distribution at
+the same state, ``sqrt(Sigma + sigma^2) z_k`` (latent variance plus the
+observation noise, or the latent variance alone), with standard normal ``z_k``
+that are independent (``correlation = 0``) or a stationary AR(1) sequence
 ``z_k = rho z_{k-1} + sqrt(1 - rho^2) e_k`` (temporally correlated human
-deviations).  Without a generator, or with zero variance, the plant is the
-deterministic eq. (13).
+deviations).  Each rollout's ``e_k`` are the consecutive standard normals of
+its own generator, whatever the batch.  Without generators, or with zero
+variance, the plant is the deterministic eq. (13).
 """
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.mpc.controller import Measurement
+from pipeline.mpc.measurement import Measurements
 from pipeline.mpc.scenario import reference_speed
 
+DRAW_BLOCK = 64   # standard normals drawn per rollout at a time (the stream does not depend on it)
 
-@dataclass
+
 class Plant:
-    """Mixed-platoon plant: ``n_av`` AVs (eq. 12) and one HV (eq. 13).
+    """``B`` mixed platoons of ``n_av`` AVs (eq. 12) and one HV (eq. 13), advanced together.
 
-    HV states are the ARX velocity ``v^H`` (eq. 3 on its own history, driven by
-    the last AV) and the position ``p^H``; the HV's actual velocity is the
-    GP-compensated ``v~_k = max(0, v^H_k + mu(v^H_{k-1}, v^{N_a}_{k-1}))`` (13a),
-    and ``p^H_{k+1} = p^H_k + T v~_k`` (13b).  The controller measures the states.
+    Parameters
+    ----------
+    arx : ARX
+        The HV's eq. (3) model (``None`` only for a plant that is never stepped).
+    gp : PortableGP or None
+        The HV's discrepancy GP (``None``: ARX only).
+    T : float
+    p_av : array_like, shape (n_av,) or (B, n_av)
+        Initial AV positions (zero velocities unless ``v_av`` is given).
+    p_h : float or array_like (B,)
+    batch : int, optional
+        ``B`` (default: from ``rngs``, else from ``p_av``, else 1).
+    rngs : sequence of numpy Generator, optional
+        One per rollout: draw the HV's deviation from the GP predictive (see module doc).
+    correlation : float
+        AR(1) coefficient rho of the standardised draws.
+    include_noise : bool
+        Draw from the predictive of a measurement (latent + noise) or the latent variance only.
+
+    Attributes
+    ----------
+    vh_hist : ndarray (B, 5)
+        ARX velocities ``v^H_k, ..., v^H_{k-4}`` (newest first).
+    vl_hist : ndarray (B, 4)
+        Last-AV velocities ``v^{N_a}_{k-1}, ..., v^{N_a}_{k-4}``.
+    vh_actual : ndarray (B,)
+        ``v~_k = max(0, v^H_k + mu(v^H_{k-1}, v^{N_a}_{k-1}) [+ draw])`` (13a).
+    var : ndarray (B,)
+        The GP latent variance behind ``v~_k``.
     """
 
-    arx: object
-    gp: object            # PortableGP or None (ARX only)
-    T: float
-    p_av: np.ndarray
-    p_h: float
-    v_av: np.ndarray = None
-    vh_hist: list = field(default_factory=lambda: [0.0] * 5)   # v^H_k, ..., v^H_{k-4}
-    vl_hist: list = field(default_factory=lambda: [0.0] * 4)   # v^{N_a}_{k-1}, ..., v^{N_a}_{k-4}
-    vh_actual: float = 0.0   # v~_k
-    var: float = 0.0         # GP latent variance behind v~_k
-    rng: object = None       # numpy Generator: draw the HV's deviation from the GP predictive (see module doc)
-    correlation: float = 0.0 # AR(1) coefficient rho of the standardised draws
-    include_noise: bool = True
-    z: float = None          # last standardised draw
-
-    def __post_init__(self):
-        self.p_av = np.asarray(self.p_av, dtype=float).copy()
-        self.v_av = np.zeros_like(self.p_av) if self.v_av is None else np.asarray(self.v_av, dtype=float).copy()
+    def __init__(self, arx, gp, T, p_av, p_h, v_av=None, batch=None, rngs=None, correlation=0.0,
+                 include_noise=True):
+        p_av = np.asarray(p_av, dtype=float)
+        if batch is None:
+            batch = len(rngs) if rngs is not None else (p_av.shape[0] if p_av.ndim == 2 else 1)
+        B = int(batch)
+        if rngs is not None and len(rngs) != B:
+            raise ValueError(f"{len(rngs)} random generators for {B} rollouts")
+        na = p_av.shape[-1]
+        self.arx, self.gp, self.T, self.batch = arx, gp, T, B
+        self.p_av = np.broadcast_to(p_av, (B, na)).copy()
+        self.v_av = np.zeros((B, na)) if v_av is None else np.broadcast_to(np.asarray(v_av, dtype=float), (B, na)).copy()
+        self.p_h = np.broadcast_to(np.asarray(p_h, dtype=float), (B,)).copy()
+        self.vh_hist = np.zeros((B, 5))
+        self.vl_hist = np.zeros((B, 4))
+        self.rngs, self.correlation, self.include_noise = rngs, float(correlation), include_noise
+        self.z = None
+        self._draws, self._next = None, DRAW_BLOCK
         self._compensate()
 
+    def _draw(self):
+        """The next standard normal of every rollout's stream, shape (B,)."""
+        if self._next == DRAW_BLOCK:
+            self._draws = np.stack([rng.standard_normal(DRAW_BLOCK) for rng in self.rngs], axis=1)
+            self._next = 0
+        e = self._draws[self._next]
+        self._next += 1
+        return e
+
     def _compensate(self):
-        corr, var = 0.0, 0.0
+        corr, var = 0.0, np.zeros(self.batch)
         if self.gp is not None:
-            m, v = self.gp.predict([[self.vh_hist[1], self.vl_hist[0]]])
-            corr, var = float(m[0]), float(v[0])
-            if self.rng is not None:
-                e = float(self.rng.standard_normal())
+            mean, var = self.gp.predict(np.column_stack([self.vh_hist[:, 1], self.vl_hist[:, 0]]))
+            corr = mean
+            if self.rngs is not None:
+                e = self._draw()
                 rho = self.correlation
                 self.z = e if self.z is None else rho * self.z + np.sqrt(1.0 - rho * rho) * e
-                corr += np.sqrt(var + (self.gp.noise if self.include_noise else 0.0)) * self.z
-        self.vh_actual = max(0.0, self.vh_hist[0] + corr)
+                corr = corr + np.sqrt(var + (self.gp.noise if self.include_noise else 0.0)) * self.z
+        self.vh_actual = np.maximum(0.0, self.vh_hist[:, 0] + corr)
         self.var = var
 
     def measure(self, v_ref):
-        return Measurement(v_av=self.v_av.copy(), p_av=self.p_av.copy(), p_h=self.p_h,
-                           vh_hist=np.array(self.vh_hist), vl_hist=np.array(self.vl_hist),
-                           v_ref=np.asarray(v_ref, dtype=float))
+        """What the controllers see (copies of the states), with the horizon's reference ``v_ref``."""
+        B = self.batch
+        ref = np.asarray(v_ref, dtype=float)
+        return Measurements(v_av=self.v_av.copy(), p_av=self.p_av.copy(), p_h=self.p_h.copy(),
+                            vh_hist=self.vh_hist.copy(), vl_hist=self.vl_hist.copy(),
+                            v_ref=np.broadcast_to(ref, (B, ref.shape[-1])).copy())
 
     def step(self, acc):
-        """Advance one sample with AV accelerations ``acc``."""
-        vl_k = float(self.v_av[-1])
-        vl_past = [vl_k, *self.vl_hist[:3]]
-        vh_next = self.arx.step(self.vh_hist[:4], vl_past)
+        """Advance one sample with AV accelerations ``acc`` (B, n_av)."""
+        vl_past = [self.v_av[:, -1].copy(), self.vl_hist[:, 0], self.vl_hist[:, 1], self.vl_hist[:, 2]]
+        h = self.vh_hist
+        vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], vl_past)
         self.p_h = self.p_h + self.T * self.vh_actual
         self.p_av = self.p_av + self.T * self.v_av
         self.v_av = self.v_av + self.T * np.asarray(acc, dtype=float)
-        self.vh_hist = [vh_next, *self.vh_hist[:4]]
-        self.vl_hist = vl_past
+        self.vh_hist = np.column_stack([vh_next, h[:, :4]])
+        self.vl_hist = np.column_stack(vl_past)
         self._compensate()
 
 
@@ -93,53 +139,111 @@ def initial_positions(n_av, spacing):
     return -spacing * np.arange(n_av, dtype=float), -spacing * n_av
 
 
-def run(controller, plant, segments, duration, T, N, keep_measurements=False):
-    """Run one closed loop; return the per-step record (dict of arrays).
+def make_controller(kind, settings, arx=None, gp=None):
+    """The controller that ``settings.solver`` names: the QP engine (``qp``) or the CasADi reference."""
+    if settings.solver == "qp":
+        from pipeline.mpc.qp import QPController
 
-    With ``keep_measurements`` the record also holds each step's :class:`Measurement`
-    under ``"measurements"`` (the benchmark re-solves them with another formulation).
+        return QPController(kind, settings, arx=arx, gp=gp)
+    from pipeline.mpc.controller import Controller
+
+    return Controller(kind, settings, arx=arx, gp=gp)
+
+
+BATCH_KEYS = ("iterations", "slack_sum", "slack_max", "success", "margin", "fallback", "status")
+
+
+def run(controller, plant, segments, duration, T, N, keep_measurements=False):
+    """Run ``plant.batch`` closed loops in lockstep; the record of every step (dict of arrays).
+
+    Parameters
+    ----------
+    controller : QPController or Controller
+        Reset to ``plant.batch`` rollouts first (no warm start carried over).
+    plant : Plant
+    segments : list
+        The lead reference ``[[t_start, speed], ...]``.
+    duration, T : float
+    N : int
+        Horizon (the reference is held over it).
+    keep_measurements : bool
+        Also keep each step's :class:`Measurements` and the controller's plan
+        (the warm start it linearised and took the variance along) under
+        ``"measurements"`` / ``"plans"``.
+
+    Returns
+    -------
+    dict
+        ``t``, ``v_ref``, ``solve_s`` (steps,) -- ``solve_s`` is the wall time of the
+        controller call for the whole batch; ``vh``, ``ph``, ``var`` (B, steps);
+        ``v_av``, ``p_av``, ``acc`` (B, steps, n_av); the controller's per-step
+        ``iterations``, ``slack_sum``, ``slack_max``, ``success``, ``margin``,
+        ``fallback``, ``status`` (B, steps); ``final`` ``{"p_av": (B, n_av), "p_h": (B,)}``;
+        ``n_av``, ``batch``.
     """
     steps = int(round(duration / T))
-    n_av = len(plant.p_av)
-    controller.reset()   # no warm start carried over from an earlier run
-    rec = {k: [] for k in ("t", "v_ref", "vh", "ph", "var", "solve_s", "iterations", "slack_sum", "slack_max", "success",
-                           "margin", "fallback")}
-    rec.update({"v_av": [], "p_av": [], "acc": [], "status": []})
-    measurements = []
+    B, na = plant.batch, plant.p_av.shape[1]
+    controller.reset(B)
+    rec = {"t": np.arange(steps) * T, "v_ref": np.empty(steps), "solve_s": np.empty(steps)}
+    for k in ("vh", "ph", "var"):
+        rec[k] = np.empty((B, steps))
+    for k in ("v_av", "p_av", "acc"):
+        rec[k] = np.empty((B, steps, na))
+    cols = {k: [] for k in BATCH_KEYS}
+    measurements, plans = [], []
     for k in range(steps):
-        t = k * T
-        ref = float(reference_speed(segments, t))
+        ref = float(reference_speed(segments, rec["t"][k]))
         m = plant.measure(np.full(N, ref))
-        if keep_measurements:
-            measurements.append(m)
         t0 = time.perf_counter()
         acc, info = controller.solve(m)
-        rec["solve_s"].append(time.perf_counter() - t0)
-        for key, val in (("t", t), ("v_ref", ref), ("vh", plant.vh_actual), ("ph", plant.p_h), ("var", plant.var),
-                         ("iterations", info["iterations"]), ("slack_sum", info["slack_sum"]),
-                         ("slack_max", info["slack_max"]), ("success", info["success"]), ("margin", info["margin_1"]),
-                         ("fallback", info["fallback"])):
-            rec[key].append(val)
-        rec["status"].append(info["status"])
-        rec["v_av"].append(plant.v_av.copy())
-        rec["p_av"].append(plant.p_av.copy())
-        rec["acc"].append(acc)
+        rec["solve_s"][k] = time.perf_counter() - t0
+        if keep_measurements:
+            measurements.append(m)
+            plans.append(np.array(controller.plan, copy=True))
+        rec["v_ref"][k] = ref
+        rec["vh"][:, k], rec["ph"][:, k], rec["var"][:, k] = plant.vh_actual, plant.p_h, plant.var
+        rec["v_av"][:, k], rec["p_av"][:, k], rec["acc"][:, k] = plant.v_av, plant.p_av, acc
+        info = {**info, "margin": info["margin_1"]}
+        for key in BATCH_KEYS:
+            cols[key].append(info[key])
         plant.step(acc)
-    # final state at t = duration
-    rec["final"] = {"p_av": plant.p_av.tolist(), "p_h": plant.p_h}
-    out = {k: np.asarray(v) for k, v in rec.items() if k not in ("final", "status")}
-    out["status"] = rec["status"]
-    out["final"] = rec["final"]
-    out["n_av"] = n_av
+    for key in BATCH_KEYS:
+        rec[key] = np.stack(cols[key], axis=1) if steps else np.empty((B, 0))
+    rec["final"] = {"p_av": plant.p_av.copy(), "p_h": plant.p_h.copy()}
+    rec["n_av"], rec["batch"] = na, B
     if keep_measurements:
-        out["measurements"] = measurements
+        rec["measurements"], rec["plans"] = measurements, plans
+    return rec
+
+
+def rollout_of(rec, b=0):
+    """Rollout ``b`` of a :func:`run` record: arrays indexed by step (``solve_s``: the batch's call / B)."""
+    out = {k: rec[k][b] for k in ("vh", "ph", "var", "v_av", "p_av", "acc", *BATCH_KEYS)}
+    out.update({"t": rec["t"], "v_ref": rec["v_ref"], "solve_s": rec["solve_s"] / rec["batch"], "n_av": rec["n_av"],
+                "final": {"p_av": rec["final"]["p_av"][b].tolist(), "p_h": float(rec["final"]["p_h"][b])}})
+    if "measurements" in rec:
+        out["measurements"] = [m.row(b) for m in rec["measurements"]]
+        out["plans"] = [p[b] for p in rec["plans"]]
     return out
 
 
+def run_one(controller, plant, segments, duration, T, N, keep_measurements=False):
+    """One closed loop (a batch of one): :func:`rollout_of` of :func:`run`."""
+    if plant.batch != 1:
+        raise ValueError(f"run_one needs a plant of one rollout, got {plant.batch}")
+    return rollout_of(run(controller, plant, segments, duration, T, N, keep_measurements), 0)
+
+
+def gaps(rec):
+    """HV to last-AV gap (B, steps) and the AV-AV gaps (B, steps, n_av - 1) of a :func:`run` record."""
+    p = rec["p_av"]
+    return p[..., -1] - rec["ph"], p[..., :-1] - p[..., 1:]
+
+
 def metrics(rec, exclude_start=5.0):
-    """Safety, efficiency and solver figures of one closed-loop record."""
+    """Safety, efficiency and solver figures of one closed loop (:func:`run_one` record)."""
     t = rec["t"]
-    gap_hv = rec["p_av"][:, -1] - rec["ph"]
+    gap_hv, gaps_av = gaps(rec)
     late = t >= exclude_start
     out = {
         "final_position_av": [round(float(x), 4) for x in rec["final"]["p_av"]],
@@ -148,9 +252,8 @@ def metrics(rec, exclude_start=5.0):
         "min_gap_hv_av": float(gap_hv.min()),
     }
     if rec["n_av"] > 1:
-        gaps = rec["p_av"][:, :-1] - rec["p_av"][:, 1:]
-        out["min_gap_av_av"] = float(gaps.min())
-        out["min_gap_av_av_after_5s"] = float(gaps[late].min())
+        out["min_gap_av_av"] = float(gaps_av.min())
+        out["min_gap_av_av_after_5s"] = float(gaps_av[late].min())
     else:
         out["min_gap_av_av"] = None
         out["min_gap_av_av_after_5s"] = None

@@ -1,6 +1,8 @@
-"""MPC of the AVs ahead of a human driver: nominal, GP-MPC (eq. 21) and CSM (eq. 22).
+"""MPC of the AVs ahead of a human driver in CasADi: nominal, GP-MPC (eq. 21) and CSM (eq. 22).
 
-Each controller is one CasADi ``nlpsol`` built once; the measurements enter as
+The reference formulation behind ``mpc.solver.name: sqp | ipopt`` (the default
+``qp`` is :mod:`pipeline.mpc.qp`, which falls back to this controller's IPOPT
+path on a step it cannot solve).  Each controller is one CasADi ``nlpsol`` built once; the measurements enter as
 solver parameters, and every call is warm-started from the previous solution
 shifted by one step (IPOPT: primal and dual; the SQP path: primal, see
 ``solve``).  The default solver is CasADi's ``sqpmethod`` with the DAQP
@@ -29,73 +31,19 @@ one step old is an accurate stand-in for a slowly varying quantity; the
 benchmark and the ``variance_effect`` metrics measure both.
 """
 
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
-from scipy.stats import norm
 
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
+from pipeline.mpc.measurement import Measurement, Measurements  # noqa: F401  (Measurement: re-exported)
+from pipeline.mpc.settings import KINDS, Settings, tightening  # noqa: F401  (Settings: re-exported)
 
-KINDS = ("nominal", "gp", "csm")
 QPSOL_OPTIONS = {
     "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": True},
     "qpoases": {"printLevel": "none", "error_on_fail": True},
     "daqp": {"error_on_fail": True},
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-9, "eps_rel": 1e-9, "polish": True}, "error_on_fail": True},
 }
-
-
-@dataclass(frozen=True)
-class Settings:
-    """Controller settings (paper Sec. 4.1 defaults in params.yaml ``mpc``)."""
-
-    T: float = 0.1
-    N: int = 10
-    Q1: float = 5.0
-    Q2: float = 5.0
-    R: float = 10.0
-    acc_min: float = -5.0
-    acc_max: float = 5.0
-    v_min: float = -35.0
-    v_max: float = 35.0
-    p_def: float = 0.95
-    delta: float = 20.0
-    delta_ext: float = 0.0
-    n_av: int = 2
-    slack_l1: float = 1.0e4
-    slack_l2: float = 1.0e2
-    variance: str = "plan"
-    max_iter: int = 200
-    tol: float = 1.0e-8
-    solver: str = "sqp"        # sqp (sqpmethod + a QP solver, IPOPT fallback on failure) | ipopt
-    sqp_max_iter: int = 20     # SQP iterations before handing the step to IPOPT
-    qpsol: str = "daqp"        # QP solver of the SQP path (CasADi conic plugin: daqp, qpoases, qrqp, osqp)
-    jit: bool = False          # compile the NLP functions to C (needs a C compiler)
-
-
-def tightening(p_def, variance, sqrt=np.sqrt):
-    """The chance-constraint margin of eq. (20)/(21h): ``phi^-1(p_def) sqrt(Sigma)``.
-
-    ``sqrt`` is ``numpy.sqrt`` for numbers and ``casadi.sqrt`` inside the controller.
-    """
-    return float(norm.ppf(p_def)) * sqrt(variance)
-
-
-@dataclass
-class Measurement:
-    """What the controller sees at step k.
-
-    ``vh_hist`` / ``vl_hist``: HV velocities ``v^H_k, v^H_{k-1}, ..., v^H_{k-4}`` and
-    last-AV velocities ``v^{N_a}_{k-1}, ..., v^{N_a}_{k-4}`` (newest first).
-    """
-
-    v_av: np.ndarray
-    p_av: np.ndarray
-    p_h: float
-    vh_hist: np.ndarray
-    vl_hist: np.ndarray
-    v_ref: np.ndarray
 
 
 class Controller:
@@ -119,11 +67,12 @@ class Controller:
             raise ValueError(f"unknown controller {kind!r}; use one of {', '.join(KINDS)}")
         if kind == "gp" and gp is None:
             raise ValueError("the gp controller needs a GP")
-        if settings.variance not in ("symbolic", "plan"):
-            raise ValueError("settings.variance must be 'symbolic' or 'plan'")
+        if settings.solver not in ("sqp", "ipopt"):
+            raise ValueError("Controller is the CasADi reference (solver sqp or ipopt); "
+                             "solver 'qp' is pipeline.mpc.qp.QPController")
         self.kind, self.s, self.arx, self.gp = kind, settings, arx, gp
         self._build()
-        self._prev = None
+        self.reset(1)
 
     # -- problem ------------------------------------------------------------
     def _build(self):
@@ -269,27 +218,90 @@ class Controller:
             k += n
         return np.concatenate(out) if out else np.zeros(0)
 
-    def reset(self):
-        self._prev = None
+    def reset(self, batch=1):
+        """Start ``batch`` new rollouts (no warm start carried over)."""
+        self.batch = int(batch)
+        self._prevs = [None] * self.batch
+        self.plan = None
+
+    @property
+    def _prev(self):
+        return self._prevs[0]
+
+    @_prev.setter
+    def _prev(self, value):
+        self._prevs[0] = value
 
     def _params(self, m, var_plan):
         return np.concatenate([m.v_av, m.p_av, [m.p_h], m.vh_hist, m.vl_hist, m.v_ref, var_plan])
 
-    def solve(self, m):
-        """Solve at measurement ``m``; return ``(acc_0 per AV, info dict)``."""
+    def plan_variance(self, m, x0):
+        """``Sigma^d`` along the plan ``x0`` (``plan`` mode), zeros for the other kinds and modes."""
         s = self.s
-        if self._prev is None:
+        if self.kind == "gp" and s.variance == "plan":
+            acc_guess = np.asarray(x0)[: s.N * s.n_av].reshape(s.n_av, s.N).T
+            return np.asarray(self._var_fn(acc_guess, m.v_av, m.vh_hist, m.vl_hist)).ravel()
+        return np.zeros(s.N)
+
+    def solve(self, m):
+        """One step of every rollout of the batch (:class:`Measurements`), or of one :class:`Measurement`.
+
+        Returns ``(acc, info)``: for a batch, ``acc`` (B, n_av) and ``info`` a dict of arrays (B,)
+        (the keys of :meth:`pipeline.mpc.qp.QPController.solve`); for one measurement ``acc`` (n_av,)
+        and a dict of numbers.
+        """
+        if isinstance(m, Measurement):
+            out = self._solve_one(m, 0)
+            self.plan = self._last_x0
+            return out
+        if len(m) != self.batch:
+            raise ValueError(f"{len(m)} measurements for a batch of {self.batch}; call reset({len(m)}) first")
+        out, plans = [], []
+        for b in range(len(m)):
+            out.append(self._solve_one(m.row(b), b))
+            plans.append(self._last_x0)
+        self.plan = np.array(plans)
+        info = {k: np.array([o[1][k] for o in out]) for k in out[0][1]}
+        return np.array([o[0] for o in out]), info
+
+    def _solve_one(self, m, b):
+        prev = self._prevs[b]
+        if prev is None:
             x0 = np.zeros(self.nx)
             lam_x0, lam_g0 = np.zeros(self.nx), np.zeros(self.ng)
         else:
-            x0 = self._shift(self._prev["x"], self._x_shapes)
-            lam_x0 = self._shift(self._prev["lam_x"], self._x_shapes)
-            lam_g0 = self._shift(self._prev["lam_g"], self._g_shapes)
+            x0 = self._shift(prev["x"], self._x_shapes)
+            lam_x0 = self._shift(prev["lam_x"], self._x_shapes)
+            lam_g0 = self._shift(prev["lam_g"], self._g_shapes)
+        var_plan = self.plan_variance(m, x0)
+        self._last_x0 = x0
+        sol, stats, fallback = self._nlp_solve(m, x0, lam_x0, lam_g0, var_plan)
+        x = np.asarray(sol["x"]).ravel()
+        self._prevs[b] = {"x": x, "lam_x": np.asarray(sol["lam_x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
+        s = self.s
+        N, na = s.N, s.n_av
+        acc = x[: N * na].reshape(na, N).T
+        slack = x[N * na:]
+        traj = self._traj(x, self._params(m, var_plan))
+        info = {
+            "status": stats["return_status"], "success": bool(stats["success"]),
+            "iterations": int(stats.get("iter_count", -1)), "fallback": fallback,
+            "slack_sum": float(np.sum(slack)), "slack_max": float(np.max(slack)) if slack.size else 0.0,
+            "margin_1": float(np.asarray(traj[2]).ravel()[0]),
+        }
+        return acc[0].copy(), info
 
-        var_plan = np.zeros(s.N)
-        if self.kind == "gp" and s.variance == "plan":
-            acc_guess = x0[: s.N * s.n_av].reshape(s.n_av, s.N).T
-            var_plan = np.asarray(self._var_fn(acc_guess, m.v_av, m.vh_hist, m.vl_hist)).ravel()
+    def solve_from(self, m, x0, var_plan=None):
+        """Solve at measurement ``m`` from the start ``x0`` with the plan variance ``var_plan``
+        (default: along ``x0``); ``(x, success)``.  Leaves the rollouts' warm starts alone.
+        ``x0`` may hold the accelerations only (slacks start at zero)."""
+        x0 = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx - len(x0))])
+        var_plan = self.plan_variance(m, x0) if var_plan is None else np.asarray(var_plan, dtype=float)
+        sol, stats, _ = self._nlp_solve(m, x0, np.zeros(self.nx), np.zeros(self.ng), var_plan)
+        return np.asarray(sol["x"]).ravel(), bool(stats["success"])
+
+    def _nlp_solve(self, m, x0, lam_x0, lam_g0, var_plan):
+        s = self.s
         args = dict(x0=x0, lam_x0=lam_x0, lam_g0=lam_g0, p=self._params(m, var_plan),
                     lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         try:
@@ -312,16 +324,4 @@ class Controller:
             sol = self._fallback(**args)
             stats = self._fallback.stats()
             fallback = True
-        x = np.asarray(sol["x"]).ravel()
-        self._prev = {"x": x, "lam_x": np.asarray(sol["lam_x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
-        N, na = s.N, s.n_av
-        acc = x[: N * na].reshape(na, N).T
-        slack = x[N * na:]
-        traj = self._traj(x, self._params(m, var_plan))
-        info = {
-            "status": stats["return_status"], "success": bool(stats["success"]),
-            "iterations": int(stats.get("iter_count", -1)), "fallback": fallback,
-            "slack_sum": float(np.sum(slack)), "slack_max": float(np.max(slack)) if slack.size else 0.0,
-            "margin_1": float(np.asarray(traj[2]).ravel()[0]),
-        }
-        return acc[0].copy(), info
+        return sol, stats, fallback

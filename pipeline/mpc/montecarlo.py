@@ -1,11 +1,13 @@
-"""Monte-Carlo closed loop: seeded rollouts of one controller against a stochastic HV, and their summary.
+"""Monte-Carlo closed loop: seeded rollouts of one controller against a stochastic HV, in lockstep, and their summary.
 
-A rollout is :func:`pipeline.mpc.closed_loop.run` with a :class:`Plant` that
-draws the HV's deviation from the plant GP's predictive distribution (see
-:mod:`pipeline.mpc.closed_loop`).  Its random stream depends only on
-``(seed, scenario, plant, index)`` (:func:`rollout_rng`), not on the controller
-or on which process runs it: every controller faces the same draws (common
-random numbers) and a rerun gives the same numbers.
+A batch of rollouts is one :func:`pipeline.mpc.closed_loop.run` with a
+:class:`Plant` of ``B`` rollouts that draws each HV's deviation from the plant
+GP's predictive distribution (see :mod:`pipeline.mpc.closed_loop`).  A
+rollout's random stream depends only on ``(seed, scenario, plant, index)``
+(:func:`rollout_rng`), not on the controller, on the batch it is run in or on
+which process runs it: every controller faces the same draws (common random
+numbers), and a rollout run alone gives the numbers it gives in any batch
+(bit for bit; ``tests/test_engine.py``).
 """
 
 import zlib
@@ -13,7 +15,11 @@ import zlib
 import numpy as np
 
 from pipeline import stats
-from pipeline.mpc.closed_loop import Plant, initial_positions, metrics, run
+from pipeline.mpc.closed_loop import Plant, gaps, initial_positions, run
+
+#: per-rollout summary columns of :func:`rollouts`
+SUMMARY = ("min_gap", "min_gap_av_av", "collision", "frac_steps_gap_ok", "run_gap_ok", "distance_av1", "distance_hv",
+           "slack_total", "steps_with_slack", "solver_failures", "ipopt_fallbacks", "qp_iterations_mean")
 
 
 def rollout_rng(seed, scenario, plant, index):
@@ -22,16 +28,16 @@ def rollout_rng(seed, scenario, plant, index):
     return np.random.default_rng(np.random.SeedSequence(key))
 
 
-def rollout(controller, plant_arx, plant_gp, s, segments, duration, spacing, rng, correlation=0.0,
-            include_noise=True, exclude_start=5.0):
-    """One closed loop against a stochastic HV; ``(summary, gap_hv_av)``.
+def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rngs, correlation=0.0,
+             include_noise=True, exclude_start=5.0):
+    """Closed loops of ``len(rngs)`` rollouts in lockstep against stochastic HVs; ``(summary, gap_hv_av)``.
 
     Parameters
     ----------
-    controller : Controller
+    controller : QPController or Controller
     plant_arx : ARX
         The plant HV's eq. (3) model.
-    plant_gp : PortableGP
+    plant_gp : PortableGP or GriddedGP
         The plant HV's discrepancy GP (mean and predictive variance).
     s : Settings
         The controller settings (``T``, ``N``, ``n_av``, ``delta``).
@@ -39,8 +45,8 @@ def rollout(controller, plant_arx, plant_gp, s, segments, duration, spacing, rng
         Reference-speed segments of the scenario.
     duration, spacing : float
         Run length (s) and initial spacing (m).
-    rng : numpy.random.Generator or None
-        ``None`` gives the deterministic plant of eq. (13).
+    rngs : list of numpy.random.Generator, or an int
+        One generator per rollout; an int ``B`` runs ``B`` deterministic plants (eq. 13).
     correlation : float
         AR(1) coefficient of the standardised draws.
     include_noise : bool
@@ -50,29 +56,32 @@ def rollout(controller, plant_arx, plant_gp, s, segments, duration, spacing, rng
 
     Returns
     -------
-    summary : dict
-        ``min_gap`` (HV to last AV after ``exclude_start``), ``min_gap_av_av``,
-        ``collision`` (any gap <= 0 at any time), ``frac_steps_gap_ok`` (share of
-        steps after ``exclude_start`` with gap >= Delta), ``run_gap_ok`` (all of them),
-        ``distance_av1`` / ``distance_hv`` (m), ``slack_total``, ``steps_with_slack``,
-        ``solver_failures``, ``seconds``.
-    gap : ndarray
+    summary : dict of ndarray (B,)
+        ``min_gap`` (HV to last AV after ``exclude_start``), ``min_gap_av_av`` (inf with one AV),
+        ``collision`` (any gap <= 0 at any time), ``frac_steps_gap_ok`` (share of steps after
+        ``exclude_start`` with gap >= Delta), ``run_gap_ok`` (all of them), ``distance_av1`` /
+        ``distance_hv`` (m), ``slack_total``, ``steps_with_slack``, ``solver_failures``,
+        ``ipopt_fallbacks``, ``qp_iterations_mean``.
+    gap : ndarray (B, steps)
         HV to last AV gap at every step.
     """
     p_av, p_h = initial_positions(s.n_av, spacing)
-    plant = Plant(arx=plant_arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h, rng=rng, correlation=correlation,
-                  include_noise=include_noise)
+    stochastic = not isinstance(rngs, (int, np.integer))
+    plant = Plant(arx=plant_arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h, batch=None if stochastic else int(rngs),
+                  rngs=rngs if stochastic else None, correlation=correlation, include_noise=include_noise)
     rec = run(controller, plant, segments, duration, s.T, s.N)
-    m = metrics(rec, exclude_start)
-    gap = rec["p_av"][:, -1] - rec["ph"]
-    ok = gap[rec["t"] >= exclude_start] >= s.delta
-    av_av = m["min_gap_av_av_after_5s"]
+    gap, gap_av = gaps(rec)
+    late = rec["t"] >= exclude_start
+    ok = gap[:, late] >= s.delta
     summary = {
-        "min_gap": m["min_gap_hv_av_after_5s"], "min_gap_av_av": np.inf if av_av is None else av_av,
-        "collision": m["collision"], "frac_steps_gap_ok": float(ok.mean()), "run_gap_ok": bool(ok.all()),
-        "distance_av1": float(rec["final"]["p_av"][0] - p_av[0]), "distance_hv": float(rec["final"]["p_h"] - p_h),
-        "slack_total": m["slack_total"], "steps_with_slack": m["steps_with_slack"],
-        "solver_failures": m["solver_failures"], "seconds": float(rec["solve_s"].sum()),
+        "min_gap": gap[:, late].min(axis=1),
+        "min_gap_av_av": gap_av[:, late].min(axis=(1, 2)) if s.n_av > 1 else np.full(plant.batch, np.inf),
+        "collision": (gap.min(axis=1) <= 0.0) | ((gap_av.min(axis=(1, 2)) <= 0.0) if s.n_av > 1 else False),
+        "frac_steps_gap_ok": ok.mean(axis=1), "run_gap_ok": ok.all(axis=1),
+        "distance_av1": rec["final"]["p_av"][:, 0] - p_av[0], "distance_hv": rec["final"]["p_h"] - p_h,
+        "slack_total": rec["slack_sum"].sum(axis=1), "steps_with_slack": (rec["slack_max"] > 1e-6).sum(axis=1),
+        "solver_failures": (~rec["success"].astype(bool)).sum(axis=1), "ipopt_fallbacks": rec["fallback"].sum(axis=1),
+        "qp_iterations_mean": rec["iterations"].mean(axis=1),
     }
     return summary, gap
 
@@ -82,8 +91,8 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
 
     Parameters
     ----------
-    rows : list of dict
-        :func:`rollout` summaries.
+    rows : mapping of column -> array, or list of dict
+        Per-rollout summaries (the columns of :func:`rollouts`), e.g. a DataFrame.
     p_def : float
         The chance constraint's target probability, compared with the delivered ones.
 
@@ -97,8 +106,10 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
         ``slack_total`` with percentile-bootstrap intervals over rollouts
         (:mod:`pipeline.stats`).
     """
-    n = len(rows)
-    col = {k: np.array([r[k] for r in rows], dtype=float) for k in rows[0]}
+    if isinstance(rows, list):
+        rows = {k: [r[k] for r in rows] for k in rows[0]}
+    col = {k: np.asarray(rows[k], dtype=float) for k in rows.keys() if k in SUMMARY}
+    n = len(col["min_gap"])
     boot = dict(confidence=confidence, resamples=resamples, seed=seed)
     out = {"rollouts": n, "p_def": p_def, "confidence": confidence}
     for name, key in (("collision_rate", "collision"), ("p_run_gap_ok", "run_gap_ok")):
@@ -114,4 +125,7 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
         out[key] = stats.estimate(col[key], np.mean, **boot)
     out["steps_with_slack_mean"] = float(col["steps_with_slack"].mean())
     out["solver_failures"] = int(col["solver_failures"].sum())
+    if "ipopt_fallbacks" in col:
+        out["ipopt_fallbacks"] = int(col["ipopt_fallbacks"].sum())
+        out["qp_iterations_mean"] = float(col["qp_iterations_mean"].mean())
     return out

@@ -60,8 +60,8 @@ class ReferenceController(Controller):
                 "ipopt.tol": self.s.tol}
         return ca.nlpsol("mpc_reference", "ipopt", self._nlp, opts)
 
-    def solve(self, m):
+    def _solve_one(self, m, b):
         """Rebuild the whole problem and solver, then solve from a cold start."""
         self._build()
-        self._prev = None
-        return super().solve(m)
+        self._prevs[b] = None
+        return super()._solve_one(m, b)

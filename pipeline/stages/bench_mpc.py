@@ -1,13 +1,20 @@
-"""Command/stage ``bench-mpc``: per-step wall time of the controller call -> reports/metrics/bench_mpc.json.
+"""Command/stage ``bench-mpc``: wall time of the controller call -> reports/metrics/bench_mpc.json.
 
-One closed-loop braking run per controller (``gp`` with the sparse GP, N = 10,
-in both variance modes and with IPOPT; ``nominal``; ``csm``), timed around the
-full ``Controller.solve`` call, in one process; the final positions of each run
-show what the variance mode and the solver change in the outcome.  The reference formulation (the
-published code's approach, :mod:`pipeline.mpc.reference`) is timed on the
-measurements of the ``gp`` run at ``reference_steps`` evenly spaced steps,
-rebuilt and cold-started each time as that code does; its first control is
-compared with ours at the same steps.
+One closed loop per controller (``mpc.bench.scenario``, the ``mpc`` stage's plant)
+with the QP engine (``solver: qp``), keeping each step's measurement and plan.
+The controller call is then timed on those recorded steps in order, from a
+reset controller, ``repeats`` times (the per-step median over repeats is what
+the statistics summarise; the call inside the closed loop, where the plant's
+exact GP shares the caches, is reported too).  On the same recorded states
+the CasADi IPOPT controller is solved from the same plan and its first
+control compared with the QP engine's (largest and median difference).
+
+References, timed in the same run: the CasADi ``sqp`` and ``ipopt`` paths of
+the GP-MPC (closed loops), the GP-MPC with the variance in the decision
+variables (``variance: symbolic``), the published code's formulation
+(:mod:`pipeline.mpc.reference`, rebuilt and cold-started every step, at
+``reference_steps`` recorded steps) and, when the optional ``do-mpc`` package is
+installed, the nominal problem in do-mpc (:mod:`pipeline.mpc.dompc`).
 """
 
 import platform
@@ -16,61 +23,137 @@ import time
 import numpy as np
 
 from pipeline import config
+from pipeline.artifacts import load_arx, load_gp
 from pipeline.atomic import write_json
-from pipeline.mpc.closed_loop import run
-from pipeline.mpc.controller import Controller
+from pipeline.mpc.closed_loop import Plant, make_controller, run_one
+from pipeline.mpc.measurement import Measurements
 from pipeline.mpc.reference import ReferenceController
 from pipeline.progress import progress
-from pipeline.stages.discretise import load_arx
-from pipeline.stages.mpc import load_gp, make_plant, segments_of, settings
+from pipeline.study import initial_state, mpc_settings, scenario_segments
+
+TARGETS = {"gp_median_ms": 0.1, "gp_p99_ms": 0.5, "nominal_median_ms": 0.05, "csm_median_ms": 0.05,
+           "control_difference_median": 1e-4}
 
 
 def _summary(seconds):
     ms = 1e3 * np.asarray(seconds)
-    return {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max()),
-            "mean_ms": float(ms.mean()), "steps": int(len(ms))}
+    return {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)),
+            "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()), "mean_ms": float(ms.mean()),
+            "steps": int(len(ms))}
+
+
+def replay_times(ctrl, measurements, repeats):
+    """Per-step wall time (s) of ``ctrl.solve`` on the recorded ``measurements`` in order, median over repeats."""
+    batches = [Measurements.stack([m]) for m in measurements]
+    times = np.empty((repeats, len(batches)))
+    for r in range(repeats):
+        ctrl.reset(1)
+        for k, m in enumerate(batches):
+            t0 = time.perf_counter()
+            ctrl.solve(m)
+            times[r, k] = time.perf_counter() - t0
+    return np.median(times, axis=0)
+
+
+def control_differences(kind, params, rec, arx, gp):
+    """Largest and median |first control - IPOPT's| over the recorded states (IPOPT from the same plan)."""
+    ref = make_controller(kind, mpc_settings(params, solver="ipopt"), arx=arx, gp=gp)
+    diffs = []
+    for m, plan, acc in progress(list(zip(rec["measurements"], rec["plans"], rec["acc"])), desc=f"ipopt {kind}",
+                                 unit="step"):
+        x, _ = ref.solve_from(m, plan)
+        diffs.append(float(np.max(np.abs(x[np.arange(len(acc)) * ref.s.N] - acc))))
+    return {"max_abs_control_difference_to_ipopt": float(np.max(diffs)),
+            "median_abs_control_difference_to_ipopt": float(np.median(diffs))}
 
 
 def main(params):
     p = config.section(params, "mpc")
-    scenario = p["bench"]["scenario"]
+    b = p["bench"]
+    scenario = b["scenario"]
+    segments = scenario_segments(params, scenario)
     arx = load_arx(params)
-    sparse, plant_gp = load_gp("sparse"), load_gp(p["plant_gp"])
-    out = {"scenario": scenario, "N": p["N"], "n_av": p["n_av"], "machine": {"python": platform.python_version(),
-           "processor": platform.processor() or platform.machine()}, "controllers": {}}
-    gp_meas = gp_controls = None
-    for name, kind, overrides in (("gp", "gp", {}), ("gp_symbolic_variance", "gp", {"variance": "symbolic"}),
-                                  ("gp_ipopt", "gp", {"solver": "ipopt"}), ("nominal", "nominal", {}),
-                                  ("csm", "csm", {})):
-        s = settings(params, **overrides)
+    sparse, plant_gp = load_gp(p["controller_gp"]), load_gp(p["plant_gp"])
+    out = {"scenario": scenario, "N": p["N"], "n_av": p["n_av"], "repeats": b["repeats"],
+           "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
+           "controllers": {}}
+
+    def closed_loop(kind, keep=False, **overrides):
+        s = mpc_settings(params, **overrides)
         t0 = time.perf_counter()
-        ctrl = Controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
+        ctrl = make_controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
         build = time.perf_counter() - t0
-        rec = run(ctrl, make_plant(params, s, plant_gp), segments_of(params, scenario), p["duration"], s.T, s.N,
-                  keep_measurements=(name == "gp"))
-        if name == "gp":
-            gp_meas, gp_controls = rec["measurements"], rec["acc"]
-        outcome = {"final_position_av": [round(float(x), 4) for x in rec["final"]["p_av"]],
+        p_av, p_h = initial_state(params, s.n_av)
+        rec = run_one(ctrl, Plant(arx, plant_gp, s.T, p_av, p_h), segments, p["duration"], s.T, s.N, keep)
+        outcome = {"build_s": build, "solver": s.solver, "variance": s.variance if kind == "gp" else None,
+                   "iterations_median": float(np.median(rec["iterations"])),
+                   "iterations_max": int(np.max(rec["iterations"])), "ipopt_fallbacks": int(rec["fallback"].sum()),
+                   "final_position_av": [round(float(x), 4) for x in rec["final"]["p_av"]],
                    "final_position_hv": round(float(rec["final"]["p_h"]), 4)}
-        out["controllers"][name] = {**_summary(rec["solve_s"]), "build_s": build,
-                                    "iterations_median": float(np.median(rec["iterations"])),
-                                    "solver": s.solver, "variance": s.variance if kind == "gp" else None, **outcome}
-    ref = ReferenceController(settings(params), arx, sparse)
-    idx = np.unique(np.linspace(0, len(gp_meas) - 1, p["bench"]["reference_steps"]).astype(int))
+        return ctrl, rec, outcome
+
+    recorded = {}
+    for kind in ("gp", "nominal", "csm"):
+        ctrl, rec, outcome = closed_loop(kind, keep=True, solver="qp")
+        recorded[kind] = rec
+        replay = replay_times(ctrl, rec["measurements"], b["repeats"])
+        out["controllers"][kind] = {**_summary(replay), **outcome, "in_loop": _summary(rec["solve_s"]),
+                                    **control_differences(kind, params, rec, arx, sparse)}
+    for name, kind, overrides in (("gp_sqp", "gp", {"solver": "sqp"}), ("gp_ipopt", "gp", {"solver": "ipopt"}),
+                                  ("gp_symbolic_variance", "gp", {"solver": "sqp", "variance": "symbolic"}),
+                                  ("nominal_ipopt", "nominal", {"solver": "ipopt"})):
+        _, rec, outcome = closed_loop(kind, **overrides)
+        out["controllers"][name] = {**_summary(rec["solve_s"]), **outcome}
+    # the published code's formulation, on recorded GP-MPC states
+    ref = ReferenceController(mpc_settings(params, solver="ipopt"), arx, sparse)
+    gp_rec = recorded["gp"]
+    idx = np.unique(np.linspace(0, len(gp_rec["measurements"]) - 1, b["reference_steps"]).astype(int))
     times, diffs = [], []
     for k in progress(idx, desc="bench reference", unit="step"):
         t0 = time.perf_counter()
-        acc, _ = ref.solve(gp_meas[k])
+        acc, _ = ref.solve(gp_rec["measurements"][k])
         times.append(time.perf_counter() - t0)
-        diffs.append(float(np.max(np.abs(acc - gp_controls[k]))))
+        diffs.append(float(np.max(np.abs(acc - gp_rec["acc"][k]))))
     out["controllers"]["reference_callback_fd_lbfgs_rebuild"] = {
         **_summary(times), "max_abs_control_difference_to_gp": float(np.max(diffs)),
         "median_abs_control_difference_to_gp": float(np.median(diffs))}
-    gp_med = out["controllers"]["gp"]["median_ms"]
-    ref_med = out["controllers"]["reference_callback_fd_lbfgs_rebuild"]["median_ms"]
-    out["speedup_gp_vs_reference_median"] = ref_med / gp_med
-    out["targets"] = {"gp_median_ms_max": 3.0, "speedup_min": 20.0,
-                      "gp_median_met": gp_med <= 3.0, "speedup_met": ref_med / gp_med >= 20.0}
+    out["do_mpc"] = _do_mpc(params, arx, segments, recorded["nominal"])
+    c = out["controllers"]
+    gp_med = c["gp"]["median_ms"]
+    out["ratios"] = {"reference_over_gp": c["reference_callback_fd_lbfgs_rebuild"]["median_ms"] / gp_med,
+                     "gp_sqp_over_gp": c["gp_sqp"]["median_ms"] / gp_med,
+                     "gp_ipopt_over_gp": c["gp_ipopt"]["median_ms"] / gp_med,
+                     "nominal_ipopt_over_nominal": c["nominal_ipopt"]["median_ms"] / c["nominal"]["median_ms"]}
+    if out["do_mpc"].get("median_ms"):
+        out["ratios"]["do_mpc_over_nominal"] = out["do_mpc"]["median_ms"] / c["nominal"]["median_ms"]
+    out["speedup_gp_vs_reference_median"] = out["ratios"]["reference_over_gp"]
+    out["targets"] = {**TARGETS,
+                      "gp_median_met": gp_med <= TARGETS["gp_median_ms"],
+                      "gp_p99_met": c["gp"]["p99_ms"] <= TARGETS["gp_p99_ms"],
+                      "nominal_median_met": c["nominal"]["median_ms"] <= TARGETS["nominal_median_ms"],
+                      "csm_median_met": c["csm"]["median_ms"] <= TARGETS["csm_median_ms"],
+                      "control_difference_met": all(c[k]["median_abs_control_difference_to_ipopt"]
+                                                    <= TARGETS["control_difference_median"] for k in ("gp", "nominal", "csm"))}
     write_json(config.BENCH_MPC, out)
-    print(f"bench-mpc: gp median {gp_med:.2f} ms, reference median {ref_med:.1f} ms, ratio {ref_med / gp_med:.0f}x")
+    print(f"bench-mpc: controller call median (p99) gp {gp_med:.3f} ({c['gp']['p99_ms']:.3f}) ms, nominal "
+          f"{c['nominal']['median_ms']:.3f} ms, csm {c['csm']['median_ms']:.3f} ms; reference "
+          f"{c['reference_callback_fd_lbfgs_rebuild']['median_ms']:.1f} ms ({out['ratios']['reference_over_gp']:.0f}x); "
+          f"median |control - IPOPT| gp {c['gp']['median_abs_control_difference_to_ipopt']:.1e}")
     return out
+
+
+def _do_mpc(params, arx, segments, nominal_rec):
+    """The nominal problem in do-mpc (optional dependency), timed on the nominal closed loop's recorded states."""
+    try:
+        from pipeline.mpc.dompc import DoMPCNominal
+    except ImportError as exc:
+        return {"measured": False, "why": f"do-mpc is not installed ({exc.name}): pip install do-mpc"}
+    ctrl = DoMPCNominal(mpc_settings(params, solver="ipopt"), arx)
+    times, diffs = [], []
+    for m, acc in progress(list(zip(nominal_rec["measurements"], nominal_rec["acc"])), desc="bench do-mpc", unit="step"):
+        t0 = time.perf_counter()
+        u = ctrl.solve(m)
+        times.append(time.perf_counter() - t0)
+        diffs.append(float(np.max(np.abs(u - acc))))
+    return {"measured": True, **_summary(times), "max_abs_control_difference_to_nominal": float(np.max(diffs)),
+            "median_abs_control_difference_to_nominal": float(np.median(diffs))}

@@ -3,10 +3,10 @@
 import pandas as pd
 
 from pipeline import config
+from pipeline.artifacts import load_arx
 from pipeline.atomic import atomic_path
 from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
-from pipeline.stages.discretise import load_arx
 
 
 def main(params):

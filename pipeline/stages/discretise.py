@@ -3,13 +3,9 @@
 import json
 
 from pipeline import config
+from pipeline.artifacts import GROUPS
 from pipeline.atomic import write_json
-from pipeline.errors import PipelineError
-from pipeline.hv.arx import ARX
 from pipeline.hv.tf import HumanTF
-
-#: ``hv_model.arx_source`` prefixes and the models/arx.json section each names
-GROUPS = {"driver": "drivers", "dataset": "datasets", "without": "leave_one_driver_out"}
 
 
 def main(params):
@@ -28,24 +24,3 @@ def main(params):
         out[section] = {name: entry(HumanTF(**fit["tf"])) for name, fit in tf_data.get(section, {}).items()}
     write_json(config.ARX_JSON, out)
     return out
-
-
-def arx_entry(data, source):
-    """The models/arx.json entry named by an ``hv_model.arx_source`` value."""
-    if source in ("paper", "fitted"):
-        return data[source]
-    kind, _, name = str(source).partition(":")
-    if kind not in GROUPS or not name:
-        raise PipelineError(f"params.yaml: hv_model.arx_source = {source!r}; use paper, fitted, "
-                            "driver:NAME, dataset:FILE or without:NAME")
-    known = data.get(GROUPS[kind], {})
-    if name not in known:
-        raise PipelineError(f"params.yaml: hv_model.arx_source = {source!r}: {config.ARX_JSON} has no {kind} "
-                            f"{name!r} (has {', '.join(sorted(known)) or 'none'})")
-    return known[name]
-
-
-def load_arx(params=None, source=None):
-    """The ARX model the later stages use (``hv_model.arx_source``, or ``source``)."""
-    source = source or config.section(params, "hv_model", "arx_source")
-    return ARX.from_dict(arx_entry(json.loads(config.ARX_JSON.read_text()), source))

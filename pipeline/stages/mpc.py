@@ -10,56 +10,22 @@ import numpy as np
 import pandas as pd
 
 from pipeline import config, plots
+from pipeline.artifacts import load_arx, load_gp
 from pipeline.atomic import Staged
-from pipeline.errors import PipelineError
-from pipeline.gp.portable import PortableGP
-from pipeline.mpc.closed_loop import Plant, initial_positions, metrics, run
-from pipeline.mpc.controller import Controller, Settings
-from pipeline.stages.discretise import load_arx
-
-
-def settings(params, **overrides):
-    """:class:`Settings` from the ``mpc`` params section."""
-    p = config.section(params, "mpc")
-    kw = dict(T=params["sample_time"], N=p["N"], Q1=p["Q1"], Q2=p["Q2"], R=p["R"], acc_min=p["acc"][0],
-              acc_max=p["acc"][1], v_min=p["v"][0], v_max=p["v"][1], p_def=p["p_def"], delta=p["delta"],
-              delta_ext=p["delta_ext"], n_av=p["n_av"], slack_l1=p["slack"]["l1"], slack_l2=p["slack"]["l2"],
-              variance=p["variance"], solver=p["solver"]["name"], max_iter=p["solver"]["max_iter"],
-              sqp_max_iter=p["solver"]["sqp_max_iter"], qpsol=p["solver"]["qpsol"],
-              tol=p["solver"]["tol"])
-    kw.update(overrides)
-    return Settings(**kw)
-
-
-def load_gp(variant):
-    path = config.GP_MODELS / variant
-    if not (path / "portable.npz").exists():
-        raise PipelineError(f"{path}: no exported GP; run `dvc repro train_gp@{variant}` first")
-    return PortableGP.load(path)
-
-
-def segments_of(params, scenario):
-    scen = config.section(params, "mpc", "scenarios")
-    if scenario not in scen:
-        raise PipelineError(f"params.yaml: mpc.scenarios has no scenario {scenario!r} (has {', '.join(scen)})")
-    return scen[scenario]
-
-
-def make_plant(params, s, plant_gp):
-    """The eq. (12)-(13) plant at the paper's initial conditions (``mpc.initial_spacing``)."""
-    p_av, p_h = initial_positions(s.n_av, config.section(params, "mpc", "initial_spacing"))
-    return Plant(arx=load_arx(params), gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h)
+from pipeline.mpc.closed_loop import Plant, make_controller, metrics, run_one
+from pipeline.study import initial_state, mpc_settings, scenario_segments
 
 
 def simulate(params, scenario, controller_kind, s=None, plant_gp=None, controller_gp=None):
     """Run one closed loop with the params' settings; return ``(record, metrics, plant_gp)``."""
     p = config.section(params, "mpc")
-    s = s or settings(params)
+    s = s or mpc_settings(params)
     arx = load_arx(params)
     cgp = controller_gp if controller_gp is not None else (load_gp(p["controller_gp"]) if controller_kind == "gp" else None)
     pgp = plant_gp if plant_gp is not None else load_gp(p["plant_gp"])
-    ctrl = Controller(controller_kind, s, arx=arx, gp=cgp)
-    rec = run(ctrl, make_plant(params, s, pgp), segments_of(params, scenario), p["duration"], s.T, s.N)
+    ctrl = make_controller(controller_kind, s, arx=arx, gp=cgp)
+    p_av, p_h = initial_state(params, s.n_av)
+    rec = run_one(ctrl, Plant(arx, pgp, s.T, p_av, p_h), scenario_segments(params, scenario), p["duration"], s.T, s.N)
     return rec, metrics(rec, exclude_start=p["exclude_start"]), pgp
 
 
@@ -84,9 +50,9 @@ def trajectory_frame(rec, noise):
 def main(params, scenario, controller):
     rec, m, pgp = simulate(params, scenario, controller)
     p = config.section(params, "mpc")
-    m.update({"scenario": scenario, "controller": controller, "segments": segments_of(params, scenario),
+    m.update({"scenario": scenario, "controller": controller, "segments": scenario_segments(params, scenario),
               "plant_gp": p["plant_gp"], "controller_gp": p["controller_gp"] if controller == "gp" else None,
-              "variance": p["variance"] if controller == "gp" else None,
+              "variance": p["variance"] if controller == "gp" else None, "solver": p["solver"]["name"],
               "hv_model": config.section(params, "hv_model", "arx_source")})
     traj = trajectory_frame(rec, pgp.noise)
     name = f"{scenario}_{controller}"

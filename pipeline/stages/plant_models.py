@@ -9,6 +9,9 @@
     per-driver fit) with a GP trained on that driver's runs only; the controller
     gets the TF fitted to every other driver and a GP
     (``montecarlo.mismatch_gp.controller``) trained on their runs.
+``own/``
+    the controller's own HV model as the plant (``hv_model.arx_source`` and the
+    ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
 ``noise.json``
     the lag-1 autocorrelation of the plant GP's standardised one-step residuals
     on the train runs at the sample rate: the AR(1) coefficient that
@@ -16,7 +19,10 @@
 
 Each model directory holds ``arx.json`` (eq. 3 coefficients) and the GP's
 ``portable.npz``/``portable.json``.  GP training data are every
-``gp_data.subsample``-th sample of the group's runs (all splits).
+``gp_data.subsample``-th sample of the group's runs (all splits).  With
+``montecarlo.plant_gp.form: grid`` every plant's GP is also tabulated
+(``grid.npz``, :mod:`pipeline.gp.grid`) and the interpolation error measured
+at probe states goes into ``summary.json`` (``grids``).
 """
 
 import json
@@ -25,15 +31,13 @@ import numpy as np
 import pandas as pd
 
 from pipeline import config
+from pipeline.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
 from pipeline.atomic import Staged
 from pipeline.gp.discrepancy import INPUTS, discrepancy_frame, training_arrays
 from pipeline.gp.export import to_portable
+from pipeline.gp.grid import tabulate
 from pipeline.gp.train import fit
 from pipeline.progress import progress
-from pipeline.stages.discretise import arx_entry, load_arx
-from pipeline.stages.mpc import load_gp
-
-PLANTS = config.MODELS / "plants"
 
 
 def train_model(runs, arx, variant, params, all_splits):
@@ -69,7 +73,9 @@ def main(params):
         for d in drivers:
             jobs.append((f"lodo/{d}/plant", runs[runs.driver == d], f"driver:{d}", variants["plant"], True))
             jobs.append((f"lodo/{d}/controller", runs[runs.driver != d], f"without:{d}", variants["controller"], True))
-    summary = {"drivers": drivers, "models": {}}
+    summary = {"drivers": drivers, "models": {}, "grids": {}}
+    form = plant_gp_form(params)
+    grids = []   # (name, gp, directory) of every plant GP to tabulate
     with Staged() as out:
         for name, part, source, variant, all_splits in progress(jobs, desc="plant models", unit="model"):
             entry = arx_entry(arx_data, source)
@@ -79,9 +85,22 @@ def main(params):
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": n,
                                        "runs": sorted(part.run_id.unique()), "noise": gp.noise}
-        own_gp = load_gp(config.section(params, "mpc", "plant_gp"))
+            if not name.endswith("/controller"):
+                grids.append((name, gp))
+        plant_gp = config.section(params, "mpc", "plant_gp")
+        own_gp = load_gp(plant_gp)
+        source = config.section(params, "hv_model", "arx_source")
+        entry = arx_entry(arx_data, source)
+        out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
+                                              "gp_dir": str(config.GP_MODELS / plant_gp)})
+        grids.append(("own", own_gp))
+        if form["form"] == "grid":
+            for name, gp in progress(grids, desc="plant GP grids", unit="grid"):
+                grid, err = tabulate(gp, spacing=form["spacing"], margin=form["margin"])
+                grid.save(out.path(PLANTS / name / "grid.npz"))
+                summary["grids"][name] = err.to_dict()
         rho = residual_correlation(pd.read_parquet(config.DISCREPANCY), own_gp)
-        summary["correlation"] = {"estimated": rho, "of": f"models/gp/{config.section(params, 'mpc', 'plant_gp')}",
+        summary["correlation"] = {"estimated": rho, "of": f"models/gp/{plant_gp}",
                                   "method": "lag-1 autocorrelation of standardised one-step residuals, train runs"}
         out.json(PLANTS / "noise.json", summary["correlation"])
         out.json(PLANTS / "summary.json", summary)

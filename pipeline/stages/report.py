@@ -164,20 +164,44 @@ def section_mpc(mpc, bench):
                      " / ".join(fmt(x) for x in row["difference"]) if row.get("difference") else "n/a"])
     figs = [figure(config.FIGURES / "mpc" / f"{r['scenario']}_{r['controller']}.png", f"{r['scenario']} {r['controller']}")
             for r in mpc.get("table")]
-    brow = [[name] + [fmt(bench.get("controllers", name, k)) for k in ("median_ms", "p95_ms", "max_ms")]
-            for name in bench.get("controllers")]
     return "\n".join([
         "## Closed loop against Tables 1-3", "",
         "Each cell: final positions of AV1 / AV2 / HV and the minimum HV-AV gap after 5 s (m).", "",
         table(["scenario", "controller", "ours", "paper", "ours - paper"], rows), "",
         "The plant is ARX + the GP mean learnt here (eq. 13), so absolute positions differ from the paper's, "
         "whose plant carried its own GP; what carries over is the ordering between controllers in each scenario.",
-        "", *figs, "",
+        "", *figs, "", section_bench(bench)])
+
+
+def section_bench(bench):
+    c = bench.get("controllers")
+    rows = []
+    for name, d in c.items():
+        diff = d.get("median_abs_control_difference_to_ipopt")
+        rows.append([name, d.get("solver", ""), fmt(d["median_ms"], 3), fmt(d["p95_ms"], 3), fmt(d.get("p99_ms"), 3),
+                     fmt(d["max_ms"], 3), "" if diff is None else f"{diff:.1e} / {d['max_abs_control_difference_to_ipopt']:.1e}"])
+    dm = bench.get("do_mpc")
+    if dm.get("measured"):
+        rows.append(["do-mpc (nominal)", "ipopt", fmt(dm["median_ms"], 3), fmt(dm["p95_ms"], 3), fmt(dm["p99_ms"], 3),
+                     fmt(dm["max_ms"], 3), f"{dm['median_abs_control_difference_to_nominal']:.1e} (to nominal)"])
+    t = bench.get("targets")
+    r = bench.get("ratios")
+    return "\n".join([
         "## MPC benchmark", "",
-        f"Per-step wall time of the controller call, {bench.get('scenario')} scenario, N = {bench.get('N')}; "
-        f"GP-MPC against the published code's formulation: {fmt(bench.get('speedup_gp_vs_reference_median'), 0)}x "
-        "faster (median).", "",
-        table(["controller", "median ms", "p95 ms", "max ms"], brow)])
+        f"Wall time of one controller call, {bench.get('scenario')} scenario, N = {bench.get('N')}. The QP engine's "
+        "rows (`qp`) are the calls on the recorded closed-loop states in order, median over "
+        f"{bench.get('repeats')} replays; the others are the calls inside their own closed loops. The last column is "
+        "the median / largest |first control - IPOPT's| on the same states, IPOPT started from the same plan.", "",
+        table(["controller", "solver", "median ms", "p95 ms", "p99 ms", "max ms", "vs IPOPT"], rows), "",
+        f"Ratios of medians: published code's formulation / GP-MPC {fmt(r.get('reference_over_gp'), 0)}x, CasADi SQP / "
+        f"QP {fmt(r.get('gp_sqp_over_gp'), 1)}x, IPOPT / QP {fmt(r.get('gp_ipopt_over_gp'), 1)}x"
+        + (f", do-mpc / nominal QP {fmt(r.get('do_mpc_over_nominal'), 0)}x" if r.get("do_mpc_over_nominal") else
+           f"; do-mpc: {dm.get('why', 'not measured')}") + ". "
+        f"Targets: GP-MPC median <= {t.get('gp_median_ms')} ms ({'met' if t.get('gp_median_met') else 'missed'}), "
+        f"p99 <= {t.get('gp_p99_ms')} ms ({'met' if t.get('gp_p99_met') else 'missed'}); nominal and CSM median <= "
+        f"{t.get('nominal_median_ms')} ms ({'met' if t.get('nominal_median_met') and t.get('csm_median_met') else 'missed'}); "
+        f"median control difference <= {t.get('control_difference_median')} m/s^2 "
+        f"({'met' if t.get('control_difference_met') else 'missed'})."])
 
 
 def ci(m, nd=2, pct=False):
@@ -187,13 +211,14 @@ def ci(m, nd=2, pct=False):
     return f"{fmt(k * m['value'], nd)} [{fmt(k * m['ci_low'], nd)}, {fmt(k * m['ci_high'], nd)}]{unit}"
 
 
-def section_montecarlo(mc, sweep, bench, params):
+def section_montecarlo(mc, sweep, bench, scale, params):
     p = config.section(params, "montecarlo")
     res = mc.get("results")
     p_def, delta = mc.get("p_def"), mc.get("delta")
     parts = ["## Safety under uncertain and mismatched drivers (Monte Carlo)", "",
              f"{mc.get('rollouts_total')} seeded rollouts ({p['rollouts']} per scenario x plant x controller, "
-             f"{mc.get('workers')} {mc.get('backend')} workers, {fmt(mc.get('rollouts_per_second'), 2)} rollouts/s). "
+             f"{mc.get('workers')} {mc.get('backend')} workers, {fmt(mc.get('rollouts_per_second'), 2)} rollouts/s, "
+             f"{fmt(mc.get('wall_seconds'), 0)} s). "
              f"The HV deviates from its model by draws of the plant GP's predictive distribution "
              f"({'latent + noise' if p['include_noise'] else 'latent'} variance) each step; plants: "
              + "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)})"
@@ -202,7 +227,7 @@ def section_montecarlo(mc, sweep, bench, params):
              f"{int(100 * p['confidence'])} %: {mc.get('ci_method')}. Gap statistics leave out the first "
              f"{config.section(params, 'mpc', 'exclude_start')} s. *P(step)*: share of steps with HV-AV gap >= "
              f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
-             "below Delta.", ""]
+             "below Delta. " + plant_gp_text(mc.get("plant_gp")), ""]
     answers = []
     for scenario in p["scenarios"]:
         rows = []
@@ -245,8 +270,24 @@ def section_montecarlo(mc, sweep, bench, params):
               f"{bench.get('cpu_count')} CPUs: " + ", ".join(
                   f"{w} worker(s) {fmt(v['rollouts_per_second_median'], 2)} rollouts/s" for w, v in ws.items())
               + (f"; speed-up {fmt(bench.get('speedup'), 2)}x" if "speedup" in bench.data else "")
-              + f"; identical results across worker counts: {bench.get('identical_results')}."]
+              + f"; identical results across worker counts: {bench.get('identical_results')}. One worker per "
+              "controller: " + ", ".join(f"{k} {fmt(v['rollouts_per_second_median_1_worker'], 1)} rollouts/s"
+                                         for k, v in bench.get("controllers").items()) + ".", "",
+              f"`bench-scale`: {scale.get('rollouts')} rollouts of one configuration ({scale.get('scenario')}, plant "
+              f"`{scale.get('plant')}`, {scale.get('controller')}) with {scale.get('workers')} workers in "
+              f"{fmt(scale.get('wall_seconds'), 0)} s ({fmt(scale.get('rollouts_per_second'), 1)} rollouts/s), rows "
+              "streamed to Parquet and the gap percentiles read from memory-mapped traces; peak resident memory "
+              f"{fmt(scale.get('peak_rss_main_mb'), 0)} MB in the main process, "
+              + ", ".join(f"{fmt(m, 0)}" for m in scale.get("peak_rss_workers_mb")) + " MB in the workers."]
     return "\n".join(parts)
+
+
+def plant_gp_text(g):
+    if g.get("form") != "grid":
+        return "The plant GP is evaluated exactly at every step."
+    return (f"The plant GP's mean and variance are tabulated on a {g['spacing']} m/s grid and interpolated "
+            f"(bicubic; exact off the grid): largest error at the probe states {g['mean_max_abs']:.1e} m/s in the "
+            f"mean and {g['var_max_abs']:.1e} m^2/s^2 in the variance over the plant models.")
 
 
 def main(params):
@@ -254,7 +295,7 @@ def main(params):
     ident, gp = Metrics(config.IDENTIFY_METRICS), Metrics(config.GP_METRICS)
     mpc, bench = Metrics(config.MPC_METRICS), Metrics(config.BENCH_MPC)
     mc, sweep = Metrics(config.MONTECARLO_METRICS), Metrics(config.MONTECARLO_SWEEP_METRICS)
-    bench_mc = Metrics(config.BENCH_MONTECARLO)
+    bench_mc, scale = Metrics(config.BENCH_MONTECARLO), Metrics(config.BENCH_SCALE)
     variants = config.section(params, "gp", "variants")
     parts = [
         "# Study report", "",
@@ -262,7 +303,7 @@ def main(params):
         "Generated by `python -m pipeline report`; do not edit by hand.", "",
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_gp(gp, variants), "", section_mpc(mpc, bench), "",
-        section_montecarlo(mc, sweep, bench_mc, params), "",
+        section_montecarlo(mc, sweep, bench_mc, scale, params), "",
     ]
     write_text(REPORT, "\n".join(parts))
     return REPORT

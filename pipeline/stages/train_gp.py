@@ -14,6 +14,7 @@ import pandas as pd
 import torch
 
 from pipeline import config, plots, tracking
+from pipeline.artifacts import load_arx
 from pipeline.atomic import Staged, file_digest
 from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import training_arrays
@@ -22,7 +23,6 @@ from pipeline.gp.export import to_portable
 from pipeline.gp.models import VARIANTS
 from pipeline.gp.train import device_of, fit, hyperparameters
 from pipeline.progress import progress
-from pipeline.stages.discretise import load_arx
 
 
 def latency(gp, a, repeats):

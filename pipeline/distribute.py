@@ -1,0 +1,293 @@
+"""Monte-Carlo rollouts as tasks: in this process, in a joblib (loky) pool or on a Dask cluster, streamed.
+
+A :class:`Task` is a chunk of rollout indices of one scenario x plant x
+controller (x fold) with everything a worker needs (settings, where the
+models are); :func:`run_task` runs the chunk in lockstep
+(:func:`pipeline.mpc.montecarlo.rollouts`) and returns its rows and gap
+traces.  A rollout's numbers depend only on (seed, scenario, plant, index):
+not on the chunk, the worker or the backend (``tests/test_distribute.py``
+runs the same rollouts in this process, in loky workers and on a Dask
+``LocalCluster`` and compares them bit for bit).
+
+:func:`execute` hands results to a callback as they arrive;
+:class:`Collector` streams the rows into a Parquet file and the gap traces
+into one memory-mapped scratch array per configuration, from which the
+per-step percentiles are computed in blocks, so memory stays bounded however
+many rollouts a configuration has.
+"""
+
+import dataclasses
+import os
+import resource
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from pipeline import config, study
+from pipeline.errors import PipelineError
+from pipeline.gp.grid import GriddedGP
+from pipeline.gp.portable import PortableGP
+from pipeline.mpc.closed_loop import make_controller
+from pipeline.mpc.montecarlo import rollout_rng, rollouts
+from pipeline.progress import progress
+
+BACKENDS = ("loky", "dask")
+PERCENTILES = (5, 25, 50, 75, 95)
+
+# per-process caches: a worker loads each GP and builds each controller once
+_GPS, _CONTROLLERS = {}, {}
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """A chunk of rollouts of one scenario x plant x controller (x fold): everything a worker needs."""
+
+    scenario: str
+    plant: str
+    controller: str
+    settings: object
+    controller_model: object        # pipeline.study.HVModel
+    plant_model: object
+    segments: tuple
+    duration: float
+    spacing: float
+    exclude_start: float
+    correlation: float
+    include_noise: bool
+    seed: int
+    indices: tuple
+    fold: str = None
+
+    @property
+    def config(self):
+        """The configuration the rollouts belong to: ``(scenario, plant, controller, p_def)``."""
+        return (self.scenario, self.plant, self.controller, float(self.settings.p_def))
+
+
+@dataclasses.dataclass
+class TaskResult:
+    indices: np.ndarray
+    summary: dict
+    gaps: np.ndarray       # (len(indices), steps), float32
+    seconds: float
+    maxrss_kb: int
+    pid: int
+
+
+def _gp(model, grid=True):
+    key = (model.gp_dir, model.grid if grid else None)
+    if key not in _GPS:
+        gp = PortableGP.load(model.gp_dir)
+        _GPS[key] = GriddedGP.load(gp, model.grid) if grid and model.grid else gp
+    return _GPS[key]
+
+
+def run_task(task):
+    """Run a task's rollouts in lockstep; a :class:`TaskResult`.  Same numbers in any process."""
+    t0 = time.perf_counter()
+    key = (task.controller, task.settings, task.controller_model)
+    if key not in _CONTROLLERS:
+        m = task.controller_model
+        _CONTROLLERS[key] = make_controller(task.controller, task.settings, arx=m.arx(),
+                                            gp=_gp(m, grid=False) if task.controller == "gp" else None)
+    pm = task.plant_model
+    rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
+    summary, gap = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
+                            task.duration, task.spacing, rngs, task.correlation, task.include_noise,
+                            task.exclude_start)
+    return TaskResult(np.asarray(task.indices), summary, gap.astype(np.float32), time.perf_counter() - t0,
+                      resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid())
+
+
+def chunked(indices, chunk):
+    """``indices`` in consecutive chunks of at most ``chunk``."""
+    return [tuple(indices[i:i + chunk]) for i in range(0, len(indices), chunk)]
+
+
+def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None):
+    """The :class:`Task` chunks of ``count`` rollouts of one configuration (the ``mpc`` and ``montecarlo`` params).
+
+    Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).
+    """
+    mc = config.section(params, "montecarlo")
+    mpc = config.section(params, "mpc")
+    if plant_name not in mc["plants"]:
+        raise PipelineError(f"params.yaml: montecarlo has no plant {plant_name!r} (has {', '.join(mc['plants'])})")
+    plant = mc["plants"][plant_name]
+    s = study.mpc_settings(params) if p_def is None else study.mpc_settings(params, p_def=float(p_def))
+    folds = study.plant_folds(params, plant)
+    segments = tuple(tuple(x) for x in study.scenario_segments(params, scenario))
+    tasks = []
+    for f, (fold, cm, pm) in enumerate(folds):
+        idx = [i for i in range(count) if i % len(folds) == f]
+        for part in chunked(idx, chunk or mc["chunk"]):
+            tasks.append(Task(scenario, plant_name, controller, s, cm, pm, segments, float(mpc["duration"]),
+                              float(mpc["initial_spacing"]), float(mpc["exclude_start"]), study.plant_correlation(plant),
+                              bool(mc["include_noise"]), int(params["seed"]), part, fold))
+    return tasks
+
+
+def execute(tasks, workers, backend="loky", on_result=None, desc="rollouts", scheduler=None):
+    """Run ``tasks``; ``on_result(task_number, result)`` as each finishes (in any order); the wall seconds.
+
+    ``workers == 1`` runs them in this process; otherwise ``backend`` ``loky`` (a joblib process pool of
+    ``workers``) or ``dask`` (the scheduler at ``scheduler`` or ``$DASK_SCHEDULER_ADDRESS``, else a
+    ``LocalCluster`` of ``workers`` worker processes started for the call).
+    """
+    if backend not in BACKENDS:
+        raise PipelineError(f"params.yaml: montecarlo.backend = {backend!r}; use one of {', '.join(BACKENDS)}")
+    total = sum(len(t.indices) for t in tasks)
+    t0 = time.perf_counter()
+    with progress(total=total, desc=desc, unit="rollout") as bar:
+        for n, res in _results(tasks, workers, backend, scheduler):
+            if on_result is not None:
+                on_result(n, res)
+            bar.update(len(res.indices))
+    return time.perf_counter() - t0
+
+
+def _numbered(n, task):
+    return n, run_task(task)
+
+
+def _results(tasks, workers, backend, scheduler):
+    if workers == 1:
+        for n, t in enumerate(tasks):
+            yield n, run_task(t)
+    elif backend == "loky":
+        from joblib import Parallel, delayed
+
+        yield from Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
+            delayed(_numbered)(n, t) for n, t in enumerate(tasks))
+    else:
+        yield from _dask_results(tasks, workers, scheduler)
+
+
+def _dask_results(tasks, workers, scheduler):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise PipelineError("montecarlo.backend: dask needs `pip install 'dask[distributed]'`; "
+                            "or use backend: loky") from None
+    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
+    cluster = None
+    if not address:
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=40)
+        address = cluster.scheduler_address
+    try:
+        with Client(address) as client:
+            futures = client.map(_numbered, range(len(tasks)), tasks, pure=False)
+            for fut in as_completed(futures):
+                yield fut.result()
+                fut.release()
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+class Collector:
+    """Streams task results: rows to ``rows_path`` (Parquet, in task order), gap traces to memory-mapped
+    scratch arrays (one per configuration, deleted at :meth:`close`).
+
+    Parameters
+    ----------
+    rows_path : Path
+        The Parquet file of one row per rollout.  Results arriving out of order wait (rows only, a few
+        numbers each) until the tasks before them are written, so the file does not depend on the backend.
+    sizes : dict
+        ``{configuration: number of rollouts}`` (configurations as :attr:`Task.config`).
+    steps : int
+        Length of every gap trace.
+    """
+
+    def __init__(self, rows_path, sizes, steps):
+        self.rows_path, self.sizes, self.steps = Path(rows_path), dict(sizes), int(steps)
+        self._scratch = Path(tempfile.mkdtemp(prefix="hvplatoon-gaps-"))
+        self._traces, self._columns, self._pending = {}, {}, {}
+        self._next = 0
+        self._writer = None
+        self.worker_maxrss_kb = {}
+
+    def add(self, number, task, res):
+        """Add the :class:`TaskResult` of task ``number`` (tasks are numbered from 0)."""
+        cfg = task.config
+        if cfg not in self._traces:
+            path = self._scratch / f"{len(self._traces)}.npy"
+            self._traces[cfg] = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32,
+                                                          shape=(self.sizes[cfg], self.steps))
+        self._traces[cfg][res.indices] = res.gaps
+        self.worker_maxrss_kb[res.pid] = max(self.worker_maxrss_kb.get(res.pid, 0), res.maxrss_kb)
+        self._pending[number] = (task, res)
+        while self._next in self._pending:
+            self._write(*self._pending.pop(self._next))
+            self._next += 1
+
+    def _write(self, task, res):
+        n = len(res.indices)
+        cols = {"scenario": pa.array([task.scenario] * n, pa.string()), "plant": pa.array([task.plant] * n, pa.string()),
+                "controller": pa.array([task.controller] * n, pa.string()),
+                "p_def": pa.array(np.full(n, float(task.settings.p_def))),
+                "rollout": pa.array(res.indices.astype(np.int64)), "fold": pa.array([task.fold] * n, pa.string()),
+                **{k: pa.array(np.asarray(v)) for k, v in res.summary.items()}}
+        table = pa.table(cols)
+        if self._writer is None:
+            self.rows_path.parent.mkdir(parents=True, exist_ok=True)
+            self._writer = pq.ParquetWriter(self.rows_path, table.schema)
+        self._writer.write_table(table)
+        for k, v in cols.items():
+            self._columns.setdefault(k, []).append(v.to_numpy(zero_copy_only=False))
+
+    def frame(self):
+        """All rows written so far as a DataFrame sorted by configuration and rollout."""
+        import pandas as pd
+
+        frame = pd.DataFrame({k: np.concatenate(v) for k, v in self._columns.items()})
+        return frame.sort_values(["scenario", "plant", "controller", "p_def", "rollout"], ignore_index=True)
+
+    def percentiles(self, block_bytes=16 << 20):
+        """``{configuration: (len(PERCENTILES), steps)}`` of the gap traces, read in blocks of steps."""
+        out = {}
+        for cfg, mm in self._traces.items():
+            cols = max(1, block_bytes // (4 * max(1, mm.shape[0])))
+            q = np.empty((len(PERCENTILES), self.steps))
+            for j in range(0, self.steps, cols):
+                q[:, j:j + cols] = np.percentile(np.asarray(mm[:, j:j + cols], dtype=float), PERCENTILES, axis=0)
+            out[cfg] = q
+        return out
+
+    def close(self):
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        self._traces.clear()
+        shutil.rmtree(self._scratch, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def run_collect(tasks, rows_path, steps, workers, backend="loky", desc="rollouts", scheduler=None):
+    """:func:`execute` into a :class:`Collector`; ``(frame, percentiles, seconds, memory)``.
+
+    ``memory``: peak resident set of this process and of each worker process (kB).
+    """
+    sizes = {}
+    for t in tasks:
+        sizes[t.config] = sizes.get(t.config, 0) + len(t.indices)
+    with Collector(rows_path, sizes, steps) as col:
+        seconds = execute(tasks, workers, backend, on_result=lambda n, r: col.add(n, tasks[n], r), desc=desc,
+                          scheduler=scheduler)
+        frame, pct = col.frame(), col.percentiles()
+        memory = {"main_maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  "worker_maxrss_kb": sorted(col.worker_maxrss_kb.values())}
+    return frame, pct, seconds, memory

@@ -1,0 +1,119 @@
+"""A GP tabulated on a grid: the Monte-Carlo plant's mean and variance at the cost of an interpolation.
+
+The plant HV of the Monte Carlo evaluates its GP at one new state per rollout
+and step.  For the exact GP that is a kernel row and a triangular solve with
+all ``m`` training points (``O(m^2)``, about 2 000 points here); the GP's input
+is two velocities, so the mean and the latent variance are tabulated once on a
+regular grid covering the support points plus ``margin`` lengthscales (beyond
+which the GP is its prior to ``exp(-margin^2 / 2)``) and interpolated by
+bicubic splines (:class:`scipy.interpolate.RectBivariateSpline`, interpolating).
+States outside the grid are predicted exactly.  :func:`tabulate` measures the
+interpolation error against the exact GP at probe states and returns it with
+the table; the Monte-Carlo metrics report it.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import RectBivariateSpline
+
+
+@dataclass(frozen=True)
+class GridError:
+    """Largest errors of the interpolated mean (m/s) and latent variance (m^2/s^2) at the probe states."""
+
+    spacing: float
+    points: int
+    mean_max_abs: float
+    var_max_abs: float
+    probes: int
+
+    def to_dict(self):
+        return dict(self.__dict__)
+
+
+class GriddedGP:
+    """The mean and latent variance of ``gp`` interpolated on the grid ``(gx, gy)``; exact off the grid.
+
+    Parameters
+    ----------
+    gp : PortableGP
+        The GP (its ``noise`` and its exact prediction off the grid).
+    gx, gy : ndarray
+        Grid lines of the two inputs (increasing).
+    mean, var : ndarray (len(gx), len(gy))
+        The GP's mean and latent variance at the grid points.
+    """
+
+    def __init__(self, gp, gx, gy, mean, var):
+        self.gp, self.gx, self.gy = gp, np.asarray(gx, dtype=float), np.asarray(gy, dtype=float)
+        self.table = (np.asarray(mean, dtype=float), np.asarray(var, dtype=float))
+        self._mean = RectBivariateSpline(self.gx, self.gy, self.table[0], kx=3, ky=3, s=0)
+        self._var = RectBivariateSpline(self.gx, self.gy, self.table[1], kx=3, ky=3, s=0)
+        self.noise = gp.noise
+        self.mean_constant = gp.mean_constant
+
+    def _inside(self, a):
+        return ((a[:, 0] >= self.gx[0]) & (a[:, 0] <= self.gx[-1]) & (a[:, 1] >= self.gy[0]) & (a[:, 1] <= self.gy[-1]))
+
+    def predict(self, a, include_noise=False):
+        """Mean and latent variance (plus the noise with ``include_noise``), as :meth:`PortableGP.predict`."""
+        a = np.atleast_2d(np.asarray(a, dtype=float))
+        mean = self._mean.ev(a[:, 0], a[:, 1])
+        var = np.maximum(self._var.ev(a[:, 0], a[:, 1]), 0.0)
+        out = ~self._inside(a)
+        if out.any():
+            mean[out], var[out] = self.gp.predict(a[out])
+        if include_noise:
+            var = var + self.noise
+        return mean, var
+
+    def mean(self, a):
+        return self.predict(a)[0]
+
+    def save(self, path):
+        """Write the grid and its table (``.npz``); :meth:`load` needs the same ``gp``."""
+        with open(path, "wb") as f:
+            np.savez(f, gx=self.gx, gy=self.gy, mean=self.table[0], var=self.table[1])
+
+    @classmethod
+    def load(cls, gp, path):
+        with np.load(path) as z:
+            return cls(gp, z["gx"], z["gy"], z["mean"], z["var"])
+
+
+def probe_states(gp, n_random=2000, jitter=0.3, margin=3.0, seed=0):
+    """States where an approximation of ``gp`` is checked: every support point moved by ``jitter`` (m/s,
+    normal) and ``n_random`` uniform states in the support's bounding box widened by ``margin``."""
+    rng = np.random.default_rng(seed)
+    Z = np.asarray(gp.Z, dtype=float)
+    lo, hi = Z.min(axis=0) - margin, Z.max(axis=0) + margin
+    return np.vstack([Z + jitter * rng.standard_normal(Z.shape), rng.uniform(lo, hi, (n_random, Z.shape[1]))])
+
+
+def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
+    """Tabulate ``gp`` on a grid of ``spacing`` (m/s) over its support points widened by ``margin`` lengthscales.
+
+    Returns
+    -------
+    GriddedGP
+    GridError
+        Measured at :func:`probe_states` (support points moved by a
+        fraction of a lengthscale and uniform states in the box) unless ``probes`` is given.
+    """
+    Z = np.asarray(gp.Z, dtype=float)
+    pad = margin * float(np.max(gp.lengthscale))
+    lo, hi = Z.min(axis=0) - pad, Z.max(axis=0) + pad
+    gx = lo[0] + spacing * np.arange(int(np.ceil((hi[0] - lo[0]) / spacing)) + 1)
+    gy = lo[1] + spacing * np.arange(int(np.ceil((hi[1] - lo[1]) / spacing)) + 1)
+    G = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    mean, var = np.empty(len(G)), np.empty(len(G))
+    for i in range(0, len(G), chunk):
+        mean[i:i + chunk], var[i:i + chunk] = gp.predict(G[i:i + chunk])
+    grid = GriddedGP(gp, gx, gy, mean.reshape(len(gx), len(gy)), var.reshape(len(gx), len(gy)))
+    P = probe_states(gp, jitter=0.3 * float(np.min(gp.lengthscale))) if probes is None else probes
+    m_ex, v_ex = gp.predict(P)
+    m_gr, v_gr = grid.predict(P)
+    err = GridError(spacing=float(spacing), points=int(len(G)), mean_max_abs=float(np.abs(m_gr - m_ex).max()),
+                    var_max_abs=float(np.abs(v_gr - v_ex).max()), probes=int(len(P)))
+    return grid, err

@@ -1,0 +1,251 @@
+"""Compiled pieces of the GP-MPC's QP (eq. 21e linearised): the HV-gap rows, the KKT test, the curvature.
+
+Notation of :mod:`pipeline.mpc.qp`: per rollout ``b``, stage ``j = 0..N-1`` has the GP
+input ``a'_j = ax[2j:2j+2] + aM[2j:2j+2]`` (lengthscale units) with ``ax = x @ RaX``;
+HV-gap row ``i`` (stage ``i + 1``) reads
+
+    c_i(x) = Ax_hv[i] x + base[i] - T sum_{j <= i} mu(a'_j(x)) >= 0,
+
+and its linearisation at a plan ``x_bar`` is ``rows[i] x - lo[i] >= 0`` with
+``rows[i] = Ax_hv[i] - T sum_{j <= i} grad_j . RaX_j`` and ``lo[i] = cb[i] - base[i]``,
+``cb[i] = T sum_{j <= i} (mu_j - grad_j . ax_j)``.  Loops, not numpy calls: each
+call handles a whole batch for the price of one.
+"""
+
+import numpy as np
+from numba import njit
+
+from pipeline.gp.kernels import se_point
+
+
+@njit(cache=True)
+def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, K):
+    """GP at every stage of every rollout and the linearised HV rows (see module doc); fills the outputs."""
+    B, N2 = ax.shape
+    N, nx = N2 // 2, RaX.shape[0]
+    out = np.empty(6)
+    cum = np.empty(nx)
+    for b in range(B):
+        cum[:] = 0.0
+        cc = 0.0
+        for j in range(N):
+            a0 = ax[b, 2 * j] + aM[b, 2 * j]
+            a1 = ax[b, 2 * j + 1] + aM[b, 2 * j + 1]
+            se_point(a0, a1, Zs, w, K[b * N + j], out)
+            gj, d0, d1 = c + out[0], out[1], out[2]
+            g[b, j], grad[b, 2 * j], grad[b, 2 * j + 1] = gj, d0, d1
+            hess[b, j, 0, 0], hess[b, j, 0, 1], hess[b, j, 1, 0], hess[b, j, 1, 1] = out[3], out[4], out[4], out[5]
+            for q in range(nx):
+                cum[q] += T * (d0 * RaX[q, 2 * j] + d1 * RaX[q, 2 * j + 1])
+                rows[b, j, q] = Ax_hv[j, q] - cum[q]
+            cc += T * (gj - d0 * ax[b, 2 * j] - d1 * ax[b, 2 * j + 1])
+            cb[b, j] = cc
+
+
+@njit(cache=True)
+def linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T):
+    """GP mean ``g`` (B, N), gradient (B, 2N), Hessian (B, N, 2, 2) at every stage, and the linearised
+    HV rows ``rows`` (B, N, nx) with their bound terms ``cb`` (B, N)."""
+    B, N2 = ax.shape
+    N, nx = N2 // 2, RaX.shape[0]
+    g, grad, hess = np.empty((B, N)), np.empty((B, N2)), np.empty((B, N, 2, 2))
+    rows, cb = np.empty((B, N, nx)), np.empty((B, N))
+    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, np.empty((B * N, Zs.shape[0])))
+    return g, grad, hess, rows, cb
+
+
+@njit(cache=True)
+def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, A, lo, hv0, nx):
+    """The first QP of a GP-MPC step, linearised at the shifted plan (inputs ``ax``, ``aM``).
+
+    Writes the HV rows into ``A`` (B, ng, nx; rows ``hv0..hv0+N``) and their lower bounds into ``lo``
+    (B, nx + ng); the margin (21h) is ``dd + z sqrt(T^2 sum_{j<=i} Sigma^d_j + 1e-12)`` with the latent
+    variance ``Sigma^d`` at the plan (``offs`` are the bounds' measurement offsets, ``dd = delta + delta_ext``).
+
+    Returns
+    -------
+    grad, hess : (B, 2N), (B, N, 2, 2)
+    var : (B, N)
+        ``Sigma^d`` along the plan.
+    margin, base : (B, N)
+        The margin and ``base = offs_hv - margin`` of ``c_i(x) = Ax_hv x + base - T sum mu >= 0``.
+    """
+    B, N2 = ax.shape
+    N, m = N2 // 2, Zs.shape[0]
+    g, grad, hess = np.empty((B, N)), np.empty((B, N2)), np.empty((B, N, 2, 2))
+    rows, cb = np.empty((B, N, nx)), np.empty((B, N))
+    K = np.empty((B * N, m))
+    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, K)
+    var, margin, base = np.empty((B, N)), np.empty((B, N)), np.empty((B, N))
+    lob0 = nx + hv0
+    for b in range(B):
+        Kb = K[b * N:(b + 1) * N]
+        KA = np.dot(Kb, A2)             # one rollout at a time: the same BLAS call whatever B is
+        acc = 0.0
+        for j in range(N):
+            q = 0.0
+            for i in range(m):
+                q += KA[j, i] * Kb[j, i]
+            v = prior - q
+            v = v if v > 0.0 else 0.0
+            var[b, j] = v
+            acc += T * T * v
+            mg = dd + z * np.sqrt(acc + 1e-12)
+            margin[b, j] = mg
+            base[b, j] = offs[b, lob0 + j] - mg
+            lo[b, lob0 + j] = cb[b, j] - base[b, j]
+            for q2 in range(nx):
+                A[b, hv0 + j, q2] = rows[b, j, q2]
+    return grad, hess, var, margin, base
+
+
+@njit(cache=True)
+def solved(x, g, grad, ax, rows_used, lo_used, base, Ax_hv, mu, lin_ax, lin_grad, lin_hess, curved, RaX, T, tol, tol_r):
+    """Which QP solutions ``x`` (B, nx) solve the nonlinear step (the test of :meth:`QPController._iterate`).
+
+    ``g``, ``grad`` at the solutions; ``rows_used``, ``lo_used`` the HV rows the QP enforced, linearised at
+    ``lin_ax`` with gradient ``lin_grad`` (and Hessian ``lin_hess`` where ``curved``: the QP's Hessian had
+    the curvature); ``mu`` (B, N) the QP's HV multipliers.
+    """
+    B, N = g.shape
+    nx = x.shape[1]
+    out = np.zeros(B, dtype=np.bool_)
+    r = np.empty(nx)
+    for b in range(B):
+        ok = True
+        cum = 0.0
+        any_mu = False
+        for i in range(N):
+            cum += g[b, i]
+            c_true = base[b, i] - T * cum
+            c_lin = -lo_used[b, i]
+            for q in range(nx):
+                c_true += Ax_hv[i, q] * x[b, q]
+                c_lin += rows_used[b, i, q] * x[b, q]
+            if not (abs(c_true - c_lin) <= tol or (c_lin >= -tol and c_true >= -tol)):
+                ok = False
+            if mu[b, i] > 0.0:
+                any_mu = True
+        if ok and any_mu:       # stationarity of the Lagrangian with the QP's multipliers
+            r[:] = 0.0
+            kappa = 0.0
+            for j in range(N - 1, -1, -1):
+                kappa += mu[b, j]                     # stage j's term is in every row i >= j
+                e0 = grad[b, 2 * j] - lin_grad[b, 2 * j]
+                e1 = grad[b, 2 * j + 1] - lin_grad[b, 2 * j + 1]
+                if curved[b]:
+                    da0 = ax[b, 2 * j] - lin_ax[b, 2 * j]
+                    da1 = ax[b, 2 * j + 1] - lin_ax[b, 2 * j + 1]
+                    e0 -= lin_hess[b, j, 0, 0] * da0 + lin_hess[b, j, 0, 1] * da1
+                    e1 -= lin_hess[b, j, 1, 0] * da0 + lin_hess[b, j, 1, 1] * da1
+                for q in range(nx):
+                    r[q] += T * kappa * (e0 * RaX[q, 2 * j] + e1 * RaX[q, 2 * j + 1])
+            for q in range(nx):
+                if abs(r[q]) > tol_r:
+                    ok = False
+        out[b] = ok
+    return out
+
+
+@njit(cache=True)
+def curvature(hess, mu, RaX, T):
+    """``sum_i mu_i nabla^2_x (-c_i) = T sum_j kappa_j RaX_j hess_j RaX_j^T`` (B, nx, nx), ``kappa_j = sum_{i>=j} mu_i``."""
+    B, N = mu.shape
+    nx = RaX.shape[0]
+    C = np.zeros((B, nx, nx))
+    for b in range(B):
+        kappa = 0.0
+        for j in range(N - 1, -1, -1):
+            kappa += mu[b, j]
+            if kappa == 0.0:
+                continue
+            s = T * kappa
+            for p in range(nx):
+                u0 = s * (hess[b, j, 0, 0] * RaX[p, 2 * j] + hess[b, j, 1, 0] * RaX[p, 2 * j + 1])
+                u1 = s * (hess[b, j, 0, 1] * RaX[p, 2 * j] + hess[b, j, 1, 1] * RaX[p, 2 * j + 1])
+                if u0 == 0.0 and u1 == 0.0:
+                    continue
+                for q in range(nx):
+                    C[b, p, q] += u0 * RaX[q, 2 * j] + u1 * RaX[q, 2 * j + 1]
+    return C
+
+
+@njit(cache=True)
+def soft_violation(x, A, lo, soft0, nx):
+    """Violation of the soft rows ``soft0..`` of ``A`` (B, ng, nx) at ``x`` (B, nx) given DAQP's lower bounds
+    ``lo`` (B, nx + ng): the slacks of the CasADi formulation; ``(sum, max)`` per rollout."""
+    B, ng = x.shape[0], A.shape[1]
+    shared = A.shape[0] == 1          # one constraint matrix for every rollout
+    total, worst = np.zeros(B), np.zeros(B)
+    for b in range(B):
+        ab = 0 if shared else b
+        for r in range(soft0, ng):
+            v = lo[b, nx + r]
+            for q in range(nx):
+                v -= A[ab, r, q] * x[b, q]
+            if v > 0.0:
+                total[b] += v
+                if v > worst[b]:
+                    worst[b] = v
+    return total, worst
+
+
+@njit(cache=True)
+def merit(X, aM, f, lo, base, H, Ax, Zs, w, c, RaX, Ax_hv, T, soft0, hv0, l1, l2):
+    """The exact-penalty objective of the GP-MPC step at the points ``X`` (n, nx) of n rollouts.
+
+    ``0.5 x^T H x + f^T x`` plus ``l1 s + l2 s^2`` for every violated soft row: the AV gaps (linear,
+    ``lo - Ax x`` with DAQP's lower bounds ``lo`` (n, nx + ng)) and the HV gaps with the GP mean at ``x``
+    (``-c_i(x)``, ``base`` (n, N)).  This is the objective of the CasADi formulation with its slacks at
+    their optimum, so it is what the SQP line search decreases.
+    """
+    n, nx = X.shape
+    N = base.shape[1]
+    out = np.empty(n)
+    k = np.empty(Zs.shape[0])
+    tmp = np.empty(6)
+    for b in range(n):
+        v = 0.0
+        for p in range(nx):
+            hx = 0.0
+            for q in range(nx):
+                hx += H[p, q] * X[b, q]
+            v += X[b, p] * (0.5 * hx + f[b, p])
+        for r in range(soft0, hv0):
+            s = lo[b, nx + r]
+            for q in range(nx):
+                s -= Ax[r, q] * X[b, q]
+            if s > 0.0:
+                v += l1 * s + l2 * s * s
+        cum = 0.0
+        for j in range(N):
+            a0 = aM[b, 2 * j]
+            a1 = aM[b, 2 * j + 1]
+            for q in range(nx):
+                a0 += X[b, q] * RaX[q, 2 * j]
+                a1 += X[b, q] * RaX[q, 2 * j + 1]
+            se_point(a0, a1, Zs, w, k, tmp)
+            cum += c + tmp[0]
+            ci = base[b, j] - T * cum
+            for q in range(nx):
+                ci += Ax_hv[j, q] * X[b, q]
+            if ci < 0.0:
+                v += -l1 * ci + l2 * ci * ci
+        out[b] = v
+    return out
+
+
+@njit(cache=True)
+def rows_times(X, W):
+    """``X @ W`` computed row by row in a fixed order, so a row's result does not depend on the other rows
+    (BLAS picks its kernels by shape, which can change the last bits with the batch size)."""
+    n, k = X.shape
+    p = W.shape[1]
+    out = np.zeros((n, p))
+    for b in range(n):
+        for i in range(k):
+            xi = X[b, i]
+            if xi != 0.0:
+                for j in range(p):
+                    out[b, j] += xi * W[i, j]
+    return out

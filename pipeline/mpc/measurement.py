@@ -1,0 +1,65 @@
+"""What the controllers see at a step: one rollout (:class:`Measurement`) or a batch in lockstep (:class:`Measurements`)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Measurement:
+    """What the controller sees at step k.
+
+    ``vh_hist`` / ``vl_hist``: HV velocities ``v^H_k, v^H_{k-1}, ..., v^H_{k-4}`` and
+    last-AV velocities ``v^{N_a}_{k-1}, ..., v^{N_a}_{k-4}`` (newest first).
+    """
+
+    v_av: np.ndarray
+    p_av: np.ndarray
+    p_h: float
+    vh_hist: np.ndarray
+    vl_hist: np.ndarray
+    v_ref: np.ndarray
+
+
+class Measurements:
+    """:class:`Measurement` of ``B`` rollouts in one array (what the QP controller reads).
+
+    ``vector`` (B, 2 n_av + 10 + N) holds ``[v_av, p_av, p_h, vh_hist, vl_hist, v_ref]`` per rollout;
+    the fields are views of it: ``v_av``, ``p_av`` (B, n_av); ``p_h`` (B,); ``vh_hist`` (B, 5);
+    ``vl_hist`` (B, 4); ``v_ref`` (B, N).
+    """
+
+    def __init__(self, v_av, p_av, p_h, vh_hist, vl_hist, v_ref):
+        p_h = np.asarray(p_h, dtype=float)
+        self.vector = np.concatenate([v_av, p_av, p_h[:, None], vh_hist, vl_hist, v_ref], axis=1)
+        self.n_av = np.shape(v_av)[1]
+
+    def __len__(self):
+        return len(self.vector)
+
+    def _cols(self, start, stop):
+        return self.vector[:, start:stop]
+
+    v_av = property(lambda self: self._cols(0, self.n_av))
+    p_av = property(lambda self: self._cols(self.n_av, 2 * self.n_av))
+    p_h = property(lambda self: self.vector[:, 2 * self.n_av])
+    vh_hist = property(lambda self: self._cols(2 * self.n_av + 1, 2 * self.n_av + 6))
+    vl_hist = property(lambda self: self._cols(2 * self.n_av + 6, 2 * self.n_av + 10))
+    v_ref = property(lambda self: self._cols(2 * self.n_av + 10, None))
+
+    def row(self, b):
+        """Rollout ``b`` as a :class:`Measurement` (copies)."""
+        return Measurement(v_av=self.v_av[b].copy(), p_av=self.p_av[b].copy(), p_h=float(self.p_h[b]),
+                           vh_hist=self.vh_hist[b].copy(), vl_hist=self.vl_hist[b].copy(), v_ref=self.v_ref[b].copy())
+
+    def subset(self, rows):
+        """The measurements of the rollouts ``rows`` (an index array)."""
+        out = object.__new__(Measurements)
+        out.vector, out.n_av = self.vector[rows], self.n_av
+        return out
+
+    @classmethod
+    def stack(cls, rows):
+        """The batch of single :class:`Measurement` ``rows``."""
+        return cls(**{k: np.array([getattr(r, k) for r in rows], dtype=float)
+                      for k in ("v_av", "p_av", "p_h", "vh_hist", "vl_hist", "v_ref")})

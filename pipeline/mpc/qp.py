@@ -1,0 +1,476 @@
+"""The MPC step as a condensed QP solved by DAQP: nominal, GP-MPC (eq. 21) and CSM (eq. 22).
+
+The AV dynamics (21b)-(21c) and the ARX prediction (21d) are linear, so after
+eliminating the states every quantity of the horizon is an affine function of
+
+* the decision variables ``x``: the AV accelerations ``acc[i, n]``, stored AV by
+  AV (``x[n N + i]``, the order of :class:`pipeline.mpc.controller.Controller`), and
+* the measurement ``m = [v_av, p_av, p_h, vh_hist, vl_hist, v_ref]``
+  (:meth:`Measurements.vector`).
+
+:class:`Problem` builds those affine maps once per controller by running the
+recursions on coefficient vectors (the ARX through :meth:`ARX.step`, the one
+recursion of the code base), and from them the fixed Hessian ``H``, the map
+``f = F m`` of the linear term and the constraint rows
+``lb - A_m m <= A_x x <= ub - A_m m``: the velocity bounds (hard), the AV-AV
+and HV-AV gaps (soft).  The soft constraints are DAQP's own: a violation ``s``
+costs ``l1 s + l2 s^2``, exactly the explicit slacks of the CasADi controller
+(``mpc.slack``), without the slack variables (20 variables instead of 40 for
+N = 10 and two AVs).  Nominal and CSM are then QPs whose data change only
+through ``f`` and the bounds.
+
+**GP-MPC.**  The GP mean of (21e) is linearised along a plan ``x_bar``:
+``mu(a_j) ~= mu(a_j(x_bar)) + grad mu . (a_j(x) - a_j(x_bar))``, which changes
+the HV-gap rows of ``A_x`` and their bounds.  The first plan is the previous
+solution shifted by one step (zeros at the first step).  The step is solved
+when
+
+* the HV-gap rows are inactive at the QP's solution (zero multipliers) and the
+  exact constraint, with the GP mean evaluated at the solution, holds there: the
+  solution then minimises a relaxation and is feasible, so it is the optimum; or
+* the plan is a fixed point: no acceleration moves more than ``qp_tol`` when the
+  mean is linearised again at the solution.  A fixed point satisfies the KKT
+  conditions of the nonlinear problem that the CasADi controller solves with
+  IPOPT (the linearised constraint and its gradient are exact there).
+
+Otherwise the solution becomes the next plan, for at most ``qp_max_iter`` QPs
+(``qp_max_iter = 1``: a real-time iteration, one QP at the shifted plan, no check).
+The variance of (21f) is taken along the shifted plan, as in the CasADi
+controller's ``plan`` mode, so the margin (21h) is known before the first QP.
+
+**Lockstep.**  :meth:`QPController.solve` takes the measurements of ``B``
+rollouts: the linear terms, bounds and linearisations are computed for all of
+them at once, then each rollout's QP is solved by its own DAQP workspace
+(``daqp.Model``), warm-started from its own previous active set.  A rollout's
+sequence of QPs depends only on its own states.  A step whose QP fails or whose
+linearisation does not converge is solved again by the CasADi IPOPT controller
+from the same plan (counted as a fallback).
+"""
+
+import daqp
+import numpy as np
+from scipy.stats import norm
+
+from pipeline.mpc.linearise import (
+    curvature,
+    first_qp,
+    linearise,
+    merit,
+    rows_times,
+    soft_violation,
+    solved,
+)
+from pipeline.mpc.settings import KINDS
+
+DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
+SOFT = 8   # DAQP's constraint sense of a soft constraint
+LINE_SEARCH = 12   # halvings of an SQP step at most
+
+
+class Problem:
+    """The condensed QP data of one controller, built once.
+
+    Parameters
+    ----------
+    kind : {"nominal", "gp", "csm"}
+    s : Settings
+    arx : ARX, optional
+        The HV model of (21d); unused by ``csm``.
+
+    Attributes
+    ----------
+    H : ndarray (nx, nx)
+        Hessian of ``0.5 x^T H x + f^T x``; ``f = F m`` with ``F`` (nx, nm).
+    Ax, Am : ndarray (ng, nx), (ng, nm)
+        Constraint rows (velocities, AV gaps, HV gap): ``lb - Am m <= Ax x <= ub - Am m``.
+    lo0, hi0, Wm : ndarray
+        DAQP's bound vectors (``nx`` simple bounds, then the ``ng`` rows) at ``m = 0``, and
+        the map ``Wm`` with ``m @ Wm = [f, offsets of every bound]``.
+    sense : ndarray (nx + ng,)
+        DAQP senses: the gap rows soft.
+    hv : slice
+        The HV-gap rows (21g)/(21h)/(22c) among the ``ng``, one per stage i = 1..N.
+    Ra : ndarray (nx + nm, 2 N)
+        The GP inputs ``a_j = (v^H_{j-1}, v^{N_a}_{j-1})`` of stages j = 0..N-1 (eq. 21e-f),
+        ``[x, m] @ Ra``, in the GP's lengthscale units when a GP is given (see ``QPController``).
+    """
+
+    def __init__(self, kind, s, arx=None, lengthscale=(1.0, 1.0)):
+        if kind not in KINDS:
+            raise ValueError(f"unknown controller {kind!r}; use one of {', '.join(KINDS)}")
+        if kind != "csm" and arx is None:
+            raise ValueError(f"the {kind} controller needs the HV's ARX model")
+        N, na, T = s.N, s.n_av, s.T
+        self.kind, self.s = kind, s
+        nx = N * na
+        off = {"v0": 0, "p0": na, "ph0": 2 * na, "vh": 2 * na + 1, "vl": 2 * na + 6, "vref": 2 * na + 10}
+        nm = 2 * na + 10 + N
+        E = np.eye(nx + nm)
+
+        def acc(n, i):
+            return E[n * N + i]
+
+        def meas(name, j=0):
+            return E[nx + off[name] + j]
+
+        # AVs, eq. (21b)-(21c): v[i][n], p[i][n] for i = 0..N
+        v = [[meas("v0", n) for n in range(na)]]
+        p = [[meas("p0", n) for n in range(na)]]
+        for i in range(N):
+            p.append([p[i][n] + T * v[i][n] for n in range(na)])
+            v.append([v[i][n] + T * acc(n, i) for n in range(na)])
+
+        def vl(i):   # the last AV, the vehicle ahead of the human; i < 0: measured history
+            return v[i][na - 1] if i >= 0 else meas("vl", -i - 1)
+
+        # HV, eq. (21d), and its position (21e)/(22a) without the GP term
+        vh = {-j: meas("vh", j) for j in range(5)}
+        if kind != "csm":
+            for i in range(1, N + 1):
+                vh[i] = arx.step([vh[i - j] for j in range(1, 5)], [vl(i - j) for j in range(1, 5)])
+        mu = [meas("ph0")]
+        for i in range(N):
+            mu.append(mu[i] + T * (vl(i) if kind == "csm" else vh[i]))
+        if kind != "csm":
+            ls = np.asarray(lengthscale, dtype=float)
+            self.Ra = np.ascontiguousarray(np.array([[vh[j - 1] / ls[0], vl(j - 1) / ls[1]] for j in range(N)])
+                                           .reshape(2 * N, nx + nm).T)
+            self.vh_rows = np.array([vh[i] for i in range(1, N + 1)])
+
+        # cost (21a): weighted squared affine residuals; the slack penalty is DAQP's soft-constraint weight
+        W = np.zeros((nx + nm, nx + nm))
+        for i in range(1, N + 1):
+            r = v[i][0] - meas("vref", i - 1)
+            W += s.Q1 * np.outer(r, r)
+            for n in range(1, na):
+                r = v[i][n] - v[i][n - 1]
+                W += s.Q2 * np.outer(r, r)
+        for n in range(na):
+            for i in range(N):
+                W += s.R * np.outer(acc(n, i), acc(n, i))
+        self.H = np.ascontiguousarray(2.0 * W[:nx, :nx])
+        self.F = 2.0 * W[:nx, nx:]
+
+        # constraints, in the CasADi controller's order: velocities (N x na), AV gaps (N x na-1), HV gap (N)
+        rows, lb, ub = [], [], []
+        for n in range(na):
+            for i in range(1, N + 1):
+                rows.append(v[i][n])
+                lb.append(s.v_min)
+                ub.append(s.v_max)
+        for n in range(1, na):
+            for i in range(1, N + 1):
+                rows.append(p[i][n - 1] - p[i][n])
+                lb.append(s.delta)
+                ub.append(np.inf)
+        for i in range(1, N + 1):
+            rows.append(p[i][na - 1] - mu[i])
+            lb.append(s.delta)     # the GP-MPC's margin replaces it at every step
+            ub.append(np.inf)
+        G = np.array(rows)
+        ng = len(rows)
+        self.Ax, self.Am = np.ascontiguousarray(G[:, :nx]), G[:, nx:]
+        self.nx, self.nm, self.ng = nx, nm, ng
+        self.hv = slice(ng - N, ng)
+        self.lo0 = np.concatenate([np.full(nx, s.acc_min), lb])
+        self.hi0 = np.concatenate([np.full(nx, s.acc_max), ub])
+        self.Wm = np.ascontiguousarray(np.concatenate([self.F, np.zeros((nx, nm)), self.Am]).T)   # (nm, 2 nx + ng)
+        self.sense = np.zeros(nx + ng, dtype=np.int32)
+        self.sense[nx + N * na:] = SOFT                   # the gap rows
+        self.first = np.arange(na) * N                    # indices of acc[0, n] in x
+        idx = np.arange(nx).reshape(na, N)                # warm start: each AV's plan one stage on, last stage repeated
+        self.shift = np.concatenate([idx[:, 1:], idx[:, -1:]], axis=1).ravel()
+        self.z = float(norm.ppf(s.p_def))
+        # sum over the stages j < i (i = 1..N) of a per-stage quantity: q @ self.before
+        self.before = np.triu(np.ones((N, N)))
+        self.hvb = slice(nx + self.hv.start, nx + self.hv.stop)       # the HV rows in DAQP's bound vectors
+        self.soft = slice(N * na, ng)
+        self.soft_b = slice(nx + N * na, nx + ng)
+        self.AsoftT = np.ascontiguousarray(self.Ax[self.soft].T)
+        self.delta_margin = np.full((1, 1), s.delta)
+        if kind != "csm":
+            self.RaX, self.RaM = np.ascontiguousarray(self.Ra[:nx]), np.ascontiguousarray(self.Ra[nx:])
+        self.h_min = float(np.linalg.eigvalsh(self.H)[0])
+
+
+class QPController:
+    """An MPC of kind ``nominal``, ``gp`` or ``csm`` as a condensed QP (see module doc).
+
+    Parameters
+    ----------
+    kind : {"nominal", "gp", "csm"}
+    settings : Settings
+        ``solver`` must be ``"qp"``.
+    arx : ARX
+        The HV nominal model (eq. 3); unused by ``csm``.
+    gp : PortableGP, optional
+        The discrepancy GP (required by ``gp``; SE kernel, the latent variance from ``A`` or ``L``).
+
+    Examples
+    --------
+    >>> from pipeline.mpc.closed_loop import Plant
+    >>> from pipeline.mpc.settings import Settings
+    >>> ctrl = QPController("csm", Settings())
+    >>> acc, info = ctrl.solve(Plant(None, None, 0.1, [0.0, -20.0], -40.0).measure([20.0] * 10))
+    >>> acc.shape, bool(info["success"][0])
+    ((1, 2), True)
+    """
+
+    def __init__(self, kind, settings, arx=None, gp=None):
+        if settings.solver != "qp":
+            raise ValueError("QPController needs settings.solver = 'qp' (use Controller for sqp/ipopt)")
+        if kind == "gp" and gp is None:
+            raise ValueError("the gp controller needs a GP")
+        self.kind, self.s, self.arx, self.gp = kind, settings, arx, gp
+        self.problem = P = Problem(kind, settings, arx, lengthscale=gp.lengthscale if kind == "gp" else (1.0, 1.0))
+        if kind == "gp":
+            # the GP in lengthscale units: k = sf^2 exp(-|a' - Z'|^2 / 2), a' = a / l
+            A = gp.A if gp.A is not None else _inverse_from_cholesky(gp.L)
+            self._Zs = np.ascontiguousarray(gp.Z / gp.lengthscale)
+            self._w = gp.outputscale * np.asarray(gp.w, dtype=float)
+            self._A = gp.outputscale**2 * np.asarray(A, dtype=float)
+            self._prior = gp.outputscale + gp.jitter
+            self._Ax_hv = np.ascontiguousarray(P.Ax[P.hv])
+            self._T2before = settings.T**2 * P.before             # T^2 * (sum over the stages j <= i)
+            self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
+        self._reference = None
+        self.reset(1)
+
+    # -- rollouts ------------------------------------------------------------
+    def reset(self, batch):
+        """Start ``batch`` new rollouts: no warm start, fresh DAQP workspaces."""
+        self.batch = int(batch)
+        self._models = [None] * self.batch
+        self._h_changed = [False] * self.batch
+        self._A_buf = None          # (B, ng, nx): the GP-MPC's constraint rows, HV rows rewritten every QP
+        self._prev = None
+        self._plan_of = None
+
+    @property
+    def plan(self):
+        """The warm start of the last step (B, nx): the previous solutions shifted by one stage (zeros at
+        the first step), where the GP-MPC linearised its mean and took its variance."""
+        prev = self._plan_of
+        return np.zeros((self.batch, self.problem.nx)) if prev is None else prev[:, self.problem.shift]
+
+    def _reference_controller(self):
+        if self._reference is None:
+            from dataclasses import replace
+
+            # CasADi: imported only when a step needs it
+            from pipeline.mpc.controller import Controller
+
+            self._reference = Controller(self.kind, replace(self.s, solver="ipopt"), arx=self.arx, gp=self.gp)
+        return self._reference
+
+    # -- one step of every rollout ---------------------------------------------
+    def solve(self, m):
+        """One step of every rollout.
+
+        Parameters
+        ----------
+        m : Measurements
+            ``B`` rollouts; ``reset(B)`` is called when the batch size changes.
+
+        Returns
+        -------
+        acc : ndarray (B, n_av)
+            First control of each rollout.
+        info : dict of ndarray (B,)
+            ``iterations`` (QPs solved), ``success``, ``fallback`` (solved again by IPOPT),
+            ``slack_sum``, ``slack_max`` (violation of the soft gap constraints, m), ``margin_1``
+            (the first stage's HV margin), ``status`` (DAQP exit flag; 0 where IPOPT answered).
+        """
+        P = self.problem
+        mv = m.vector
+        B = mv.shape[0]
+        if B != self.batch:
+            self.reset(B)
+        self._plan_of = self._prev
+        fo = rows_times(mv, P.Wm)
+        f = fo[:, :P.nx]
+        offs = fo[:, P.nx:]
+        lo = P.lo0 - offs
+        hi = P.hi0 - offs
+        x = np.empty((B, P.nx))
+        status = np.empty(B, dtype=int)
+        iters = np.ones(B, dtype=int)
+        if self.kind == "gp":
+            ok, margin, var_d = self._solve_gp(mv, f, offs, lo, hi, x, status, iters)
+            A = self._A_buf
+        else:
+            for b in range(B):
+                x[b], status[b], _ = self._qp(b, f[b], None, hi[b], lo[b])
+            ok, A, margin, var_d = status > 0, None, P.delta_margin, None
+        success = np.ones(B, dtype=bool)
+        if not ok.all():
+            for b in np.flatnonzero(~ok):
+                ref = self._reference_controller()
+                xr, success[b] = ref.solve_from(m.row(b), self.plan[b], None if var_d is None else var_d[b])
+                x[b] = xr[:P.nx]
+                status[b] = 0
+                self._models[b] = None        # the next step sets its DAQP workspace up afresh
+        self._prev = x
+        # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
+        if A is None:
+            slack_sum, slack_max = soft_violation(x, P.Ax[None], lo, P.soft.start, P.nx)
+        else:
+            slack_sum, slack_max = soft_violation(x, A, lo, P.soft.start, P.nx)
+        info = {"iterations": iters, "success": success, "fallback": ~ok, "slack_sum": slack_sum,
+                "slack_max": slack_max, "margin_1": margin[:, 0] if margin.shape[0] == B else np.full(B, margin[0, 0]),
+                "status": status}
+        return x[:, P.first], info
+
+    def _solve_gp(self, mv, f, offs, lo, hi, x, status, iters):
+        """The GP-MPC's QPs (module doc); fills ``x``, ``status``, ``iters``; ``(ok, margin, var_d)``."""
+        P, s = self.problem, self.s
+        B, hvb = len(mv), P.hvb
+        if self._A_buf is None:
+            self._A_buf = np.repeat(P.Ax[None], B, axis=0)
+        A = self._A_buf
+        aM = rows_times(mv, P.RaM)
+        ax = rows_times(self.plan, P.RaX)
+        grad, hess, var_d, margin, base = first_qp(ax, aM, offs, self._Zs, self._w, self.gp.mean_constant, self._A,
+                                                   self._prior, P.RaX, self._Ax_hv, s.T, P.z, s.delta + s.delta_ext,
+                                                   A, lo, P.hv.start, P.nx)
+        lams = [None] * B
+        for b in range(B):
+            x[b], status[b], lams[b] = self._qp(b, f[b], A[b], hi[b], lo[b])
+        ok = status > 0
+        if s.qp_max_iter > 1:
+            mu = np.maximum(-np.array(lams)[:, hvb], 0.0)
+            lin = {"ax": ax, "grad": grad, "hess": hess, "curved": np.zeros(B, dtype=bool)}
+            ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
+        return ok, margin, var_d
+
+    def _merit(self, X, rollouts, f, lo, base, aM):
+        """:func:`pipeline.mpc.linearise.merit` at the points ``X`` of the ``rollouts``."""
+        P, s = self.problem, self.s
+        return merit(X, aM[rollouts], f[rollouts], lo[rollouts], base[rollouts], P.H, P.Ax, self._Zs, self._w,
+                     self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, P.soft.start, P.hv.start, s.slack_l1, s.slack_l2)
+
+    def _iterate(self, x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin):
+        """SQP on the GP mean until each rollout's step is solved (module doc).
+
+        After each QP the exact HV constraint and the Lagrangian's gradient are evaluated at the
+        solution with the QP's multipliers ``mu`` (:func:`pipeline.mpc.linearise.solved`): the step is
+        solved when every HV row's exact value is the one the QP enforced (or both hold with room) and
+        the stationarity residual vanishes, to ``qp_tol``.  Otherwise the mean is linearised again
+        there, its curvature weighted by ``mu`` added to the Hessian (the Lagrangian's) whenever that
+        keeps it positive definite, and the QP's step is taken as far as it decreases the exact-penalty
+        objective (:meth:`_merit`: halving it up to ``LINE_SEARCH`` times), which keeps the iteration
+        from cycling where the soft HV constraint switches between held and violated.
+        """
+        P, s = self.problem, self.s
+        hvb = P.hvb
+        done_all = np.zeros(len(x), dtype=bool)
+        full = np.ones(len(x), dtype=bool)       # the last step was the QP's own solution (the KKT test applies)
+        todo = np.flatnonzero(ok)
+        while todo.size:
+            if todo.size == len(x):
+                def sub(arr):
+                    return arr
+            else:
+                def sub(arr):
+                    return arr[todo]
+            xt = sub(x)
+            ax = rows_times(xt, P.RaX)
+            g, grad, hess, rows, cb = linearise(ax, sub(aM), self._Zs, self._w, self.gp.mean_constant, P.RaX,
+                                                self._Ax_hv, s.T)
+            done = solved(xt, g, grad, ax, sub(A)[:, P.hv], sub(lo)[:, hvb], sub(base), self._Ax_hv, sub(mu),
+                          sub(lin["ax"]), sub(lin["grad"]), sub(lin["hess"]), sub(lin["curved"]), P.RaX, s.T,
+                          s.qp_tol, self._tol_r) & sub(full)
+            if done.all():
+                done_all[todo] = True
+                break
+            done_all[todo[done]] = True
+            go = np.flatnonzero(~done & (iters[todo] < s.qp_max_iter))
+            if go.size == 0:
+                break
+            tg = todo[go]
+            C = curvature(hess[go], mu[tg], P.RaX, s.T)
+            curved = np.zeros(len(tg), dtype=bool)
+            xq = np.empty((len(tg), P.nx))
+            for r, b in enumerate(tg):
+                A[b, P.hv] = rows[go[r]]
+                lo[b, hvb] = cb[go[r]] - base[b]
+                W = _convexified(P.H, C[r], P.h_min)
+                curved[r] = W is not None
+                if curved[r]:
+                    C[r] = W - P.H
+                    xq[r], status[b], lam = self._qp(b, f[b] - C[r] @ x[b], A[b], hi[b], lo[b], W)
+                else:
+                    xq[r], status[b], lam = self._qp(b, f[b], A[b], hi[b], lo[b])
+                iters[b] += 1
+                if status[b] <= 0:
+                    ok[b] = False
+                mu[b] = np.maximum(-lam[hvb], 0.0)
+            # line search on the exact-penalty objective
+            x_old = x[tg]
+            phi0 = self._merit(x_old, tg, f, lo, base, aM)
+            alpha = np.ones(len(tg))
+            trial = xq
+            phi = self._merit(trial, tg, f, lo, base, aM)
+            worse = phi > phi0 + 1e-12 * np.abs(phi0)
+            for _ in range(LINE_SEARCH):
+                if not worse.any():
+                    break
+                alpha[worse] *= 0.5
+                trial = x_old + alpha[:, None] * (xq - x_old)
+                phi[worse] = self._merit(trial[worse], tg[worse], f, lo, base, aM)
+                worse = phi > phi0 + 1e-12 * np.abs(phi0)
+            x[tg] = trial
+            full[tg] = alpha == 1.0
+            lin["ax"][tg], lin["grad"][tg], lin["hess"][tg], lin["curved"][tg] = ax[go], grad[go], hess[go], curved
+            todo = tg[ok[tg]]
+        return ok & done_all
+
+    def _qp(self, b, f, A, hi, lo, H=None):
+        """Solve rollout ``b``'s QP in its own DAQP workspace (set up on its first step); ``(x, flag, lam)``.
+
+        ``A`` None: the problem's constraint rows; ``H``: a Hessian other than the problem's for this
+        QP (the SQP iterations)."""
+        P = self.problem
+        model = self._models[b]
+        if model is None:
+            model = daqp.Model()
+            model.settings = DAQP_SETTINGS
+            flag, _ = model.setup(P.H if H is None else H, f, P.Ax if A is None else A, hi, lo, P.sense)
+            n = P.nx + P.ng
+            model.soft_weights(rho_l=np.full(n, 0.5 / self.s.slack_l2), rho_u=np.full(n, 0.5 / self.s.slack_l2),
+                               w_l=np.full(n, self.s.slack_l1), w_u=np.full(n, self.s.slack_l1))
+            self._models[b] = model
+            self._h_changed[b] = H is not None
+            if flag < 0:
+                return np.zeros(P.nx), flag, np.zeros(n)
+        elif H is not None or self._h_changed[b]:
+            model.update(H=P.H if H is None else H, f=f, A=P.Ax if A is None else A, bupper=hi, blower=lo)
+            self._h_changed[b] = H is not None
+        elif A is None:
+            model.update(f=f, bupper=hi, blower=lo)
+        else:
+            model.update(f=f, A=A, bupper=hi, blower=lo)
+        x, _, flag, info = model.solve()
+        return x, flag, info["lam"]
+
+
+def _convexified(H, C, h_min):
+    """``H + C`` if positive definite (Weyl's bound, else a Cholesky test), otherwise ``H + C + tau I`` with
+    the smallest eigenvalue lifted to ``0.1 h_min``; ``None`` when ``C`` is zero."""
+    norm_c = np.sqrt(np.sum(C * C))
+    if norm_c == 0.0:
+        return None
+    W = H + C
+    if norm_c < 0.9 * h_min:
+        return W
+    try:
+        np.linalg.cholesky(W)
+        return W
+    except np.linalg.LinAlgError:
+        lam_min = np.linalg.eigvalsh(W)[0]
+        return W + (0.1 * h_min - lam_min) * np.eye(len(W))
+
+
+def _inverse_from_cholesky(L):
+    Linv = np.linalg.inv(L)
+    return Linv.T @ Linv

@@ -1,0 +1,64 @@
+"""Controller settings, the controller kinds and the chance-constraint margin (no solver imports)."""
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.stats import norm
+
+KINDS = ("nominal", "gp", "csm")
+SOLVERS = ("qp", "sqp", "ipopt")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Controller settings (paper Sec. 4.1 defaults; params.yaml ``mpc``).
+
+    ``solver``: ``qp`` (default) solves each step as a condensed QP with DAQP
+    (:mod:`pipeline.mpc.qp`; the GP-MPC's GP mean linearised along the plan and
+    iterated ``qp_max_iter`` times at most, until the plan moves less than
+    ``qp_tol``; ``qp_max_iter = 1`` is a real-time iteration); ``sqp`` and
+    ``ipopt`` are the CasADi references (:mod:`pipeline.mpc.controller`).
+    """
+
+    T: float = 0.1
+    N: int = 10
+    Q1: float = 5.0
+    Q2: float = 5.0
+    R: float = 10.0
+    acc_min: float = -5.0
+    acc_max: float = 5.0
+    v_min: float = -35.0
+    v_max: float = 35.0
+    p_def: float = 0.95
+    delta: float = 20.0
+    delta_ext: float = 0.0
+    n_av: int = 2
+    slack_l1: float = 1.0e4
+    slack_l2: float = 1.0e2
+    variance: str = "plan"
+    max_iter: int = 200
+    tol: float = 1.0e-8
+    solver: str = "qp"         # qp (condensed QP + DAQP) | sqp (sqpmethod + a QP solver, IPOPT fallback) | ipopt
+    sqp_max_iter: int = 20     # SQP iterations before handing the step to IPOPT
+    qpsol: str = "daqp"        # QP solver of the SQP path (CasADi conic plugin: daqp, qpoases, qrqp, osqp)
+    jit: bool = False          # compile the NLP functions to C (needs a C compiler)
+    qp_max_iter: int = 20      # qp: linearisations of the GP mean per step at most (1 = real-time iteration)
+    qp_tol: float = 1.0e-9     # qp: stop when no decision variable moves more than this between linearisations
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"settings.solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if self.variance not in ("symbolic", "plan"):
+            raise ValueError("settings.variance must be 'symbolic' or 'plan'")
+        if self.solver == "qp" and self.variance != "plan":
+            raise ValueError("variance 'symbolic' makes the step a nonlinear program: use solver sqp or ipopt with it")
+        if self.qp_max_iter < 1:
+            raise ValueError("settings.qp_max_iter must be at least 1")
+
+
+def tightening(p_def, variance, sqrt=np.sqrt):
+    """The chance-constraint margin of eq. (20)/(21h): ``phi^-1(p_def) sqrt(Sigma)``.
+
+    ``sqrt`` is ``numpy.sqrt`` for numbers and ``casadi.sqrt`` inside the CasADi controller.
+    """
+    return float(norm.ppf(p_def)) * sqrt(variance)

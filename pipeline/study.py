@@ -1,0 +1,119 @@
+"""The closed-loop study's typed settings, built once from params.
+
+Stages wire params to the domain through this module and
+:mod:`pipeline.artifacts` (and never import each other's helpers):
+:func:`mpc_settings` is the controller's :class:`~pipeline.mpc.settings.Settings`
+from the ``mpc`` section, :func:`scenario_segments` and :func:`initial_state` the
+closed loop's scenario and start, :func:`plant_folds` the Monte-Carlo plants of
+the ``montecarlo`` section (:func:`pipeline.distribute.make_tasks` turns them into tasks).
+"""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline import config
+from pipeline.artifacts import PLANTS, load_arx, plant_gp_form
+from pipeline.errors import PipelineError
+from pipeline.hv.arx import ARX
+from pipeline.mpc.closed_loop import initial_positions
+from pipeline.mpc.settings import Settings
+
+MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf")
+
+
+def mpc_settings(params, **overrides):
+    """:class:`Settings` from the ``mpc`` params section (and ``sample_time``), with ``overrides``."""
+    p = config.section(params, "mpc")
+    solver = p["solver"]
+    kw = dict(T=params["sample_time"], N=p["N"], Q1=p["Q1"], Q2=p["Q2"], R=p["R"], acc_min=p["acc"][0],
+              acc_max=p["acc"][1], v_min=p["v"][0], v_max=p["v"][1], p_def=p["p_def"], delta=p["delta"],
+              delta_ext=p["delta_ext"], n_av=p["n_av"], slack_l1=p["slack"]["l1"], slack_l2=p["slack"]["l2"],
+              variance=p["variance"], solver=solver["name"], max_iter=solver["max_iter"],
+              sqp_max_iter=solver["sqp_max_iter"], qpsol=solver["qpsol"], tol=solver["tol"],
+              qp_max_iter=solver["qp_max_iter"], qp_tol=solver["qp_tol"])
+    kw.update(overrides)
+    try:
+        return Settings(**kw)
+    except ValueError as exc:
+        raise PipelineError(f"params.yaml: mpc: {exc}") from None
+
+
+def scenario_segments(params, scenario):
+    """The lead reference ``[[t_start, speed], ...]`` of ``mpc.scenarios.<scenario>``."""
+    scen = config.section(params, "mpc", "scenarios")
+    if scenario not in scen:
+        raise PipelineError(f"params.yaml: mpc.scenarios has no scenario {scenario!r} (has {', '.join(scen)})")
+    return scen[scenario]
+
+
+def initial_state(params, n_av=None):
+    """AV positions and the HV position at the start (``mpc.initial_spacing``)."""
+    p = config.section(params, "mpc")
+    return initial_positions(n_av or p["n_av"], p["initial_spacing"])
+
+
+# -- the Monte-Carlo plants ---------------------------------------------------
+@dataclass(frozen=True)
+class HVModel:
+    """Where a worker finds an HV model: eq. (3) coefficients, a GP directory and, optionally, the GP's grid."""
+
+    name: str
+    c: tuple
+    b: tuple
+    gp_dir: str = None
+    grid: str = None
+
+    def arx(self):
+        return ARX(c=np.array(self.c), b=np.array(self.b))
+
+
+def _model(name, arx_dict, gp_dir, grid=None):
+    return HVModel(name, tuple(map(float, arx_dict["c"])), tuple(map(float, arx_dict["b"])),
+                   None if gp_dir is None else str(Path(gp_dir).resolve()),
+                   None if grid is None else str(Path(grid).resolve()))
+
+
+def _stored(name, form):
+    d = PLANTS / name
+    if not (d / "arx.json").exists():
+        raise PipelineError(f"{d}: missing plant model; run `dvc repro plant_models` first")
+    grid = d / "grid.npz" if form == "grid" else None
+    if grid is not None and not grid.exists():
+        raise PipelineError(f"{grid}: missing; run `dvc repro plant_models` (montecarlo.plant_gp.form: grid)")
+    gp_dir = Path(json.loads((d / "arx.json").read_text()).get("gp_dir", d))
+    return _model(name, json.loads((d / "arx.json").read_text()), gp_dir, grid)
+
+
+def plant_folds(params, plant):
+    """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition."""
+    mpc = config.section(params, "mpc")
+    form = plant_gp_form(params)["form"]
+    arx = load_arx(params).to_dict()
+    own_ctrl = _model("own", arx, config.GP_MODELS / mpc["controller_gp"])
+    kind = plant.get("model")
+    if kind == "own":
+        return [(None, own_ctrl, _stored("own", form))]
+    if kind == "fitted_tf":
+        return [(None, own_ctrl, _stored("fitted_tf", form))]
+    if kind == "leave_one_driver_out":
+        drivers = json.loads((PLANTS / "summary.json").read_text())["drivers"]
+        if len(drivers) < 2:
+            raise PipelineError("montecarlo: leave_one_driver_out needs two drivers or more; the dataset has "
+                                f"{len(drivers)} (remove the plant from montecarlo.plants)")
+        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo/{d}/plant", form)) for d in drivers]
+    raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
+
+
+def plant_correlation(plant):
+    """The AR(1) coefficient of a plant definition (``estimated``: from ``models/plants/noise.json``)."""
+    rho = plant.get("correlation", 0.0)
+    if rho == "estimated":
+        rho = json.loads((PLANTS / "noise.json").read_text())["estimated"]
+    rho = float(rho)
+    if not -1.0 < rho < 1.0:
+        raise PipelineError(f"params.yaml: montecarlo plant correlation {rho}; needs -1 < rho < 1")
+    return rho
+

@@ -1,0 +1,113 @@
+"""Monte-Carlo tasks in this process, in loky workers and on a real Dask cluster; the streamed many-rollout path."""
+
+import dataclasses
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from pipeline import distribute
+from pipeline.distribute import PERCENTILES, Collector, execute, run_collect
+from pipeline.gp.grid import tabulate
+from pipeline.mpc.settings import Settings
+from pipeline.study import HVModel
+from tests.test_engine import ARX, make_exact_gp
+from tests.test_mpc import make_gp
+
+BRAKING = ((0.0, 20.0), (2.0, 10.0))
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    """A controller model (sparse-form GP) and a plant model (exact GP with its grid) on disk, as plant_models writes."""
+    d = tmp_path_factory.mktemp("models")
+    ctrl_dir, plant_dir = d / "controller", d / "plant"
+    ctrl_dir.mkdir()
+    plant_dir.mkdir()
+    make_gp().save(ctrl_dir)
+    exact = make_exact_gp()
+    exact.save(plant_dir)
+    tabulate(exact, spacing=0.5, margin=2.0)[0].save(plant_dir / "grid.npz")
+    return (HVModel("ctrl", ARX.c, ARX.b, str(ctrl_dir)),
+            HVModel("plant", ARX.c, ARX.b, str(plant_dir), str(plant_dir / "grid.npz")))
+
+
+def tasks_of(models, controller="gp", count=8, chunk=3, duration=3.0):
+    cm, pm = models
+    return [distribute.Task("braking", "own", controller, Settings(), cm, pm, BRAKING, duration, 20.0, 1.0, 0.9, True,
+                            0, part) for part in distribute.chunked(list(range(count)), chunk)]
+
+
+def gather(tasks, **kw):
+    out = {}
+
+    def keep(n, res):
+        for k, i in enumerate(res.indices):
+            out[int(i)] = ({key: v[k] for key, v in res.summary.items()}, res.gaps[k])
+
+    execute(tasks, on_result=keep, **kw)
+    return out
+
+
+def assert_same(a, b):
+    assert sorted(a) == sorted(b)
+    for i in a:
+        assert a[i][0] == b[i][0], i
+        np.testing.assert_array_equal(a[i][1], b[i][1])
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_rollouts_of_loky_and_of_this_process(models):
+    dask_distributed = pytest.importorskip("dask.distributed")
+    tasks = tasks_of(models)
+    here = gather(tasks, workers=1)
+    loky = gather(tasks, workers=2, backend="loky")
+    with dask_distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        with dask_distributed.Client(cl.scheduler_address) as client:
+            pids = set(client.run(lambda: __import__("os").getpid()).values())
+        dask = gather(tasks, workers=2, backend="dask", scheduler=cl.scheduler_address)
+    assert len(pids) == 2 and __import__("os").getpid() not in pids     # separate worker processes
+    assert_same(here, loky)
+    assert_same(here, dask)
+    # and other chunks give the same rollouts too
+    assert_same(here, gather(tasks_of(models, chunk=8), workers=1))
+
+
+def test_streamed_path_rows_and_percentiles_equal_the_direct_computation(models, tmp_path):
+    # the many-rollout path of bench_scale on a small setting: rows streamed to Parquet in task order, percentiles
+    # from memory-mapped traces read in blocks, the scratch deleted
+    tasks = tasks_of(models, controller="nominal", count=40, chunk=7, duration=2.0)
+    steps = 20
+    traces = {}
+
+    def keep(n, res):
+        for k, i in enumerate(res.indices):
+            traces[int(i)] = res.gaps[k]
+
+    execute(tasks, workers=1, on_result=keep)
+    frame, pct, seconds, memory = run_collect(tasks, tmp_path / "rows.parquet", steps, workers=1)
+    rows = pd.read_parquet(tmp_path / "rows.parquet")
+    assert len(rows) == 40 and list(rows.rollout) == list(range(40))
+    assert np.array_equal(rows.min_gap.to_numpy(), frame.min_gap.to_numpy())
+    direct = np.percentile(np.stack([traces[i] for i in range(40)]).astype(float), PERCENTILES, axis=0)
+    (q,) = pct.values()
+    np.testing.assert_array_equal(q, direct)
+    assert memory["main_maxrss_kb"] > 0
+    # block-wise percentiles: a block of one step gives the same numbers
+    sizes = {tasks[0].config: 40}
+    with Collector(tmp_path / "again.parquet", sizes, steps) as col:
+        for n, t in enumerate(tasks):
+            col.add(len(tasks) - 1 - n, tasks[len(tasks) - 1 - n], distribute.run_task(tasks[len(tasks) - 1 - n]))
+        np.testing.assert_array_equal(col.percentiles(block_bytes=1)[tasks[0].config], direct)
+        scratch = col._scratch
+        assert scratch.exists()
+    assert not scratch.exists()
+    again = pd.read_parquet(tmp_path / "again.parquet")          # results added in reverse order: same file content
+    pd.testing.assert_frame_equal(again, rows)
+
+
+def test_task_config_and_chunks():
+    t = distribute.Task("s", "p", "gp", Settings(p_def=0.9), None, None, (), 1.0, 20.0, 0.0, 0.0, True, 0, (0,))
+    assert t.config == ("s", "p", "gp", 0.9)
+    assert distribute.chunked(list(range(7)), 3) == [(0, 1, 2), (3, 4, 5), (6,)]
+    assert dataclasses.replace(t, indices=(1, 2)).config == t.config

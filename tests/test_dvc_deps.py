@@ -1,0 +1,110 @@
+"""dvc.yaml says the truth about code: every stage lists (at least) the import closure of its module in pipeline/.
+
+A stage runs ``python -m pipeline <command>``: ``pipeline/__main__.py``, the CLI and
+what they import, then the command's module (``pipeline.cli.STAGES``) and
+everything it imports, at module level or inside functions, within ``pipeline/``.
+The closure is computed from the source with :mod:`ast`, independently of the
+package's own import machinery; a package's ``__init__.py`` counts as imported
+with it.  A dependency listed as a directory covers every file below it.
+"""
+
+import ast
+from pathlib import Path
+
+import pytest
+import yaml
+
+from pipeline.cli import STAGES
+
+REPO = Path(__file__).resolve().parents[1]
+PKG = REPO / "pipeline"
+
+
+def module_file(name):
+    """``pipeline.a.b`` -> its file (module or package ``__init__``), or None outside pipeline/."""
+    if name != "pipeline" and not name.startswith("pipeline."):
+        return None
+    path = REPO.joinpath(*name.split("."))
+    if path.with_suffix(".py").is_file():
+        return path.with_suffix(".py")
+    if (path / "__init__.py").is_file():
+        return path / "__init__.py"
+    return None
+
+
+def imported_modules(path):
+    """Dotted names a file imports (``from pkg import name`` yields ``pkg.name`` too, in case it is a module)."""
+    tree = ast.parse(path.read_text())
+    package = ".".join(path.relative_to(REPO).with_suffix("").parts)
+    if path.name == "__init__.py":
+        package = package.rsplit(".", 1)[0]
+    else:
+        package = package.rsplit(".", 1)[0]
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
+            out.add(base)
+            out.update(f"{base}.{a.name}" for a in node.names)
+    return out
+
+
+def closure(module_names):
+    """Files in pipeline/ reachable by imports from ``module_names`` (with the packages' ``__init__.py``)."""
+    todo, seen = list(module_names), set()
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        # importing a.b.c runs a/__init__, a/b/__init__ first
+        for i in range(1, len(parts) + 1):
+            f = module_file(".".join(parts[:i]))
+            if f is not None and f not in seen:
+                seen.add(f)
+                todo.extend(imported_modules(f))
+    return {f.relative_to(REPO).as_posix() for f in seen}
+
+
+def stage_module(cmd):
+    """The module a ``python -m pipeline <command> ...`` stage command runs."""
+    command = cmd.split()[3].replace("-", "_")
+    return STAGES[command].partition(":")[0]
+
+
+def stage_commands():
+    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
+    out = {}
+    for name, st in stages.items():
+        body = st.get("do", st)
+        out[name] = (body["cmd"], [d for d in body.get("deps", []) if str(d).startswith("pipeline")])
+    return out
+
+
+def covered(path, deps):
+    return any(path == d or path.startswith(d.rstrip("/") + "/") for d in deps)
+
+
+def required(cmd):
+    return closure(["pipeline.__main__", stage_module(cmd)])
+
+
+@pytest.mark.parametrize("stage", sorted(stage_commands()))
+def test_stage_lists_its_import_closure(stage):
+    cmd, deps = stage_commands()[stage]
+    missing = sorted(f for f in required(cmd) if not covered(f, deps))
+    assert not missing, f"dvc.yaml stage {stage} does not list: {', '.join(missing)}"
+
+
+def test_closure_follows_function_level_and_package_imports(tmp_path):
+    # an independent check of the walker on this repository's own files: cli imports config at module level,
+    # config imports errors; the stages module of ``mpc`` imports the MPC engine inside the package
+    files = required("python -m pipeline mpc --scenario x --controller gp")
+    for f in ("pipeline/__init__.py", "pipeline/__main__.py", "pipeline/cli.py", "pipeline/config.py",
+              "pipeline/errors.py", "pipeline/stages/__init__.py", "pipeline/stages/mpc.py",
+              "pipeline/mpc/__init__.py", "pipeline/mpc/closed_loop.py", "pipeline/mpc/qp.py"):
+        assert f in files, f
+    assert "pipeline/stages/report.py" not in files

@@ -1,0 +1,190 @@
+"""The closed-loop engine: the condensed QP against IPOPT, lockstep against one rollout at a time, the plant GP forms."""
+
+import numpy as np
+import pytest
+
+from pipeline.gp.grid import tabulate
+from pipeline.gp.kernels import se_gp
+from pipeline.gp.portable import PortableGP
+from pipeline.hv.tf import HumanTF
+from pipeline.mpc.closed_loop import (
+    Plant,
+    initial_positions,
+    make_controller,
+    run,
+    run_one,
+)
+from pipeline.mpc.controller import Controller
+from pipeline.mpc.qp import Problem
+from pipeline.mpc.settings import Settings
+from tests.test_mpc import make_gp
+
+ARX = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
+SCENARIOS = {"constant": [[0.0, 20.0]], "braking": [[0.0, 20.0], [15.0, 10.0]]}
+#: largest |QP control - IPOPT control| accepted on the same state (IPOPT's own tolerance is 1e-8 on its scaled KKT
+#: conditions; the QP engine's KKT tolerance is qp_tol = 1e-9)
+CONTROL_TOL = 1e-5
+
+
+def make_exact_gp(seed=1):
+    """An exact-form GP (Cholesky factor of K + sigma^2 I) on 49 support points."""
+    rng = np.random.default_rng(seed)
+    g = np.linspace(0.0, 30.0, 7)
+    Z = np.array([(a, b) for a in g for b in g])
+    ls, s2, noise = np.array([4.0, 5.0]), 0.9, 0.2
+    d = (Z[:, None, :] - Z[None, :, :]) / ls
+    K = s2 * np.exp(-0.5 * (d**2).sum(-1))
+    L = np.linalg.cholesky(K + noise * np.eye(len(Z)))
+    return PortableGP("exact", Z=Z, w=0.1 * rng.standard_normal(len(Z)), mean_constant=0.2, outputscale=s2,
+                      lengthscale=ls, noise=noise, L=L)
+
+
+def recorded_loop(kind, scenario, gp, **kw):
+    s = Settings(**kw)
+    p_av, p_h = initial_positions(2, 20.0)
+    ctrl = make_controller(kind, s, arx=ARX, gp=gp)
+    rec = run_one(ctrl, Plant(ARX, gp, 0.1, p_av, p_h), SCENARIOS[scenario], 30.0, 0.1, s.N, keep_measurements=True)
+    return ctrl, rec
+
+
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+@pytest.mark.parametrize("kind", ["nominal", "gp", "csm"])
+def test_qp_controls_equal_ipopt_on_the_recorded_states(kind, scenario):
+    gp = make_gp()
+    _, rec = recorded_loop(kind, scenario, gp)
+    ipopt = Controller(kind, Settings(solver="ipopt"), arx=ARX, gp=gp)
+    diffs = []
+    for m, plan, acc in zip(rec["measurements"], rec["plans"], rec["acc"]):
+        x, ok = ipopt.solve_from(m, plan)
+        assert ok
+        diffs.append(np.max(np.abs(x[[0, 10]] - acc)))
+    assert max(diffs) <= CONTROL_TOL
+    assert rec["fallback"].sum() == 0
+    if kind == "gp" and scenario == "braking":
+        # the HV constraint binds on part of the run, so the linearisation was iterated there
+        assert rec["iterations"].max() >= 2
+
+
+def test_qp_fallback_gives_the_ipopt_answer():
+    # at most two QPs and an unreachable tolerance: every step that needs iterating falls back to IPOPT
+    gp = make_gp()
+    _, rec = recorded_loop("gp", "braking", gp, qp_max_iter=2, qp_tol=1e-30)
+    assert rec["fallback"].sum() > 0
+    _, ref = recorded_loop("gp", "braking", gp)
+    np.testing.assert_allclose(rec["acc"], ref["acc"], atol=CONTROL_TOL)
+
+
+def test_real_time_iteration_solves_one_qp_per_step():
+    gp = make_gp()
+    _, rec = recorded_loop("gp", "braking", gp, qp_max_iter=1)
+    assert np.all(rec["iterations"] == 1) and rec["fallback"].sum() == 0
+    _, ref = recorded_loop("gp", "braking", gp)
+    # one linearisation at the shifted plan: close to the converged controls, not equal to them
+    diff = np.abs(rec["acc"] - ref["acc"]).max()
+    assert 0.0 < diff < 0.5
+
+
+def test_condensed_prediction_and_cost_equal_the_recursions():
+    # the affine maps of Problem against an independent forward simulation of the AVs and the ARX
+    s = Settings()
+    P = Problem("nominal", s, ARX)
+    rng = np.random.default_rng(0)
+    v0, p0, ph0 = rng.uniform(5, 25, 2), np.array([0.0, -21.0]), -45.0
+    vh_hist, vl_hist, vref = rng.uniform(5, 25, 5), rng.uniform(5, 25, 4), np.full(s.N, 20.0)
+    acc = rng.uniform(-2, 2, (2, s.N))
+    m = np.concatenate([v0, p0, [ph0], vh_hist, vl_hist, vref])
+    theta = np.concatenate([acc.ravel(), m])
+    v, p, vh, mu = [v0.copy()], [p0.copy()], list(vh_hist[::-1]), [ph0]
+    vl = list(vl_hist[::-1]) + [v0[1]]
+    for i in range(s.N):
+        p.append(p[-1] + 0.1 * v[-1])
+        v.append(v[-1] + 0.1 * acc[:, i])
+        mu.append(mu[-1] + 0.1 * vh[-1])
+        vh.append(ARX.step(vh[::-1][:4], vl[::-1][:4]))
+        vl.append(v[-1][1])
+    np.testing.assert_allclose(P.vh_rows @ theta, vh[5:], atol=1e-9)
+    gaps = (P.Ax @ acc.ravel() + P.Am @ m)[P.hv]
+    np.testing.assert_allclose(gaps, [p[i][1] - mu[i] for i in range(1, s.N + 1)], atol=1e-9)
+    cost = sum(s.Q1 * (v[i][0] - 20.0) ** 2 + s.Q2 * (v[i][1] - v[i][0]) ** 2 for i in range(1, s.N + 1)) \
+        + s.R * np.sum(acc**2)
+    x = acc.ravel()
+    quad = 0.5 * x @ P.H @ x + (P.F @ m) @ x
+    # equal up to the constant terms of the cost: compare differences between two control sequences
+    x2 = x + rng.uniform(-1, 1, x.size)
+    v2 = [v0.copy()]
+    for i in range(s.N):
+        v2.append(v2[-1] + 0.1 * x2.reshape(2, s.N)[:, i])
+    cost2 = sum(s.Q1 * (v2[i][0] - 20.0) ** 2 + s.Q2 * (v2[i][1] - v2[i][0]) ** 2 for i in range(1, s.N + 1)) \
+        + s.R * np.sum(x2**2)
+    quad2 = 0.5 * x2 @ P.H @ x2 + (P.F @ m) @ x2
+    assert quad2 - quad == pytest.approx(cost2 - cost, rel=1e-10)
+
+
+def test_compiled_gp_kernel_against_the_numpy_gp_and_finite_differences():
+    gp = make_gp()
+    a = np.random.default_rng(2).uniform(0, 30, (20, 2))
+    Zs, w = gp.Z / gp.lengthscale, gp.outputscale * gp.w
+    mean, grad, hess, var = se_gp(a / gp.lengthscale, Zs, w, gp.mean_constant, gp.outputscale**2 * gp.A,
+                                  gp.outputscale + gp.jitter, True)
+    m_ref, v_ref = gp.predict(a)
+    np.testing.assert_allclose(mean, m_ref, atol=1e-12)
+    np.testing.assert_allclose(var, v_ref, atol=1e-12)
+    h = 1e-5
+    for d in range(2):
+        e = np.zeros(2)
+        e[d] = h
+        fd = (gp.mean(a + e) - gp.mean(a - e)) / (2 * h)
+        np.testing.assert_allclose(grad[:, d] / gp.lengthscale[d], fd, atol=1e-7)   # grad is d/d(a / l)
+        for c in range(2):
+            f = np.zeros(2)
+            f[c] = h
+            fd2 = (gp.mean(a + e + f) - gp.mean(a + e - f) - gp.mean(a - e + f) + gp.mean(a - e - f)) / (4 * h * h)
+            np.testing.assert_allclose(hess[:, d, c] / (gp.lengthscale[d] * gp.lengthscale[c]), fd2, atol=1e-4)
+
+
+def rngs(indices, seed=0):
+    return [np.random.default_rng(np.random.SeedSequence([seed, 7, i])) for i in indices]
+
+
+@pytest.mark.parametrize("kind", ["nominal", "gp", "csm"])
+def test_lockstep_rollouts_equal_one_at_a_time_bit_for_bit(kind):
+    ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
+    s = Settings()
+    ctrl = make_controller(kind, s, arx=ARX, gp=ctrl_gp)
+    p_av, p_h = initial_positions(2, 20.0)
+    batch = run(ctrl, Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(5)), correlation=0.9),
+                SCENARIOS["braking"], 20.0, 0.1, s.N)
+    for i in (0, 3):
+        alone = run(ctrl, Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs([i]), correlation=0.9),
+                    SCENARIOS["braking"], 20.0, 0.1, s.N)
+        for key in ("acc", "p_av", "ph", "vh", "slack_sum", "iterations"):
+            np.testing.assert_array_equal(alone[key][0], batch[key][i], err_msg=f"{kind} rollout {i} {key}")
+    assert not np.array_equal(batch["ph"][0], batch["ph"][1])
+
+
+def test_batched_plant_gp_equals_the_per_state_gp():
+    exact = make_exact_gp()
+    grid = tabulate(exact, spacing=0.5)[0]
+    a = np.random.default_rng(3).uniform(-5, 40, (64, 2))
+    for gp, tol in ((grid, 0.0), (exact, 1e-12)):       # the triangular solve's blocking may move the last bits
+        mean, var = gp.predict(a)
+        for i in range(len(a)):
+            m1, v1 = gp.predict(a[i:i + 1])
+            assert abs(m1[0] - mean[i]) <= tol and abs(v1[0] - var[i]) <= tol
+
+
+def test_grid_reports_its_interpolation_error_and_is_exact_off_the_grid():
+    exact = make_exact_gp()
+    grid, err = tabulate(exact, spacing=0.5, margin=2.0)     # the support +- 2 lengthscales: [-8, 38] x [-10, 40]
+    probes = np.random.default_rng(4).uniform(-15, 45, (500, 2))
+    mg, vg = grid.predict(probes)
+    me, ve = exact.predict(probes)
+    inside = grid._inside(probes)
+    assert inside.any() and (~inside).any()
+    np.testing.assert_array_equal(mg[~inside], me[~inside])
+    # the reported error (measured at its own probes) bounds the error at other states, up to a factor
+    assert np.abs(mg - me).max() <= 2 * err.mean_max_abs + 1e-12
+    assert np.abs(vg - ve).max() <= 2 * err.var_max_abs + 1e-12
+    # bicubic interpolation: halving the spacing divides the error by about 2^4
+    fine = tabulate(exact, spacing=0.25, margin=2.0)[1]
+    assert fine.mean_max_abs < err.mean_max_abs / 6

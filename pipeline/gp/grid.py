@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import RectBivariateSpline
+from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -107,9 +108,14 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
     gx = lo[0] + spacing * np.arange(int(np.ceil((hi[0] - lo[0]) / spacing)) + 1)
     gy = lo[1] + spacing * np.arange(int(np.ceil((hi[1] - lo[1]) / spacing)) + 1)
     G = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    mean, var = np.empty(len(G)), np.empty(len(G))
-    for i in range(0, len(G), chunk):
-        mean[i:i + chunk], var[i:i + chunk] = gp.predict(G[i:i + chunk])
+    # grid points farther than `margin` lengthscales from every support point are the prior to exp(-margin^2 / 2)
+    # of the kernel: set, not computed
+    near = np.flatnonzero(np.isfinite(cKDTree(Z / gp.lengthscale).query(
+        G / gp.lengthscale, distance_upper_bound=margin)[0]))
+    mean, var = np.full(len(G), gp.mean_constant), np.full(len(G), gp.outputscale + gp.jitter)
+    for i in range(0, len(near), chunk):
+        rows = near[i:i + chunk]
+        mean[rows], var[rows] = gp.predict(G[rows])
     grid = GriddedGP(gp, gx, gy, mean.reshape(len(gx), len(gy)), var.reshape(len(gx), len(gy)))
     P = probe_states(gp, jitter=0.3 * float(np.min(gp.lengthscale))) if probes is None else probes
     m_ex, v_ex = gp.predict(P)

@@ -276,6 +276,8 @@ stages:
       - mpc.controller_gp
       - mpc.plant_gp
       - mpc.solver
+      - mpc.profiles
+      - mpc.profile
       - mpc.scenarios.${item.scenario}
     outs:
       - reports/mpc/${item.scenario}_${item.controller}.json:
@@ -298,6 +300,7 @@ stages:
       - pipeline/config.py
       - pipeline/errors.py
       - pipeline/progress.py
+      - pipeline/published.py
       - pipeline/stages/__init__.py
       - pipeline/stages/mpc_metrics.py
       - reports/mpc
@@ -306,6 +309,135 @@ stages:
       - mpc.controllers
     metrics:
       - reports/metrics/mpc.json:
+          cache: false
+
+  mpc_profiles:
+    cmd: python -m pipeline mpc_profiles
+    deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/kernels.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
+      - pipeline/progress.py
+      - pipeline/published.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/mpc_profiles.py
+      - pipeline/study.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+    params:
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.profile
+      - mpc.profiles
+      - mpc.controllers
+      - mpc.run_scenarios
+      - mpc.scenarios
+      - mpc_profiles
+    metrics:
+      - reports/metrics/mpc_profiles.json:
+          cache: false
+
+  replay:
+    cmd: python -m pipeline replay
+    deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/kernels.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/replay.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
+      - pipeline/plots.py
+      - pipeline/progress.py
+      - pipeline/published.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/replay.py
+      - pipeline/study.py
+      - data_raw/reference
+    params:
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.profile
+      - mpc.profiles
+      - mpc.scenarios
+      - replay
+    metrics:
+      - reports/metrics/replay.json:
+          cache: false
+    plots:
+      - reports/figures/replay:
           cache: false
 
   bench_mpc:
@@ -450,6 +582,8 @@ stages:
       - mpc.controller_gp
       - mpc.plant_gp
       - mpc.solver
+      - mpc.profiles
+      - mpc.profile
       - mpc.scenarios
       - montecarlo.rollouts
       - montecarlo.workers
@@ -535,6 +669,8 @@ stages:
       - mpc.controller_gp
       - mpc.plant_gp
       - mpc.solver
+      - mpc.profiles
+      - mpc.profile
       - mpc.scenarios
       - montecarlo.sweep
       - montecarlo.workers
@@ -554,6 +690,88 @@ stages:
           cache: false
     outs:
       - reports/montecarlo_sweep
+
+  montecarlo_profiles:
+    cmd: python -m pipeline montecarlo_profiles
+    deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/distribute.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/grid.py
+      - pipeline/gp/kernels.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/closed_loop.py
+      - pipeline/mpc/controller.py
+      - pipeline/mpc/gp_casadi.py
+      - pipeline/mpc/linearise.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/qp.py
+      - pipeline/mpc/scenario.py
+      - pipeline/mpc/settings.py
+      - pipeline/plots.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/montecarlo.py
+      - pipeline/stats.py
+      - pipeline/study.py
+      - pipeline/tracking.py
+      - models/arx.json
+      - models/gp/sparse
+      - models/gp/exact
+      - models/plants
+      - reports/metrics/montecarlo.json
+    params:
+      - seed
+      - sample_time
+      - hv_model.arx_source
+      - mpc.N
+      - mpc.Q1
+      - mpc.Q2
+      - mpc.R
+      - mpc.acc
+      - mpc.v
+      - mpc.p_def
+      - mpc.delta
+      - mpc.delta_ext
+      - mpc.n_av
+      - mpc.initial_spacing
+      - mpc.duration
+      - mpc.exclude_start
+      - mpc.slack
+      - mpc.variance
+      - mpc.controller_gp
+      - mpc.plant_gp
+      - mpc.solver
+      - mpc.profile
+      - mpc.profiles
+      - mpc.scenarios
+      - montecarlo.compare
+      - montecarlo.scenarios
+      - montecarlo.workers
+      - montecarlo.backend
+      - montecarlo.scheduler
+      - montecarlo.chunk
+      - montecarlo.plant_gp
+      - montecarlo.plants
+      - montecarlo.include_noise
+      - montecarlo.confidence
+      - montecarlo.bootstrap_resamples
+    outs:
+      - reports/montecarlo_profiles
+    metrics:
+      - reports/metrics/montecarlo_profiles.json:
+          cache: false
 
   bench_montecarlo:
     cmd: python -m pipeline bench-montecarlo
@@ -614,6 +832,8 @@ stages:
       - mpc.controller_gp
       - mpc.plant_gp
       - mpc.solver
+      - mpc.profiles
+      - mpc.profile
       - mpc.scenarios
       - montecarlo.bench
       - montecarlo.backend
@@ -687,6 +907,8 @@ stages:
       - mpc.controller_gp
       - mpc.plant_gp
       - mpc.solver
+      - mpc.profiles
+      - mpc.profile
       - mpc.scenarios
       - montecarlo.bench.scale
       - montecarlo.workers
@@ -723,11 +945,15 @@ stages:
       - reports/metrics/montecarlo_sweep.json
       - reports/metrics/bench_montecarlo.json
       - reports/metrics/bench_scale.json
+      - reports/metrics/montecarlo_profiles.json
+      - reports/metrics/mpc_profiles.json
+      - reports/metrics/replay.json
       - reports/figures/arx
       - reports/figures/gp
       - reports/figures/mpc
       - reports/figures/montecarlo
       - reports/figures/montecarlo_sweep
+      - reports/figures/replay
     params:
       - data.dataset
       - gp.variants

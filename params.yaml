@@ -120,6 +120,23 @@ mpc:
     max_iter: 100         # IPOPT
     tol: 1.0e-8
   controllers: [nominal, gp, csm]
+  # Which conventions the controllers and the plant follow: a named entry of `profiles`
+  # (dvc exp run -S mpc.profile=published_code).  A profile sets, per controller (`all` or a kind),
+  # the Settings fields vel_change / acc_change (weights of the velocity- and acceleration-change
+  # terms that eq. 21a does not print), hard_gaps (hard safety constraints) and tightening
+  # (variance: eq. 21f | std: the published code's standard deviation), and under `plant` the
+  # plant and measurement conventions of pipeline/mpc/closed_loop.py PlantOptions.
+  profile: printed
+  profiles:
+    printed: {}                 # eq. (13), (21), (22) as printed
+    published_code:             # what the published MATLAB scripts do (../shared/reference/README.md)
+      controllers:
+        nominal: {vel_change: 5.0, acc_change: 10.0, hard_gaps: true}   # Q and R of its cost; hard gaps
+        gp: {tightening: std}
+      plant: {av_delay: 1, gp_input: measured, position_update: new, hv_measurement: measured}
+    like_for_like:              # the nominal script's change terms for every controller, else as printed
+      controllers:
+        all: {vel_change: 5.0, acc_change: 10.0}
   run_scenarios: [constant, braking]   # the matrix of the mpc stage: add a name here and under scenarios
   scenarios:                           # piecewise-constant lead reference: [[t_start s, speed m/s], ...]
     constant: [[0.0, 20.0]]
@@ -128,6 +145,22 @@ mpc:
     scenario: braking
     repeats: 5            # replays of the recorded closed loop per controller (per-step median)
     reference_steps: 60   # steps of the (slow) reference formulation to time
+
+mpc_profiles:
+  # Tables 1-3 under these mpc.profiles side by side, and the attribution ladder of the published
+  # profile (stage mpc_profiles)
+  profiles: [printed, published_code, like_for_like]
+  ladder_scenarios: [constant, braking]
+
+replay:
+  # The published nominal closed loop, step by step (stage replay; `python -m pipeline fetch-reference`).
+  reference: data_raw/reference/published_nominal_braking.mat
+  scenario: braking
+  arx:                      # eq. (11) to four decimals, as the published scripts have it
+    c: [-3.0227, 3.3543, -1.6329, 0.3014]
+    b: [0.0063, -0.0303, 0.0495, -0.0254]
+  tolerance: 0.01           # m/s^2
+  profiles: [published_code, printed]
 
 simulator:
   # The stochastic driver model behind data_raw/default_drivers.mat
@@ -179,6 +212,10 @@ montecarlo:
     scenario: braking
     plant: own_correlated
     rollouts: 100
+  compare:                  # stage montecarlo_profiles
+    rollouts: 200
+    like_for_like: {profile: like_for_like, scenario: braking, plant: own}   # nominal and GP-MPC sharing one cost
+    tightening: {plant: own}  # GP-MPC with the published standard-deviation tightening, every scenario
   bench:                    # bench_montecarlo: throughput; bench_scale: one large configuration, streamed
     rollouts: 100
     repeats: 3

@@ -32,6 +32,9 @@ STAGES = {
     "montecarlo_sweep": "pipeline.stages.montecarlo:main_sweep",
     "bench_montecarlo": "pipeline.stages.bench_montecarlo",
     "bench_scale": "pipeline.stages.bench_montecarlo:main_scale",
+    "replay": "pipeline.stages.replay",
+    "mpc_profiles": "pipeline.stages.mpc_profiles",
+    "montecarlo_profiles": "pipeline.stages.montecarlo:main_profiles",
     "report": "pipeline.stages.report",
 }
 
@@ -54,6 +57,11 @@ HELP = {
     "bench_montecarlo": "rollouts per second with 1 and 2 workers -> reports/metrics/bench_montecarlo.json",
     "bench_scale": "one configuration of many rollouts, streamed: wall time and peak memory -> "
                    "reports/metrics/bench_scale.json",
+    "replay": "the published nominal run step by step: controls against the recorded ones -> reports/metrics/replay.json",
+    "mpc_profiles": "Tables 1-3 under the printed, published-code and like-for-like profiles, and the attribution "
+                    "ladder -> reports/metrics/mpc_profiles.json",
+    "montecarlo_profiles": "Monte Carlo of the like-for-like costs and of the published tightening units -> "
+                           "reports/metrics/montecarlo_profiles.json",
     "report": "reports/report.md from the metrics and figures, beside the paper's numbers",
 }
 
@@ -94,6 +102,9 @@ def build_parser():
     v.add_argument("--units", default="m/s", choices=["m/s", "km/h", "ft/s"], help="velocity unit of the file")
     f = sub.add_parser("fetch-paper-data", help="place the paper's G1.mat in data_raw/ (sha256-checked) and select it")
     f.add_argument("--from", dest="source", metavar="PATH", help="copy from PATH instead of downloading")
+    f = sub.add_parser("fetch-reference", help="place the published nominal braking run in data_raw/reference/ "
+                                               "(sha256-checked) for the replay stage")
+    f.add_argument("--from", dest="source", metavar="PATH", help="copy from PATH instead of downloading")
     sub.add_parser("make-default-data", help="rewrite data_raw/default_drivers.mat with the driver simulator")
     a = sub.add_parser("add-dataset", help="validate a driver log, copy it into data_raw/ and record it for ingest")
     a.add_argument("path", metavar="PATH")
@@ -119,6 +130,11 @@ def run(args):
 
         target, origin = fetch.main(args.source)
         print(f"{target}: verified sha256 {fetch.SHA256[:12]}... from {origin}; params.yaml now selects data.dataset = g1")
+        return 0
+    if args.command == "fetch-reference":
+        fetch = importlib.import_module("pipeline.stages.fetch")
+        target, origin = fetch.main_reference(args.source)
+        print(f"{target}: verified sha256 {fetch.REFERENCE_SHA256[:12]}... from {origin}; `dvc repro replay` uses it")
         return 0
     params = config.load_params()
     if args.command == "add-dataset":

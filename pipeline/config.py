@@ -28,8 +28,12 @@ MONTECARLO = Path("reports/montecarlo")
 MONTECARLO_METRICS = Path("reports/metrics/montecarlo.json")
 MONTECARLO_SWEEP_METRICS = Path("reports/metrics/montecarlo_sweep.json")
 MONTECARLO_SWEEP_ROWS = Path("reports/montecarlo_sweep/rollouts.parquet")
+MONTECARLO_PROFILES_ROWS = Path("reports/montecarlo_profiles/rollouts.parquet")
 BENCH_MONTECARLO = Path("reports/metrics/bench_montecarlo.json")
 BENCH_SCALE = Path("reports/metrics/bench_scale.json")
+REPLAY_METRICS = Path("reports/metrics/replay.json")
+MPC_PROFILES_METRICS = Path("reports/metrics/mpc_profiles.json")
+MONTECARLO_PROFILES_METRICS = Path("reports/metrics/montecarlo_profiles.json")
 
 
 def load_params(path=PARAMS_FILE):

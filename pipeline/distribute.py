@@ -32,7 +32,7 @@ from pipeline import config, study
 from pipeline.errors import PipelineError
 from pipeline.gp.grid import GriddedGP
 from pipeline.gp.portable import PortableGP
-from pipeline.mpc.closed_loop import make_controller
+from pipeline.mpc.closed_loop import PlantOptions, make_controller
 from pipeline.mpc.montecarlo import rollout_rng, rollouts
 from pipeline.progress import progress
 
@@ -62,11 +62,17 @@ class Task:
     seed: int
     indices: tuple
     fold: str = None
+    plant_options: object = PlantOptions()
+    label: str = None               # the configuration's name in the results when not the controller kind
+
+    @property
+    def name(self):
+        return self.label or self.controller
 
     @property
     def config(self):
-        """The configuration the rollouts belong to: ``(scenario, plant, controller, p_def)``."""
-        return (self.scenario, self.plant, self.controller, float(self.settings.p_def))
+        """The configuration the rollouts belong to: ``(scenario, plant, name, p_def)``."""
+        return (self.scenario, self.plant, self.name, float(self.settings.p_def))
 
 
 @dataclasses.dataclass
@@ -99,7 +105,7 @@ def run_task(task):
     rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
     summary, gap = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
                             task.duration, task.spacing, rngs, task.correlation, task.include_noise,
-                            task.exclude_start)
+                            task.exclude_start, task.plant_options)
     return TaskResult(np.asarray(task.indices), summary, gap.astype(np.float32), time.perf_counter() - t0,
                       resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid())
 
@@ -109,9 +115,12 @@ def chunked(indices, chunk):
     return [tuple(indices[i:i + chunk]) for i in range(0, len(indices), chunk)]
 
 
-def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None):
+def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None, profile=None, label=None,
+               **overrides):
     """The :class:`Task` chunks of ``count`` rollouts of one configuration (the ``mpc`` and ``montecarlo`` params).
 
+    ``profile`` (default ``mpc.profile``) and ``overrides`` set the controller (:func:`pipeline.study.mpc_settings`)
+    and the plant's conventions; ``label`` names the configuration in the results (default: the controller).
     Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).
     """
     mc = config.section(params, "montecarlo")
@@ -119,7 +128,10 @@ def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chun
     if plant_name not in mc["plants"]:
         raise PipelineError(f"params.yaml: montecarlo has no plant {plant_name!r} (has {', '.join(mc['plants'])})")
     plant = mc["plants"][plant_name]
-    s = study.mpc_settings(params) if p_def is None else study.mpc_settings(params, p_def=float(p_def))
+    if p_def is not None:
+        overrides["p_def"] = float(p_def)
+    s = study.mpc_settings(params, kind=controller, profile=profile, **overrides)
+    options = study.plant_options(params, profile)
     folds = study.plant_folds(params, plant)
     segments = tuple(tuple(x) for x in study.scenario_segments(params, scenario))
     tasks = []
@@ -128,7 +140,7 @@ def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chun
         for part in chunked(idx, chunk or mc["chunk"]):
             tasks.append(Task(scenario, plant_name, controller, s, cm, pm, segments, float(mpc["duration"]),
                               float(mpc["initial_spacing"]), float(mpc["exclude_start"]), study.plant_correlation(plant),
-                              bool(mc["include_noise"]), int(params["seed"]), part, fold))
+                              bool(mc["include_noise"]), int(params["seed"]), part, fold, options, label))
     return tasks
 
 
@@ -231,7 +243,7 @@ class Collector:
     def _write(self, task, res):
         n = len(res.indices)
         cols = {"scenario": pa.array([task.scenario] * n, pa.string()), "plant": pa.array([task.plant] * n, pa.string()),
-                "controller": pa.array([task.controller] * n, pa.string()),
+                "controller": pa.array([task.name] * n, pa.string()),
                 "p_def": pa.array(np.full(n, float(task.settings.p_def))),
                 "rollout": pa.array(res.indices.astype(np.int64)), "fold": pa.array([task.fold] * n, pa.string()),
                 **{k: pa.array(np.asarray(v)) for k, v in res.summary.items()}}

@@ -169,3 +169,27 @@ def tradeoff(gp, others, title):
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return fig
+
+
+def notice(text):
+    """A figure that only says ``text`` (an output whose input was not available)."""
+    fig, ax = plt.subplots(figsize=(6, 1.6))
+    ax.axis("off")
+    ax.text(0.5, 0.5, text, ha="center", va="center", fontsize=10)
+    return fig
+
+
+def replay_differences(diffs, tolerance, title):
+    """Per-step |first control - recorded control| of each profile (log scale), with the tolerance."""
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    for name, d in diffs.items():
+        inside = int((d <= tolerance).sum())
+        ax.semilogy(np.arange(len(d)), np.maximum(d, 1e-12), lw=1.0, label=f"{name}: {inside}/{len(d)} within")
+    ax.axhline(tolerance, color="k", ls="--", lw=0.8, label=f"{tolerance} m/s^2")
+    ax.set_xlabel("step k")
+    ax.set_ylabel("|difference| [m/s^2]")
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

@@ -18,14 +18,39 @@ from pipeline import config
 from pipeline.artifacts import PLANTS, load_arx, plant_gp_form
 from pipeline.errors import PipelineError
 from pipeline.hv.arx import ARX
-from pipeline.mpc.closed_loop import initial_positions
+from pipeline.mpc.closed_loop import PlantOptions, initial_positions
 from pipeline.mpc.settings import Settings
 
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf")
 
 
-def mpc_settings(params, **overrides):
-    """:class:`Settings` from the ``mpc`` params section (and ``sample_time``), with ``overrides``."""
+PROFILE_KEYS = ("controllers", "plant")
+
+
+def profile_of(params, profile=None):
+    """The ``mpc.profiles`` entry named by ``profile`` (default ``mpc.profile``; a dict is the entry itself), checked."""
+    if isinstance(profile, dict):
+        return "custom", profile
+    p = config.section(params, "mpc")
+    name = profile or p.get("profile", "printed")
+    profiles = p.get("profiles", {})
+    if name not in profiles:
+        raise PipelineError(f"params.yaml: mpc.profile = {name!r} is not one of mpc.profiles "
+                            f"({', '.join(profiles) or 'none defined'})")
+    prof = profiles[name] or {}
+    unknown = set(prof) - set(PROFILE_KEYS)
+    if unknown:
+        raise PipelineError(f"params.yaml: mpc.profiles.{name}: unknown keys {', '.join(sorted(unknown))} "
+                            f"(use {', '.join(PROFILE_KEYS)})")
+    return name, prof
+
+
+def mpc_settings(params, kind=None, profile=None, **overrides):
+    """:class:`Settings` of controller ``kind`` from the ``mpc`` params section (and ``sample_time``).
+
+    The profile (``mpc.profile`` or ``profile``) adds its ``controllers.all`` and ``controllers.<kind>``
+    entries; ``overrides`` come last.
+    """
     p = config.section(params, "mpc")
     solver = p["solver"]
     kw = dict(T=params["sample_time"], N=p["N"], Q1=p["Q1"], Q2=p["Q2"], R=p["R"], acc_min=p["acc"][0],
@@ -34,11 +59,25 @@ def mpc_settings(params, **overrides):
               variance=p["variance"], solver=solver["name"], max_iter=solver["max_iter"],
               sqp_max_iter=solver["sqp_max_iter"], qpsol=solver["qpsol"], tol=solver["tol"],
               qp_max_iter=solver["qp_max_iter"], qp_tol=solver["qp_tol"])
+    name, prof = profile_of(params, profile)
+    ctrl = prof.get("controllers", {}) or {}
+    kw.update(ctrl.get("all", {}) or {})
+    if kind is not None:
+        kw.update(ctrl.get(kind, {}) or {})
     kw.update(overrides)
     try:
         return Settings(**kw)
-    except ValueError as exc:
-        raise PipelineError(f"params.yaml: mpc: {exc}") from None
+    except (TypeError, ValueError) as exc:
+        raise PipelineError(f"params.yaml: mpc (profile {name}): {exc}") from None
+
+
+def plant_options(params, profile=None):
+    """:class:`PlantOptions` of the profile (``mpc.profile`` or ``profile``): eq. (13) unless it says otherwise."""
+    name, prof = profile_of(params, profile)
+    try:
+        return PlantOptions(**(prof.get("plant", {}) or {}))
+    except (TypeError, ValueError) as exc:
+        raise PipelineError(f"params.yaml: mpc.profiles.{name}.plant: {exc}") from None
 
 
 def scenario_segments(params, scenario):

@@ -25,7 +25,8 @@ def test_report_has_every_section_and_the_paper_numbers(work):
     text = report.main(params).read_text()
     for heading in ("## Data and data quality", "## Identified transfer function", "## ARX+GP hold-out accuracy",
                     "## Closed loop against Tables 1-3", "## MPC benchmark", "## Per-driver models",
-                    "## Safety under uncertain and mismatched drivers", "### Does the GP-MPC deliver p_def?"):
+                    "## Safety under uncertain and mismatched drivers", "### Does the GP-MPC deliver p_def?",
+                    "## The published closed loop and what the paper's tables compared", "**Tightening units**"):
         assert heading in text
     gp = json.loads((tmp / "reports/metrics/gp.json").read_text())
     assert f"{gp['exact']['rmse_arx_gp_mean']:.3f}" in text
@@ -40,7 +41,10 @@ def test_report_has_every_section_and_the_paper_numbers(work):
                                       ("reports/metrics/bench_mpc.json", None),
                                       ("reports/metrics/montecarlo.json", ("results", "braking", "own", "csm")),
                                       ("reports/metrics/bench_montecarlo.json", ("workers",)),
-                                      ("reports/metrics/montecarlo_sweep.json", None)])
+                                      ("reports/metrics/montecarlo_sweep.json", None),
+                                      ("reports/metrics/mpc_profiles.json", ("ladder",)),
+                                      ("reports/metrics/replay.json", None),
+                                      ("reports/metrics/bench_scale.json", ("peak_rss_main_mb",))])
 def test_report_fails_loudly_on_missing_metrics(work, path, key):
     tmp, params = work
     target = tmp / path

@@ -25,7 +25,17 @@ that are independent (``correlation = 0``) or a stationary AR(1) sequence
 deviations).  Each rollout's ``e_k`` are the consecutive standard normals of
 its own generator, whatever the batch.  Without generators, or with zero
 variance, the plant is the deterministic eq. (13).
+
+:class:`PlantOptions` select conventions other than eq. (13) as printed, e.g.
+those of the published simulation script (``pipeline/mpc/closed_loop.py``
+options ``av_delay=1, gp_input="measured", position_update="new",
+hv_measurement="measured"``; ``../shared/reference/README.md``): the HV's ARX
+driven by the last AV's velocity one step later, the GP fed the HV's actual
+velocity, the HV position integrated with the new velocity, and the
+controller given the actual HV velocities as the ARX history.
 """
+
+from dataclasses import dataclass
 
 import time
 
@@ -35,6 +45,37 @@ from pipeline.mpc.measurement import Measurements
 from pipeline.mpc.scenario import reference_speed
 
 DRAW_BLOCK = 64   # standard normals drawn per rollout at a time (the stream does not depend on it)
+
+
+@dataclass(frozen=True)
+class PlantOptions:
+    """Conventions of the plant and of what the controller measures (default: eq. 13 as printed).
+
+    Attributes
+    ----------
+    av_delay : {0, 1}
+        Extra steps by which the HV's ARX and GP see the last AV's velocity: 0, eq. (3)
+        (``v^{N_a}_{k}..v^{N_a}_{k-3}`` drive ``v^H_{k+1}``); 1, the published script
+        (``v^{N_a}_{k-1}..v^{N_a}_{k-4}``, and the GP's input ``v^{N_a}_{k-1}``).
+    gp_input : {"arx", "measured"}
+        The HV velocity in the GP's input: the ARX state (eq. 13) or the actual velocity.
+    position_update : {"previous", "new"}
+        ``p^H_{k+1} = p^H_k + T v~_k`` (eq. 13b, as the AVs) or ``+ T v~_{k+1}`` (the published script).
+    hv_measurement : {"arx", "measured"}
+        The HV velocity history the controller is given: the plant's ARX states or the actual
+        (GP-corrected) velocities, as a sensor would measure them.
+    """
+
+    av_delay: int = 0
+    gp_input: str = "arx"
+    position_update: str = "previous"
+    hv_measurement: str = "arx"
+
+    def __post_init__(self):
+        for name, allowed in (("av_delay", (0, 1)), ("gp_input", ("arx", "measured")),
+                              ("position_update", ("previous", "new")), ("hv_measurement", ("arx", "measured"))):
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"plant option {name} = {getattr(self, name)!r}; use one of {allowed}")
 
 
 class Plant:
@@ -58,6 +99,7 @@ class Plant:
         AR(1) coefficient rho of the standardised draws.
     include_noise : bool
         Draw from the predictive of a measurement (latent + noise) or the latent variance only.
+    options : PlantOptions
 
     Attributes
     ----------
@@ -72,7 +114,7 @@ class Plant:
     """
 
     def __init__(self, arx, gp, T, p_av, p_h, v_av=None, batch=None, rngs=None, correlation=0.0,
-                 include_noise=True):
+                 include_noise=True, options=PlantOptions()):
         p_av = np.asarray(p_av, dtype=float)
         if batch is None:
             batch = len(rngs) if rngs is not None else (p_av.shape[0] if p_av.ndim == 2 else 1)
@@ -86,6 +128,8 @@ class Plant:
         self.p_h = np.broadcast_to(np.asarray(p_h, dtype=float), (B,)).copy()
         self.vh_hist = np.zeros((B, 5))
         self.vl_hist = np.zeros((B, 4))
+        self.actual_hist = np.zeros((B, 5))     # v~_k, ..., v~_{k-4}
+        self.options = options
         self.rngs, self.correlation, self.include_noise = rngs, float(correlation), include_noise
         self.z = None
         self._draws, self._next = None, DRAW_BLOCK
@@ -103,7 +147,9 @@ class Plant:
     def _compensate(self):
         corr, var = 0.0, np.zeros(self.batch)
         if self.gp is not None:
-            mean, var = self.gp.predict(np.column_stack([self.vh_hist[:, 1], self.vl_hist[:, 0]]))
+            o = self.options
+            v_in = self.vh_hist[:, 1] if o.gp_input == "arx" else self.actual_hist[:, 0]
+            mean, var = self.gp.predict(np.column_stack([v_in, self.vl_hist[:, o.av_delay]]))
             corr = mean
             if self.rngs is not None:
                 e = self._draw()
@@ -117,21 +163,33 @@ class Plant:
         """What the controllers see (copies of the states), with the horizon's reference ``v_ref``."""
         B = self.batch
         ref = np.asarray(v_ref, dtype=float)
+        if self.options.hv_measurement == "arx":
+            vh = self.vh_hist
+        else:   # the actual velocity now, and its history
+            vh = np.column_stack([self.vh_actual, self.actual_hist[:, :4]])
         return Measurements(v_av=self.v_av.copy(), p_av=self.p_av.copy(), p_h=self.p_h.copy(),
-                            vh_hist=self.vh_hist.copy(), vl_hist=self.vl_hist.copy(),
+                            vh_hist=vh.copy(), vl_hist=self.vl_hist.copy(),
                             v_ref=np.broadcast_to(ref, (B, ref.shape[-1])).copy())
 
     def step(self, acc):
         """Advance one sample with AV accelerations ``acc`` (B, n_av)."""
-        vl_past = [self.v_av[:, -1].copy(), self.vl_hist[:, 0], self.vl_hist[:, 1], self.vl_hist[:, 2]]
+        o = self.options
+        vl_now = self.v_av[:, -1].copy()
+        vl_past = [vl_now, self.vl_hist[:, 0], self.vl_hist[:, 1], self.vl_hist[:, 2]]
+        drive = vl_past if o.av_delay == 0 else [self.vl_hist[:, 0], self.vl_hist[:, 1], self.vl_hist[:, 2],
+                                                 self.vl_hist[:, 3]]
         h = self.vh_hist
-        vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], vl_past)
-        self.p_h = self.p_h + self.T * self.vh_actual
+        vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive)
+        if o.position_update == "previous":
+            self.p_h = self.p_h + self.T * self.vh_actual
         self.p_av = self.p_av + self.T * self.v_av
         self.v_av = self.v_av + self.T * np.asarray(acc, dtype=float)
+        self.actual_hist = np.column_stack([self.vh_actual, self.actual_hist[:, :4]])
         self.vh_hist = np.column_stack([vh_next, h[:, :4]])
         self.vl_hist = np.column_stack(vl_past)
         self._compensate()
+        if o.position_update == "new":
+            self.p_h = self.p_h + self.T * self.vh_actual
 
 
 def initial_positions(n_av, spacing):

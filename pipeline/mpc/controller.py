@@ -108,6 +108,10 @@ class Controller:
             for n in range(1, na):
                 cost += s.Q2 * (v[i][n] - v[i][n - 1]) ** 2
         cost += s.R * ca.sumsqr(acc)
+        for i in range(N):       # change terms (off in eq. 21a; the published nominal script has them)
+            cost += s.vel_change * ca.sumsqr(v[i + 1] - v[i])
+            if i < N - 1:
+                cost += s.acc_change * ca.sumsqr(acc[i + 1, :] - acc[i, :])
         slacks = ca.vertcat(ca.vec(s_av), ca.vec(s_hv))
         cost += s.slack_l1 * ca.sum1(slacks) + s.slack_l2 * ca.sumsqr(slacks)
 
@@ -132,7 +136,7 @@ class Controller:
                     var_d = self.gp_variance(a_prev)
                     sd = var_d if s.variance == "symbolic" else var_plan[i]
                     var_terms.append(var_d)
-                    var.append(var[i] + T**2 * sd)
+                    var.append(var[i] + T**2 * (ca.sqrt(sd + 1e-12) if s.tightening == "std" else sd))
                 mu.append(step)
             if self.kind == "gp":
                 margin = [s.delta + s.delta_ext + tightening(s.p_def, var[i] + 1e-12, sqrt=ca.sqrt)
@@ -166,6 +170,9 @@ class Controller:
         n_acc = N * na
         self.lbx = np.concatenate([np.full(n_acc, s.acc_min), np.zeros(x.shape[0] - n_acc)])
         self.ubx = np.concatenate([np.full(n_acc, s.acc_max), np.full(x.shape[0] - n_acc, np.inf)])
+        if s.hard_gaps:   # no slack where the accelerations can move the gap: every stage but the first
+            slack_stage = np.arange(x.shape[0] - n_acc) % N
+            self.ubx[n_acc:][slack_stage != 0] = 0.0
         self._nlp = {"x": x, "p": P, "f": cost, "g": g}
         self.solver = self._make_solver(s.solver)
         self._fallback = self._make_solver("ipopt") if s.solver == "sqp" else None

@@ -55,12 +55,13 @@ def linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T):
 
 
 @njit(cache=True)
-def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, A, lo, hv0, nx):
+def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, std, A, lo, hv0, nx):
     """The first QP of a GP-MPC step, linearised at the shifted plan (inputs ``ax``, ``aM``).
 
     Writes the HV rows into ``A`` (B, ng, nx; rows ``hv0..hv0+N``) and their lower bounds into ``lo``
     (B, nx + ng); the margin (21h) is ``dd + z sqrt(T^2 sum_{j<=i} Sigma^d_j + 1e-12)`` with the latent
-    variance ``Sigma^d`` at the plan (``offs`` are the bounds' measurement offsets, ``dd = delta + delta_ext``).
+    variance ``Sigma^d`` at the plan (``offs`` are the bounds' measurement offsets, ``dd = delta + delta_ext``);
+    with ``std`` the sum is of ``sqrt(Sigma^d_j + 1e-12)``, the published code's tightening.
 
     Returns
     -------
@@ -89,7 +90,7 @@ def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, A, lo, hv0
             v = prior - q
             v = v if v > 0.0 else 0.0
             var[b, j] = v
-            acc += T * T * v
+            acc += T * T * (np.sqrt(v + 1e-12) if std else v)
             mg = dd + z * np.sqrt(acc + 1e-12)
             margin[b, j] = mg
             base[b, j] = offs[b, lob0 + j] - mg

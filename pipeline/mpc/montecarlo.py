@@ -15,11 +15,11 @@ import zlib
 import numpy as np
 
 from pipeline import stats
-from pipeline.mpc.closed_loop import Plant, gaps, initial_positions, run
+from pipeline.mpc.closed_loop import Plant, PlantOptions, gaps, initial_positions, run
 
 #: per-rollout summary columns of :func:`rollouts`
 SUMMARY = ("min_gap", "min_gap_av_av", "collision", "frac_steps_gap_ok", "run_gap_ok", "distance_av1", "distance_hv",
-           "slack_total", "steps_with_slack", "solver_failures", "ipopt_fallbacks", "qp_iterations_mean")
+           "slack_total", "steps_with_slack", "solver_failures", "ipopt_fallbacks", "qp_iterations_mean", "margin_mean")
 
 
 def rollout_rng(seed, scenario, plant, index):
@@ -29,7 +29,7 @@ def rollout_rng(seed, scenario, plant, index):
 
 
 def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rngs, correlation=0.0,
-             include_noise=True, exclude_start=5.0):
+             include_noise=True, exclude_start=5.0, options=PlantOptions()):
     """Closed loops of ``len(rngs)`` rollouts in lockstep against stochastic HVs; ``(summary, gap_hv_av)``.
 
     Parameters
@@ -53,6 +53,8 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         Draw from the predictive of a measurement (latent + noise variance).
     exclude_start : float
         Seconds at the start left out of the gap statistics (the initial transient).
+    options : PlantOptions
+        The plant's conventions (eq. 13 by default).
 
     Returns
     -------
@@ -61,14 +63,16 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         ``collision`` (any gap <= 0 at any time), ``frac_steps_gap_ok`` (share of steps after
         ``exclude_start`` with gap >= Delta), ``run_gap_ok`` (all of them), ``distance_av1`` /
         ``distance_hv`` (m), ``slack_total``, ``steps_with_slack``, ``solver_failures``,
-        ``ipopt_fallbacks``, ``qp_iterations_mean``.
+        ``ipopt_fallbacks``, ``qp_iterations_mean``, ``margin_mean`` (the first stage's HV margin
+        (21h) after ``exclude_start``, averaged over the steps).
     gap : ndarray (B, steps)
         HV to last AV gap at every step.
     """
     p_av, p_h = initial_positions(s.n_av, spacing)
     stochastic = not isinstance(rngs, (int, np.integer))
     plant = Plant(arx=plant_arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h, batch=None if stochastic else int(rngs),
-                  rngs=rngs if stochastic else None, correlation=correlation, include_noise=include_noise)
+                  rngs=rngs if stochastic else None, correlation=correlation, include_noise=include_noise,
+                  options=options)
     rec = run(controller, plant, segments, duration, s.T, s.N)
     gap, gap_av = gaps(rec)
     late = rec["t"] >= exclude_start
@@ -81,7 +85,7 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         "distance_av1": rec["final"]["p_av"][:, 0] - p_av[0], "distance_hv": rec["final"]["p_h"] - p_h,
         "slack_total": rec["slack_sum"].sum(axis=1), "steps_with_slack": (rec["slack_max"] > 1e-6).sum(axis=1),
         "solver_failures": (~rec["success"].astype(bool)).sum(axis=1), "ipopt_fallbacks": rec["fallback"].sum(axis=1),
-        "qp_iterations_mean": rec["iterations"].mean(axis=1),
+        "qp_iterations_mean": rec["iterations"].mean(axis=1), "margin_mean": rec["margin"][:, late].mean(axis=1),
     }
     return summary, gap
 
@@ -121,8 +125,9 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
     out["p_step_gap_ok"]["meets_p_def"] = bool(out["p_step_gap_ok"]["ci_high"] >= p_def)
     out["min_gap_p5"] = stats.estimate(col["min_gap"], stats.p5, **boot)
     out["min_gap_median"] = stats.estimate(col["min_gap"], np.median, **boot)
-    for key in ("distance_av1", "distance_hv", "slack_total"):
-        out[key] = stats.estimate(col[key], np.mean, **boot)
+    for key in ("distance_av1", "distance_hv", "slack_total", "margin_mean"):
+        if key in col:
+            out[key] = stats.estimate(col[key], np.mean, **boot)
     out["steps_with_slack_mean"] = float(col["steps_with_slack"].mean())
     out["solver_failures"] = int(col["solver_failures"].sum())
     if "ipopt_fallbacks" in col:

@@ -148,6 +148,11 @@ class Problem:
         for n in range(na):
             for i in range(N):
                 W += s.R * np.outer(acc(n, i), acc(n, i))
+                r = v[i + 1][n] - v[i][n]          # change terms (off in eq. 21a; the published nominal script has them)
+                W += s.vel_change * np.outer(r, r)
+                if i < N - 1:
+                    r = acc(n, i + 1) - acc(n, i)
+                    W += s.acc_change * np.outer(r, r)
         self.H = np.ascontiguousarray(2.0 * W[:nx, :nx])
         self.F = 2.0 * W[:nx, nx:]
 
@@ -177,6 +182,8 @@ class Problem:
         self.Wm = np.ascontiguousarray(np.concatenate([self.F, np.zeros((nx, nm)), self.Am]).T)   # (nm, 2 nx + ng)
         self.sense = np.zeros(nx + ng, dtype=np.int32)
         self.sense[nx + N * na:] = SOFT                   # the gap rows
+        if s.hard_gaps:   # hard where the accelerations can move the gap: every stage but the first
+            self.sense[nx + N * na:][np.arange(ng - N * na) % N != 0] = 0
         self.first = np.arange(na) * N                    # indices of acc[0, n] in x
         idx = np.arange(nx).reshape(na, N)                # warm start: each AV's plan one stage on, last stage repeated
         self.shift = np.concatenate([idx[:, 1:], idx[:, -1:]], axis=1).ravel()
@@ -332,7 +339,7 @@ class QPController:
         ax = rows_times(self.plan, P.RaX)
         grad, hess, var_d, margin, base = first_qp(ax, aM, offs, self._Zs, self._w, self.gp.mean_constant, self._A,
                                                    self._prior, P.RaX, self._Ax_hv, s.T, P.z, s.delta + s.delta_ext,
-                                                   A, lo, P.hv.start, P.nx)
+                                                   s.tightening == "std", A, lo, P.hv.start, P.nx)
         lams = [None] * B
         for b in range(B):
             x[b], status[b], lams[b] = self._qp(b, f[b], A[b], hi[b], lo[b])

@@ -42,8 +42,13 @@ class Settings:
     sqp_max_iter: int = 20     # SQP iterations before handing the step to IPOPT
     qpsol: str = "daqp"        # QP solver of the SQP path (CasADi conic plugin: daqp, qpoases, qrqp, osqp)
     jit: bool = False          # compile the NLP functions to C (needs a C compiler)
-    qp_max_iter: int = 20      # qp: linearisations of the GP mean per step at most (1 = real-time iteration)
-    qp_tol: float = 1.0e-9     # qp: stop when no decision variable moves more than this between linearisations
+    qp_max_iter: int = 20      # qp: QPs per GP-MPC step at most (1 = real-time iteration)
+    qp_tol: float = 1.0e-9     # qp: KKT tolerance of the GP-MPC step
+    vel_change: float = 0.0    # weight of (v_{n,i+1} - v_{n,i})^2, every AV, i = 0..N-1 (not in eq. 21a)
+    acc_change: float = 0.0    # weight of (acc_{n,i+1} - acc_{n,i})^2, every AV, i = 0..N-2 (not in eq. 21a)
+    hard_gaps: bool = False    # the safety constraints (21g, 21h, 22c) hard from the second stage on (the first
+                               # stage's gaps follow from the measured state alone: they stay soft)
+    tightening: str = "variance"   # variance: (21f) sums T^2 Sigma^d | std: T^2 sqrt(Sigma^d) (the published code)
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -54,6 +59,10 @@ class Settings:
             raise ValueError("variance 'symbolic' makes the step a nonlinear program: use solver sqp or ipopt with it")
         if self.qp_max_iter < 1:
             raise ValueError("settings.qp_max_iter must be at least 1")
+        if self.tightening not in ("variance", "std"):
+            raise ValueError(f"settings.tightening must be 'variance' or 'std', got {self.tightening!r}")
+        if self.vel_change < 0 or self.acc_change < 0:
+            raise ValueError("settings.vel_change and acc_change are weights: >= 0")
 
 
 def tightening(p_def, variance, sqrt=np.sqrt):

@@ -14,7 +14,8 @@ the GP-MPC (closed loops), the GP-MPC with the variance in the decision
 variables (``variance: symbolic``), the published code's formulation
 (:mod:`pipeline.mpc.reference`, rebuilt and cold-started every step, at
 ``reference_steps`` recorded steps) and, when the optional ``do-mpc`` package is
-installed, the nominal problem in do-mpc (:mod:`pipeline.mpc.dompc`).
+installed, the nominal problem in do-mpc (:mod:`pipeline.mpc.dompc`).  All of them are the controllers
+of eq. (21)-(22) as printed (profile ``printed``), whatever ``mpc.profile`` selects.
 """
 
 import platform
@@ -29,8 +30,9 @@ from pipeline.mpc.closed_loop import Plant, make_controller, run_one
 from pipeline.mpc.measurement import Measurements
 from pipeline.mpc.reference import ReferenceController
 from pipeline.progress import progress
-from pipeline.study import initial_state, mpc_settings, scenario_segments
+from pipeline.study import initial_state, mpc_settings, plant_options, scenario_segments
 
+PROFILE = "printed"   # the benchmark times the controllers of eq. (21)-(22) as printed, whatever mpc.profile says
 TARGETS = {"gp_median_ms": 0.1, "gp_p99_ms": 0.5, "nominal_median_ms": 0.05, "csm_median_ms": 0.05,
            "control_difference_median": 1e-4}
 
@@ -57,7 +59,7 @@ def replay_times(ctrl, measurements, repeats):
 
 def control_differences(kind, params, rec, arx, gp):
     """Largest and median |first control - IPOPT's| over the recorded states (IPOPT from the same plan)."""
-    ref = make_controller(kind, mpc_settings(params, solver="ipopt"), arx=arx, gp=gp)
+    ref = make_controller(kind, mpc_settings(params, kind=kind, profile=PROFILE, solver="ipopt"), arx=arx, gp=gp)
     diffs = []
     for m, plan, acc in progress(list(zip(rec["measurements"], rec["plans"], rec["acc"])), desc=f"ipopt {kind}",
                                  unit="step"):
@@ -79,12 +81,13 @@ def main(params):
            "controllers": {}}
 
     def closed_loop(kind, keep=False, **overrides):
-        s = mpc_settings(params, **overrides)
+        s = mpc_settings(params, kind=kind, profile=PROFILE, **overrides)
         t0 = time.perf_counter()
         ctrl = make_controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
         build = time.perf_counter() - t0
         p_av, p_h = initial_state(params, s.n_av)
-        rec = run_one(ctrl, Plant(arx, plant_gp, s.T, p_av, p_h), segments, p["duration"], s.T, s.N, keep)
+        rec = run_one(ctrl, Plant(arx, plant_gp, s.T, p_av, p_h, options=plant_options(params, PROFILE)), segments,
+                      p["duration"], s.T, s.N, keep)
         outcome = {"build_s": build, "solver": s.solver, "variance": s.variance if kind == "gp" else None,
                    "iterations_median": float(np.median(rec["iterations"])),
                    "iterations_max": int(np.max(rec["iterations"])), "ipopt_fallbacks": int(rec["fallback"].sum()),
@@ -105,7 +108,7 @@ def main(params):
         _, rec, outcome = closed_loop(kind, **overrides)
         out["controllers"][name] = {**_summary(rec["solve_s"]), **outcome}
     # the published code's formulation, on recorded GP-MPC states
-    ref = ReferenceController(mpc_settings(params, solver="ipopt"), arx, sparse)
+    ref = ReferenceController(mpc_settings(params, kind="gp", profile=PROFILE, solver="ipopt"), arx, sparse)
     gp_rec = recorded["gp"]
     idx = np.unique(np.linspace(0, len(gp_rec["measurements"]) - 1, b["reference_steps"]).astype(int))
     times, diffs = [], []
@@ -148,7 +151,7 @@ def _do_mpc(params, arx, segments, nominal_rec):
         from pipeline.mpc.dompc import DoMPCNominal
     except ImportError as exc:
         return {"measured": False, "why": f"do-mpc is not installed ({exc.name}): pip install do-mpc"}
-    ctrl = DoMPCNominal(mpc_settings(params, solver="ipopt"), arx)
+    ctrl = DoMPCNominal(mpc_settings(params, kind="nominal", profile=PROFILE, solver="ipopt"), arx)
     times, diffs = [], []
     for m, acc in progress(list(zip(nominal_rec["measurements"], nominal_rec["acc"])), desc="bench do-mpc", unit="step"):
         t0 = time.perf_counter()

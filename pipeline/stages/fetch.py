@@ -1,9 +1,14 @@
-"""Command ``fetch-paper-data``: place the paper's G1.mat in data_raw/ and select it.
+"""Commands ``fetch-paper-data`` and ``fetch-reference``: files the paper's authors published, placed in data_raw/.
 
-The file is published by the paper's authors (MIT licence) and is not
-redistributed here.  It is downloaded from their public repository, or copied
-from ``--from PATH``, checked against its sha256, and ``data.dataset`` in
-params.yaml is switched to ``g1``.
+Both are published by the paper's authors (MIT licence) and are not
+redistributed here.  They are downloaded from their public repository, or
+copied from ``--from PATH``, and checked against their sha256:
+
+* ``fetch-paper-data``: ``G1.mat``, the driving-simulator logs, to ``data_raw/G1.mat``;
+  ``data.dataset`` in params.yaml is switched to ``g1``;
+* ``fetch-reference``: the published nominal closed-loop run of the braking scenario
+  (their ``ARX_simulation/20-10.mat``), to ``data_raw/reference/published_nominal_braking.mat``,
+  which the ``replay`` stage compares the controllers with.
 """
 
 import re
@@ -15,11 +20,10 @@ from pathlib import Path
 from pipeline import config
 from pipeline.atomic import atomic_path, file_digest
 from pipeline.errors import PipelineError
-
-URL = "https://raw.githubusercontent.com/CL2-UWaterloo/GP-MPC-of-Platooning/main/GP_training/G1.mat"
-PAGE = "https://github.com/CL2-UWaterloo/GP-MPC-of-Platooning (file GP_training/G1.mat)"
-SHA256 = "630db2e3f957435eee62c32b7dab35e97feb4faa3eb5f36b26904814da8fae96"
-TARGET = Path("data_raw/G1.mat")
+from pipeline.published import G1 as TARGET
+from pipeline.published import G1_SHA256 as SHA256
+from pipeline.published import G1_URL as URL
+from pipeline.published import PAGE, REFERENCE, REFERENCE_SHA256, REFERENCE_URL, REPO
 
 
 def select_dataset(name, params_file=config.PARAMS_FILE):
@@ -33,9 +37,10 @@ def select_dataset(name, params_file=config.PARAMS_FILE):
             tmp.write_text(new)
 
 
-def main(source=None, timeout=30.0):
-    """Fetch (or copy) G1.mat, verify it, select it; return the target path."""
-    with atomic_path(TARGET) as tmp:
+def place(url, sha256, target, command, source=None, timeout=30.0):
+    """Download ``url`` (or copy ``source``) to ``target`` if its sha256 is ``sha256``; the origin."""
+    name = url.rsplit("/", 1)[-1]
+    with atomic_path(target) as tmp:
         if source:
             src = Path(source)
             if not src.is_file():
@@ -44,16 +49,27 @@ def main(source=None, timeout=30.0):
             origin = str(src)
         else:
             try:
-                with urllib.request.urlopen(URL, timeout=timeout) as resp, open(tmp, "wb") as f:
+                with urllib.request.urlopen(url, timeout=timeout) as resp, open(tmp, "wb") as f:
                     shutil.copyfileobj(resp, f)
             except (urllib.error.URLError, OSError, TimeoutError) as exc:
                 reason = getattr(exc, "reason", exc)
                 raise PipelineError(
-                    f"could not download G1.mat ({reason}); download it by hand from {PAGE} and run "
-                    "`python -m pipeline fetch-paper-data --from PATH`") from None
-            origin = URL
+                    f"could not download {name} ({reason}); download it by hand from {PAGE} "
+                    f"(file {url[len(REPO):]}) and run `python -m pipeline {command} --from PATH`") from None
+            origin = url
         digest = file_digest(tmp, "sha256")
-        if digest != SHA256:
-            raise PipelineError(f"{origin}: sha256 {digest} does not match the published {SHA256}; not installed")
+        if digest != sha256:
+            raise PipelineError(f"{origin}: sha256 {digest} does not match the published {sha256}; not installed")
+    return origin
+
+
+def main(source=None, timeout=30.0):
+    """Fetch (or copy) G1.mat, verify it, select it; return the target path and the origin."""
+    origin = place(URL, SHA256, TARGET, "fetch-paper-data", source, timeout)
     select_dataset("g1")
     return TARGET, origin
+
+
+def main_reference(source=None, timeout=30.0):
+    """Fetch (or copy) the published nominal braking run, verify it; return the target path and the origin."""
+    return REFERENCE, place(REFERENCE_URL, REFERENCE_SHA256, REFERENCE, "fetch-reference", source, timeout)

@@ -135,3 +135,46 @@ def main_sweep(params):
         plots.save(plots.tradeoff(gp, others, title=f"{scenario}, plant {plant}: safety vs efficiency"), out.path(path))
         out.json(config.MONTECARLO_SWEEP_METRICS, metrics)
     return metrics
+
+
+def main_profiles(params):
+    """Stage ``montecarlo_profiles``: the like-for-like costs and the published tightening units, measured.
+
+    ``montecarlo.compare.like_for_like``: nominal and GP-MPC under that profile (one scenario and plant)
+    beside the same controllers under ``mpc.profile`` (today's run, ``montecarlo.json``); does the GP-MPC
+    still travel farther and keep a larger gap when both share one cost?  ``montecarlo.compare.tightening``:
+    the GP-MPC with the standard-deviation tightening on one plant in every scenario, beside the variance
+    form: its margin and P(step).
+    """
+    mc = config.section(params, "montecarlo")
+    cmp_ = mc["compare"]
+    base = json.loads(config.MONTECARLO_METRICS.read_text())["results"]
+    n = cmp_["rollouts"]
+    lf, tg = cmp_["like_for_like"], cmp_["tightening"]
+    tasks = [t for c in ("nominal", "gp") for t in make_tasks(params, lf["scenario"], lf["plant"], c, n,
+                                                              profile=lf["profile"], label=f"{c}@{lf['profile']}")]
+    tasks += [t for scenario in mc["scenarios"]
+              for t in make_tasks(params, scenario, tg["plant"], "gp", n, label="gp@std", tightening="std")]
+    with Staged() as out:
+        frame, _, seconds, memory = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), steps_of(params),
+                                                mc["workers"], mc["backend"], desc="profiles",
+                                                scheduler=mc.get("scheduler"))
+        res = summaries(frame, mc, params["seed"])
+        today = {c: base[lf["scenario"]][lf["plant"]][c] for c in ("nominal", "gp")}
+        shared = {c: res[lf["scenario"]][lf["plant"]][f"{c}@{lf['profile']}"] for c in ("nominal", "gp")}
+
+        def verdict(r):
+            d = r["gp"]["distance_av1"]["value"] - r["nominal"]["distance_av1"]["value"]
+            g = r["gp"]["min_gap_p5"]["value"] - r["nominal"]["min_gap_p5"]["value"]
+            return {"distance_gp_minus_nominal": d, "min_gap_p5_gp_minus_nominal": g, "gp_farther": d > 0,
+                    "gp_larger_gap": g > 0}
+
+        metrics = {"rollouts": n, "wall_seconds": seconds, "memory": memory,
+                   "like_for_like": {"scenario": lf["scenario"], "plant": lf["plant"], "profile": lf["profile"],
+                                     "today": today, "shared_cost": shared,
+                                     "gp_vs_nominal_today": verdict(today), "gp_vs_nominal_shared_cost": verdict(shared)},
+                   "tightening": {"plant": tg["plant"], "p_def": config.section(params, "mpc", "p_def"),
+                                  "scenarios": {s: {"variance": base[s][tg["plant"]]["gp"],
+                                                    "std": res[s][tg["plant"]]["gp@std"]} for s in mc["scenarios"]}}}
+        out.json(config.MONTECARLO_PROFILES_METRICS, metrics)
+    return metrics

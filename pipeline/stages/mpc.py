@@ -13,19 +13,20 @@ from pipeline import config, plots
 from pipeline.artifacts import load_arx, load_gp
 from pipeline.atomic import Staged
 from pipeline.mpc.closed_loop import Plant, make_controller, metrics, run_one
-from pipeline.study import initial_state, mpc_settings, scenario_segments
+from pipeline.study import initial_state, mpc_settings, plant_options, scenario_segments
 
 
 def simulate(params, scenario, controller_kind, s=None, plant_gp=None, controller_gp=None):
     """Run one closed loop with the params' settings; return ``(record, metrics, plant_gp)``."""
     p = config.section(params, "mpc")
-    s = s or mpc_settings(params)
+    s = s or mpc_settings(params, kind=controller_kind)
     arx = load_arx(params)
     cgp = controller_gp if controller_gp is not None else (load_gp(p["controller_gp"]) if controller_kind == "gp" else None)
     pgp = plant_gp if plant_gp is not None else load_gp(p["plant_gp"])
     ctrl = make_controller(controller_kind, s, arx=arx, gp=cgp)
     p_av, p_h = initial_state(params, s.n_av)
-    rec = run_one(ctrl, Plant(arx, pgp, s.T, p_av, p_h), scenario_segments(params, scenario), p["duration"], s.T, s.N)
+    rec = run_one(ctrl, Plant(arx, pgp, s.T, p_av, p_h, options=plant_options(params)),
+                  scenario_segments(params, scenario), p["duration"], s.T, s.N)
     return rec, metrics(rec, exclude_start=p["exclude_start"]), pgp
 
 
@@ -53,6 +54,7 @@ def main(params, scenario, controller):
     m.update({"scenario": scenario, "controller": controller, "segments": scenario_segments(params, scenario),
               "plant_gp": p["plant_gp"], "controller_gp": p["controller_gp"] if controller == "gp" else None,
               "variance": p["variance"] if controller == "gp" else None, "solver": p["solver"]["name"],
+              "profile": p.get("profile", "printed"),
               "hv_model": config.section(params, "hv_model", "arx_source")})
     traj = trajectory_frame(rec, pgp.noise)
     name = f"{scenario}_{controller}"

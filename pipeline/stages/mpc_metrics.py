@@ -5,14 +5,7 @@ import json
 from pipeline import config
 from pipeline.atomic import write_json
 from pipeline.errors import PipelineError
-
-#: Tables 1-3 of the paper: final positions AV1, AV2, HV and the minimum HV-AV gap (m).
-PAPER = {
-    "constant": {"nominal": [508.62, 452.84, 423.33, 29.51], "gp": [513.81, 460.97, 431.33, 29.64],
-                 "csm": [504.66, 442.19, 406.30, 35.89]},
-    "braking": {"nominal": [404.94, 373.08, 348.42, 20.68], "gp": [409.21, 384.64, 356.54, 23.07],
-                "csm": [394.24, 346.29, 349.55, -3.26]},
-}
+from pipeline.published import TABLES as PAPER
 
 
 def main(params):

@@ -204,6 +204,80 @@ def section_bench(bench):
         f"({'met' if t.get('control_difference_met') else 'missed'})."])
 
 
+def cells(v, nd=2):
+    return " / ".join(fmt(x, nd) for x in v) if v else "n/a"
+
+
+def section_published(replay, prof, mcp):
+    """The published closed loop replayed, Tables 1-3 under three profiles, the ladder, the Monte-Carlo questions."""
+    parts = ["## The published closed loop and what the paper's tables compared", ""]
+    if replay.get("measured"):
+        rows = [[name, f"{m['within_tolerance']} / {m['steps']}", f"{m['median_abs_difference']:.1e}",
+                 f"{m['max_abs_difference']:.2f}", ", ".join(map(str, m["steps_outside"][:30]))
+                 + (" ..." if len(m["steps_outside"]) > 30 else "")]
+                for name, m in replay.get("profiles").items()]
+        parts += [f"**Replay.** The recorded states of the published nominal braking run (`{replay.get('reference')}`, "
+                  "sha256 checked) fed to our nominal controller step by step; its first control against the recorded "
+                  f"one (tolerance {next(iter(replay.get('profiles').values()))['tolerance']} m/s^2):", "",
+                  table(["profile", "steps within", "median diff m/s^2", "max diff", "steps outside"], rows), "",
+                  figure(config.FIGURES / "replay" / "published_nominal.png", "replay"), "",
+                  "The published run was produced with the velocity- and acceleration-change terms that eq. (21a) "
+                  "does not print: with them the controls agree at almost every step, without them at none.", ""]
+    else:
+        parts += [f"**Replay** not measured: {replay.get('why')}.", ""]
+    names = list(prof.get("order"))
+    by = {n: {(r["scenario"], r["controller"]): r for r in prof.get("profiles", n, "table")} for n in names}
+    keys = list(by[names[0]])
+    rows = [[sc, c] + [cells(by[n][(sc, c)]["ours"]) for n in names] + [cells(by[names[0]][(sc, c)]["paper"])]
+            for sc, c in keys]
+    parts += ["**Tables 1-3 under three profiles** (final AV1 / AV2 / HV positions and the minimum gap after 5 s, m): "
+              "`printed` is eq. (21) as printed for all controllers (the `mpc` stage), `published_code` the published "
+              "scripts' protocol (nominal with the change terms and hard constraints, GP-MPC without them and with "
+              "the standard-deviation tightening, the published plant and measurement conventions), `like_for_like` "
+              "the change terms for every controller, all else as printed.", "",
+              table(["scenario", "controller"] + names + ["paper"], rows), "",
+              "The paper's rows are G1's; " + ("this run is on G1." if prof.get("dataset") == "g1" else
+                                                f"this run is on the `{prof.get('dataset')}` dataset, whose GPs are not "
+                                                "the paper's, so the distance to them measures the data as well."), ""]
+    answers = []
+    for n in names:
+        for sc, a in prof.get("profiles", n, "gp_vs_nominal").items():
+            answers.append(f"- `{n}`, {sc}: GP-MPC {'travels farther' if a['gp_farther'] else 'does not travel farther'} "
+                           f"({fmt(a['distance_gp_minus_nominal'])} m) and {'keeps a larger' if a['gp_larger_gap'] else 'does not keep a larger'} "
+                           f"minimum gap ({fmt(a['gap_gp_minus_nominal'])} m) than nominal.")
+    parts += ["**Does \"GP-MPC travels farther and keeps a larger gap than nominal\" survive?**", "", *answers, ""]
+    lrows = []
+    for sc, cs in prof.get("ladder").items():
+        for c, d in cs.items():
+            for r in d["rungs"]:
+                lrows.append([sc, c, r["rung"], cells(r["ours"]), cells(r["step"]), cells(r["to_paper"])])
+    parts += ["**Where the remaining difference comes from.** The published profile's groups added one at a time; "
+              "*step* is what that group changed, *to paper* what is left (after the last rung: our GP and plant GP "
+              "against the authors' MATLAB GP).", "",
+              table(["scenario", "controller", "rung", "ours", "step", "to paper"], lrows), ""]
+    lf, tg = mcp.get("like_for_like"), mcp.get("tightening")
+    mrows = []
+    for label, key in (("today (mpc.profile)", "today"), (f"shared cost ({lf['profile']})", "shared_cost")):
+        for c in ("nominal", "gp"):
+            m = lf[key][c]
+            mrows.append([label, c, ci(m["distance_av1"], 1), ci(m["min_gap_p5"]), ci(m["p_step_gap_ok"], 3),
+                          ci(m["collision_rate"], 1, pct=True)])
+    v0, v1 = lf["gp_vs_nominal_today"], lf["gp_vs_nominal_shared_cost"]
+    trows = [[sc, form, ci(d[form]["margin_mean"], 3) if "margin_mean" in d[form] else "n/a",
+              ci(d[form]["p_step_gap_ok"], 3), ci(d[form]["min_gap_p5"]), ci(d[form]["distance_av1"], 1)]
+             for sc, d in tg["scenarios"].items() for form in ("variance", "std")]
+    parts += [f"**The same question in the Monte Carlo** ({lf['scenario']}, plant `{lf['plant']}`, {mcp.get('rollouts')} "
+              "rollouts per row):", "",
+              table(["cost", "controller", "AV1 distance m", "min gap p5 m", "P(step)", "collision rate"], mrows), "",
+              f"GP-MPC minus nominal, today: {fmt(v0['distance_gp_minus_nominal'])} m distance, "
+              f"{fmt(v0['min_gap_p5_gp_minus_nominal'])} m min-gap p5; sharing one cost: "
+              f"{fmt(v1['distance_gp_minus_nominal'])} m, {fmt(v1['min_gap_p5_gp_minus_nominal'])} m.", "",
+              f"**Tightening units** (GP-MPC, plant `{tg['plant']}`, p_def = {tg['p_def']}): the margin (21h) of the "
+              "first stage averaged over the run, and what it buys.", "",
+              table(["scenario", "tightening", "mean margin m", "P(step)", "min gap p5 m", "AV1 distance m"], trows)]
+    return "\n".join(parts)
+
+
 def ci(m, nd=2, pct=False):
     """``value [low, high]`` of a metric with an interval."""
     k = 100.0 if pct else 1.0
@@ -296,13 +370,15 @@ def main(params):
     mpc, bench = Metrics(config.MPC_METRICS), Metrics(config.BENCH_MPC)
     mc, sweep = Metrics(config.MONTECARLO_METRICS), Metrics(config.MONTECARLO_SWEEP_METRICS)
     bench_mc, scale = Metrics(config.BENCH_MONTECARLO), Metrics(config.BENCH_SCALE)
+    replay, prof = Metrics(config.REPLAY_METRICS), Metrics(config.MPC_PROFILES_METRICS)
+    mcp = Metrics(config.MONTECARLO_PROFILES_METRICS)
     variants = config.section(params, "gp", "variants")
     parts = [
         "# Study report", "",
         f"Built from {revision()} on dataset `{config.section(params, 'data', 'dataset')}`. "
         "Generated by `python -m pipeline report`; do not edit by hand.", "",
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
-        section_gp(gp, variants), "", section_mpc(mpc, bench), "",
+        section_gp(gp, variants), "", section_mpc(mpc, bench), "", section_published(replay, prof, mcp), "",
         section_montecarlo(mc, sweep, bench_mc, scale, params), "",
     ]
     write_text(REPORT, "\n".join(parts))

@@ -18,6 +18,8 @@ import numpy as np
 from scipy.interpolate import RectBivariateSpline
 from scipy.spatial import cKDTree
 
+PRIOR_BEYOND = 8.0   # lengthscales from the nearest support point beyond which the GP is its prior
+
 
 @dataclass(frozen=True)
 class GridError:
@@ -108,10 +110,10 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
     gx = lo[0] + spacing * np.arange(int(np.ceil((hi[0] - lo[0]) / spacing)) + 1)
     gy = lo[1] + spacing * np.arange(int(np.ceil((hi[1] - lo[1]) / spacing)) + 1)
     G = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
-    # grid points farther than `margin` lengthscales from every support point are the prior to exp(-margin^2 / 2)
-    # of the kernel: set, not computed
+    # grid points farther than PRIOR_BEYOND lengthscales from every support point are the prior to
+    # exp(-PRIOR_BEYOND^2 / 2) = 1e-14 of the kernel: set, not computed
     near = np.flatnonzero(np.isfinite(cKDTree(Z / gp.lengthscale).query(
-        G / gp.lengthscale, distance_upper_bound=margin)[0]))
+        G / gp.lengthscale, distance_upper_bound=PRIOR_BEYOND)[0]))
     mean, var = np.full(len(G), gp.mean_constant), np.full(len(G), gp.outputscale + gp.jitter)
     for i in range(0, len(near), chunk):
         rows = near[i:i + chunk]

@@ -239,11 +239,13 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -279,6 +281,7 @@ stages:
       - mpc.profiles
       - mpc.profile
       - mpc.scenarios.${item.scenario}
+      - mpc.variants
     outs:
       - reports/mpc/${item.scenario}_${item.controller}.json:
           cache: false
@@ -328,11 +331,13 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -371,6 +376,7 @@ stages:
       - mpc.run_scenarios
       - mpc.scenarios
       - mpc_profiles
+      - mpc.variants
     metrics:
       - reports/metrics/mpc_profiles.json:
           cache: false
@@ -392,11 +398,13 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/replay.py
       - pipeline/mpc/scenario.py
@@ -457,12 +465,14 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/dompc.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/reference.py
       - pipeline/mpc/scenario.py
@@ -498,6 +508,7 @@ stages:
       - pipeline/gp/grid.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
+      - pipeline/gp/residuals.py
       - pipeline/gp/train.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -518,6 +529,7 @@ stages:
       - montecarlo.mismatch_gp
       - montecarlo.plant_gp
       - mpc.plant_gp
+      - mpc.controller_gp
     outs:
       - models/plants
 
@@ -540,12 +552,14 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -598,6 +612,8 @@ stages:
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
       - data.dataset
+      - mpc.variants
+      - montecarlo.calibration
     outs:
       - reports/montecarlo
     metrics:
@@ -626,12 +642,14 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -682,6 +700,8 @@ stages:
       - montecarlo.plants
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
+      - mpc.variants
+      - montecarlo.controllers
     metrics:
       - reports/metrics/montecarlo_sweep.json:
           cache: false
@@ -710,12 +730,14 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -767,6 +789,7 @@ stages:
       - montecarlo.include_noise
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
+      - mpc.variants
     outs:
       - reports/montecarlo_profiles
     metrics:
@@ -792,12 +815,14 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -844,6 +869,7 @@ stages:
       - montecarlo.controllers
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
+      - mpc.variants
     metrics:
       - reports/metrics/bench_montecarlo.json:
           cache: false
@@ -867,12 +893,14 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
+      - pipeline/mpc/chance.py
       - pipeline/mpc/closed_loop.py
       - pipeline/mpc/controller.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/montecarlo.py
+      - pipeline/mpc/observer.py
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
@@ -918,6 +946,8 @@ stages:
       - montecarlo.plant_gp
       - montecarlo.plants
       - montecarlo.include_noise
+      - mpc.variants
+      - montecarlo.controllers
     metrics:
       - reports/metrics/bench_scale.json:
           cache: false

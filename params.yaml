@@ -131,12 +131,26 @@ mpc:
     printed: {}                 # eq. (13), (21), (22) as printed
     published_code:             # what the published MATLAB scripts do (../shared/reference/README.md)
       controllers:
+        all: {prediction_start: measured}
         nominal: {vel_change: 5.0, acc_change: 10.0, hard_gaps: true}   # Q and R of its cost; hard gaps
         gp: {tightening: std}
-      plant: {av_delay: 1, gp_input: measured, position_update: new, hv_measurement: measured}
+      plant: {av_delay: 1, gp_input: measured, position_update: new}
     like_for_like:              # the nominal script's change terms for every controller, else as printed
       controllers:
         all: {vel_change: 5.0, acc_change: 10.0}
+    measured_start:             # (21d) from the measured HV velocities instead of the controllers' own ARX filter
+      controllers:
+        all: {prediction_start: measured}
+  # Named controllers: a kind and Settings fields (pipeline/mpc/settings.py); list them in
+  # montecarlo.controllers.  residual_rho: estimated takes the AR(1) coefficient of the controller's
+  # own residual model (plant_models -> models/plants/residuals.json; per leave-one-driver-out fold
+  # from the other drivers only).
+  variants:
+    gp_ar1:                 # GP-MPC whose chance constraint faces a correlated deviation (pipeline/mpc/chance.py)
+      kind: gp
+      residual_rho: estimated
+      residual_measured: true   # condition on the deviation measured now; its expectation decays as rho^i
+      deviation_noise: true     # the deviation's variance includes the GP's observation noise
   run_scenarios: [constant, braking]   # the matrix of the mpc stage: add a name here and under scenarios
   scenarios:                           # piecewise-constant lead reference: [[t_start s, speed m/s], ...]
     constant: [[0.0, 20.0]]
@@ -149,7 +163,7 @@ mpc:
 mpc_profiles:
   # Tables 1-3 under these mpc.profiles side by side, and the attribution ladder of the published
   # profile (stage mpc_profiles)
-  profiles: [printed, published_code, like_for_like]
+  profiles: [printed, published_code, like_for_like, measured_start]
   ladder_scenarios: [constant, braking]
 
 replay:
@@ -194,7 +208,8 @@ montecarlo:
     spacing: 0.1            # m/s between grid lines
     margin: 8.0             # lengthscales of grid beyond the GP's support points (exact prediction outside)
   scenarios: [constant, braking]
-  controllers: [nominal, gp, csm]
+  controllers: [nominal, gp, gp_ar1, csm]
+  calibration: true         # count how the GP-MPCs' predicted HV positions met the realised ones
   include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
   plants:
     # model: own (the controller's ARX + the mpc.plant_gp GP) | leave_one_driver_out |
@@ -203,12 +218,14 @@ montecarlo:
     own: {model: own, correlation: 0.0}
     own_correlated: {model: own, correlation: estimated}
     lodo: {model: leave_one_driver_out, correlation: 0.0}
+    lodo_correlated: {model: leave_one_driver_out, correlation: estimated}
     fitted_tf: {model: fitted_tf, correlation: 0.0}
   mismatch_gp: {plant: exact, controller: sparse}   # GP variants trained by plant_models
   confidence: 0.95
   bootstrap_resamples: 2000
   sweep:                    # the safety-efficiency trade-off of GP-MPC over p_def
     p_def: [0.5, 0.8, 0.9, 0.95, 0.99]
+    controllers: [gp, gp_ar1]
     scenario: braking
     plant: own_correlated
     rollouts: 100
@@ -216,6 +233,7 @@ montecarlo:
     rollouts: 200
     like_for_like: {profile: like_for_like, scenario: braking, plant: own}   # nominal and GP-MPC sharing one cost
     tightening: {plant: own}  # GP-MPC with the published standard-deviation tightening, every scenario
+    prediction_start: {plants: [own, own_correlated], controllers: [nominal, gp]}   # measured start vs own ARX filter
   bench:                    # bench_montecarlo: throughput; bench_scale: one large configuration, streamed
     rollouts: 100
     repeats: 3

@@ -64,6 +64,7 @@ class Task:
     fold: str = None
     plant_options: object = PlantOptions()
     label: str = None               # the configuration's name in the results when not the controller kind
+    calibrate: bool = False         # also count how the predicted HV positions met the realised ones
 
     @property
     def name(self):
@@ -83,6 +84,7 @@ class TaskResult:
     seconds: float
     maxrss_kb: int
     pid: int
+    calibration: np.ndarray = None   # (3, N) counts (pipeline.mpc.closed_loop.calibration) with Task.calibrate
 
 
 def _gp(model, grid=True):
@@ -103,11 +105,12 @@ def run_task(task):
                                             gp=_gp(m, grid=False) if task.controller == "gp" else None)
     pm = task.plant_model
     rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
-    summary, gap = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
-                            task.duration, task.spacing, rngs, task.correlation, task.include_noise,
-                            task.exclude_start, task.plant_options)
-    return TaskResult(np.asarray(task.indices), summary, gap.astype(np.float32), time.perf_counter() - t0,
-                      resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid())
+    out = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
+                   task.duration, task.spacing, rngs, task.correlation, task.include_noise, task.exclude_start,
+                   task.plant_options, task.calibrate)
+    return TaskResult(np.asarray(task.indices), out[0], out[1].astype(np.float32), time.perf_counter() - t0,
+                      resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid(),
+                      out[2] if task.calibrate else None)
 
 
 def chunked(indices, chunk):
@@ -116,7 +119,7 @@ def chunked(indices, chunk):
 
 
 def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None, profile=None, label=None,
-               **overrides):
+               calibrate=False, **overrides):
     """The :class:`Task` chunks of ``count`` rollouts of one configuration (the ``mpc`` and ``montecarlo`` params).
 
     ``profile`` (default ``mpc.profile``) and ``overrides`` set the controller (:func:`pipeline.study.mpc_settings`)
@@ -130,17 +133,19 @@ def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chun
     plant = mc["plants"][plant_name]
     if p_def is not None:
         overrides["p_def"] = float(p_def)
-    s = study.mpc_settings(params, kind=controller, profile=profile, **overrides)
     options = study.plant_options(params, profile)
     folds = study.plant_folds(params, plant)
     segments = tuple(tuple(x) for x in study.scenario_segments(params, scenario))
     tasks = []
     for f, (fold, cm, pm) in enumerate(folds):
+        kind, variant = study.controller_variant(params, controller, fold)
+        s = study.mpc_settings(params, kind=kind, profile=profile, **{**variant, **overrides})
         idx = [i for i in range(count) if i % len(folds) == f]
         for part in chunked(idx, chunk or mc["chunk"]):
-            tasks.append(Task(scenario, plant_name, controller, s, cm, pm, segments, float(mpc["duration"]),
+            tasks.append(Task(scenario, plant_name, kind, s, cm, pm, segments, float(mpc["duration"]),
                               float(mpc["initial_spacing"]), float(mpc["exclude_start"]), study.plant_correlation(plant),
-                              bool(mc["include_noise"]), int(params["seed"]), part, fold, options, label))
+                              bool(mc["include_noise"]), int(params["seed"]), part, fold, options,
+                              label or (controller if controller != kind else None), calibrate))
     return tasks
 
 
@@ -222,6 +227,7 @@ class Collector:
         self.rows_path, self.sizes, self.steps = Path(rows_path), dict(sizes), int(steps)
         self._scratch = Path(tempfile.mkdtemp(prefix="hvplatoon-gaps-"))
         self._traces, self._columns, self._pending = {}, {}, {}
+        self.calibration = {}
         self._next = 0
         self._writer = None
         self.worker_maxrss_kb = {}
@@ -234,6 +240,8 @@ class Collector:
             self._traces[cfg] = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32,
                                                           shape=(self.sizes[cfg], self.steps))
         self._traces[cfg][res.indices] = res.gaps
+        if res.calibration is not None:
+            self.calibration[cfg] = self.calibration.get(cfg, 0) + res.calibration
         self.worker_maxrss_kb[res.pid] = max(self.worker_maxrss_kb.get(res.pid, 0), res.maxrss_kb)
         self._pending[number] = (task, res)
         while self._next in self._pending:
@@ -288,18 +296,26 @@ class Collector:
         return False
 
 
-def run_collect(tasks, rows_path, steps, workers, backend="loky", desc="rollouts", scheduler=None):
-    """:func:`execute` into a :class:`Collector`; ``(frame, percentiles, seconds, memory)``.
+@dataclasses.dataclass
+class Collected:
+    """What :func:`run_collect` gathered: the rows, the gap percentiles per configuration, the wall seconds, the
+    peak resident set of this process and of each worker process (kB) and the calibration counts per configuration."""
 
-    ``memory``: peak resident set of this process and of each worker process (kB).
-    """
+    frame: object
+    percentiles: dict
+    seconds: float
+    memory: dict
+    calibration: dict
+
+
+def run_collect(tasks, rows_path, steps, workers, backend="loky", desc="rollouts", scheduler=None):
+    """:func:`execute` into a :class:`Collector`; a :class:`Collected`."""
     sizes = {}
     for t in tasks:
         sizes[t.config] = sizes.get(t.config, 0) + len(t.indices)
     with Collector(rows_path, sizes, steps) as col:
         seconds = execute(tasks, workers, backend, on_result=lambda n, r: col.add(n, tasks[n], r), desc=desc,
                           scheduler=scheduler)
-        frame, pct = col.frame(), col.percentiles()
         memory = {"main_maxrss_kb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
                   "worker_maxrss_kb": sorted(col.worker_maxrss_kb.values())}
-    return frame, pct, seconds, memory
+        return Collected(col.frame(), col.percentiles(), seconds, memory, dict(col.calibration))

@@ -95,7 +95,7 @@ def parameter_spread(fits, pooled, paper, names):
     return fig
 
 
-CONTROLLER_COLORS = {"nominal": "tab:blue", "gp": "tab:orange", "csm": "tab:green"}
+CONTROLLER_COLORS = {"gp_ar1": "tab:purple", "nominal": "tab:blue", "gp": "tab:orange", "csm": "tab:green"}
 
 
 def _gap_panel(ax, mark, delta, title, xlabel):
@@ -143,31 +143,90 @@ def gap_fan(t, fans, delta, title):
     return fig
 
 
-def tradeoff(gp, others, title):
-    """Minimum-gap 5th percentile against distance travelled: GP-MPC over p_def, nominal and CSM points.
+def tradeoff(curves, others, title):
+    """The p_def sweep: delivered P(step) against p_def, and the minimum-gap 5th percentile against distance.
 
-    ``gp``: ``{p_def label: summary}``; ``others``: ``{controller: summary}`` (:func:`pipeline.mpc.montecarlo.summarise`).
+    ``curves``: ``{controller: {p_def label: summary}}``; ``others``: ``{controller: summary}`` of the main run
+    (:func:`pipeline.mpc.montecarlo.summarise`).  Two panels, one question each: does the chance constraint
+    deliver what p_def asks (left, the diagonal is "exactly p_def"), and what safety costs in distance
+    (right, labelled by p_def; the other controllers' points are in the legend's text when they would squeeze
+    the curves).
     """
-    def xy(m):
-        x, y = m["distance_av1"], m["min_gap_p5"]
+    def xy(m, kx, ky):
+        x, y = m[kx], m[ky]
         return (x["value"], y["value"], [[x["value"] - x["ci_low"]], [x["ci_high"] - x["value"]]],
                 [[y["value"] - y["ci_low"]], [y["ci_high"] - y["value"]]])
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    pts = [xy(m) for m in gp.values()]
-    ax.plot([p[0] for p in pts], [p[1] for p in pts], "-", color=CONTROLLER_COLORS["gp"], lw=1.0)
-    for label, (x, y, xe, ye) in zip(gp, pts):
-        ax.errorbar(x, y, xerr=xe, yerr=ye, fmt="o", color=CONTROLLER_COLORS["gp"], ms=4, capsize=2)
-        ax.annotate(f"p_def {label}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    styles = ["o-", "s--", "^-.", "d:"]
+    for n, (name, pts) in enumerate(curves.items()):
+        color = CONTROLLER_COLORS.get(name, f"C{n + 3}")
+        p = [float(k) for k in pts]
+        q = [m["p_step_gap_ok"] for m in pts.values()]
+        a1.errorbar(p, [v["value"] for v in q], yerr=[[v["value"] - v["ci_low"] for v in q],
+                                                       [v["ci_high"] - v["value"] for v in q]],
+                    fmt=styles[n % 4], color=color, ms=4, capsize=2, label=name)
+        xs = [xy(m, "distance_av1", "min_gap_p5") for m in pts.values()]
+        a2.plot([x[0] for x in xs], [x[1] for x in xs], styles[n % 4], color=color, ms=4, lw=1.0, label=name)
+        for k, (x, y, xe, ye) in zip(pts, xs):
+            a2.errorbar(x, y, xerr=xe, yerr=ye, fmt="none", color=color, capsize=2, lw=0.8, alpha=0.25)
+        # label the two ends of each curve only, on opposite sides for alternate curves
+        for j, (k, (x, y, _, _)) in enumerate(((list(pts)[0], xs[0]), (list(pts)[-1], xs[-1]))):
+            a2.annotate(f"p_def {k}", (x, y), textcoords="offset points", fontsize=8, color=color,
+                        xytext=(-50 if j == 0 else 8, -16 if n % 2 == 0 else 10),
+                        arrowprops=dict(arrowstyle="-", color=color, lw=0.6))
+    lo = min(float(k) for pts in curves.values() for k in pts)
+    a1.plot([lo, 1.0], [lo, 1.0], color="k", lw=0.8, ls="--", label="P(step) = p_def")
+    a1.set_xlabel("p_def")
+    a1.set_ylabel("delivered P(step) gap >= Delta (95 % CI)")
+    a1.set_title("does the chance constraint deliver p_def?", fontsize=9)
+    a1.grid(alpha=0.3)
+    a1.legend(fontsize=8)
+    gx = [x for pts in curves.values() for m in pts.values() for x in (m["distance_av1"]["ci_low"], m["distance_av1"]["ci_high"])]
+    gy = [y for pts in curves.values() for m in pts.values() for y in (m["min_gap_p5"]["ci_low"], m["min_gap_p5"]["ci_high"])]
+    notes = []
     for c, m in others.items():
-        x, y, xe, ye = xy(m)
-        ax.errorbar(x, y, xerr=xe, yerr=ye, fmt="s", color=CONTROLLER_COLORS.get(c, "k"), ms=5, capsize=2, label=c)
-    ax.plot([], [], "o-", color=CONTROLLER_COLORS["gp"], label="GP-MPC")
-    ax.set_xlabel("distance travelled by AV1 [m] (mean, 95 % CI)")
-    ax.set_ylabel("minimum HV-AV gap, 5th percentile [m]")
-    ax.set_title(title, fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+        x, y, xe, ye = xy(m, "distance_av1", "min_gap_p5")
+        inside = min(gx) - 5 <= x <= max(gx) + 5 and min(gy) - 5 <= y <= max(gy) + 5
+        if inside:
+            a2.errorbar(x, y, xerr=xe, yerr=ye, fmt="s", color=CONTROLLER_COLORS.get(c, "k"), ms=5, capsize=2, label=c,
+                        alpha=0.8, elinewidth=0.6)
+        else:
+            notes.append(f"{c}: {x:.0f} m, p5 {y:.1f} m")
+    a2.set_xlabel("distance travelled by AV1 [m] (mean, 95 % CI)")
+    a2.set_ylabel("minimum HV-AV gap, 5th percentile [m]")
+    a2.set_title("safety against distance (labels: p_def)" + (" -- off scale: " + "; ".join(notes) if notes else ""),
+                 fontsize=8)
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=8)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def calibration(per, p_def):
+    """Predicted against realised HV position over the horizon: the share of realised positions beyond the
+    chance constraint's bound (mean + phi^-1(p_def) sd) per stage, one panel per scenario and plant."""
+    panels = [(s, p, cs) for s, ps in per.items() for p, cs in ps.items()]
+    cols = min(4, len(panels))
+    rows = int(np.ceil(len(panels) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.8 * rows), sharey=True, squeeze=False)
+    for ax, (s, p, cs) in zip(axes.ravel(), panels):
+        for n, (name, c) in enumerate(cs.items()):
+            i = np.arange(1, len(c["exceedance"]) + 1)
+            ax.plot(i, c["exceedance"], ["o-", "s--", "^-.", "d:"][n % 4], ms=3, lw=1.0,
+                    color=CONTROLLER_COLORS.get(name, f"C{n + 3}"), label=name)
+        ax.axhline(1.0 - p_def, color="k", ls="--", lw=0.8, label="1 - p_def")
+        ax.set_title(f"{s}, plant {p}", fontsize=8)
+        ax.set_xlabel("horizon stage i")
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(panels):]:
+        ax.axis("off")
+    axes[0][0].set_ylabel("P(HV beyond mean + z sd)")
+    axes[0][0].legend(fontsize=7)
+    fig.suptitle("calibration of the predicted HV position: realised exceedance of the chance constraint's bound",
+                 fontsize=9)
+    fig.tight_layout()
     return fig
 
 

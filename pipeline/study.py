@@ -19,7 +19,7 @@ from pipeline.artifacts import PLANTS, load_arx, plant_gp_form
 from pipeline.errors import PipelineError
 from pipeline.hv.arx import ARX
 from pipeline.mpc.closed_loop import PlantOptions, initial_positions
-from pipeline.mpc.settings import Settings
+from pipeline.mpc.settings import KINDS, Settings
 
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf")
 
@@ -69,6 +69,35 @@ def mpc_settings(params, kind=None, profile=None, **overrides):
         return Settings(**kw)
     except (TypeError, ValueError) as exc:
         raise PipelineError(f"params.yaml: mpc (profile {name}): {exc}") from None
+
+
+def controller_variant(params, name, fold=None):
+    """``(kind, overrides)`` of a controller name: a kind (nominal, gp, csm) or an entry of ``mpc.variants``.
+
+    A variant's ``residual_rho: estimated`` is the AR(1) coefficient of the controller's own residual model
+    (``models/plants/residuals.json``): pooled, or, for the leave-one-driver-out fold of ``fold``, the fit on
+    the other drivers' runs only.
+    """
+    if name in KINDS:
+        return name, {}
+    variants = config.section(params, "mpc").get("variants", {}) or {}
+    if name not in variants:
+        raise PipelineError(f"params.yaml: controller {name!r} is neither a kind ({', '.join(KINDS)}) nor an "
+                            f"entry of mpc.variants ({', '.join(variants) or 'none'})")
+    v = dict(variants[name])
+    kind = v.pop("kind", None)
+    if kind not in KINDS:
+        raise PipelineError(f"params.yaml: mpc.variants.{name}.kind = {kind!r}; use one of {', '.join(KINDS)}")
+    if v.get("residual_rho") == "estimated":
+        path = PLANTS / "residuals.json"
+        if not path.exists():
+            raise PipelineError(f"{path}: missing; run `dvc repro plant_models` (mpc.variants.{name} estimates its rho)")
+        res = json.loads(path.read_text())
+        fit = res["lodo"].get(fold) if fold is not None else res["pooled"]
+        if fit is None:
+            raise PipelineError(f"{path}: no residual model of the fold {fold!r}")
+        v["residual_rho"] = float(fit["rho"])
+    return kind, v
 
 
 def plant_options(params, profile=None):

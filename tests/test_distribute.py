@@ -85,7 +85,8 @@ def test_streamed_path_rows_and_percentiles_equal_the_direct_computation(models,
             traces[int(i)] = res.gaps[k]
 
     execute(tasks, workers=1, on_result=keep)
-    frame, pct, seconds, memory = run_collect(tasks, tmp_path / "rows.parquet", steps, workers=1)
+    c = run_collect(tasks, tmp_path / "rows.parquet", steps, workers=1)
+    frame, pct, memory = c.frame, c.percentiles, c.memory
     rows = pd.read_parquet(tmp_path / "rows.parquet")
     assert len(rows) == 40 and list(rows.rollout) == list(range(40))
     assert np.array_equal(rows.min_gap.to_numpy(), frame.min_gap.to_numpy())

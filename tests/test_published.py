@@ -96,7 +96,7 @@ def test_change_terms_against_a_hand_computed_cost_on_a_two_step_horizon():
     f = ca.Function("f", [ctrl._nlp["x"], ctrl._nlp["p"]], [ctrl._nlp["f"]])
     for a in (a1, a2):
         x = np.concatenate([a.T.ravel(), np.zeros(ctrl.nx - 4)])
-        p = np.concatenate([v0, [0.0, -20.0, -40.0], np.zeros(9), np.full(2, vref), np.zeros(2)])
+        p = np.concatenate([v0, [0.0, -20.0, -40.0], np.zeros(9), np.full(2, vref), np.zeros(2), np.zeros(4)])
         assert float(f(x, p)) == pytest.approx(hand_cost(s, v0, vref, a), rel=1e-12)
 
 
@@ -131,7 +131,7 @@ def test_printed_profile_leaves_the_controllers_bit_for_bit():
 
 def test_published_plant_conventions_against_a_hand_simulation():
     gp = make_exact_gp()
-    opts = PlantOptions(av_delay=1, gp_input="measured", position_update="new", hv_measurement="measured")
+    opts = PlantOptions(av_delay=1, gp_input="measured", position_update="new")
     plant = Plant(PAPER_ARX, gp, 0.1, [0.0], -20.0, options=opts)
     rng = np.random.default_rng(0)
     acc = rng.uniform(0, 3, 40)
@@ -141,7 +141,7 @@ def test_published_plant_conventions_against_a_hand_simulation():
     v[0] = max(0.0, gp.predict([[0.0, 0.0]])[0][0])
     for k in range(40):
         m = plant.measure(np.zeros(10))
-        np.testing.assert_allclose(m.vh_hist[0], v, atol=1e-12)      # the controller is given the actual velocities
+        np.testing.assert_allclose(m.vh_hist[0], v, atol=1e-12)      # a sensor measures the actual velocities
         np.testing.assert_allclose(m.p_h[0], p, atol=1e-12)
         vA_next = PAPER_ARX.step(vA, vL[:4])
         vL = [vl_now] + vL[:4]

@@ -25,7 +25,9 @@ def test_report_has_every_section_and_the_paper_numbers(work):
     text = report.main(params).read_text()
     for heading in ("## Data and data quality", "## Identified transfer function", "## ARX+GP hold-out accuracy",
                     "## Closed loop against Tables 1-3", "## MPC benchmark", "## Per-driver models",
-                    "## Safety under uncertain and mismatched drivers", "### Does the GP-MPC deliver p_def?",
+                    "## Safety under uncertain and mismatched drivers",
+                    "### Does the chance constraint hold for correlated and unseen drivers?", "**Calibration**",
+                    "## What the controller measures: where the HV prediction starts",
                     "## The published closed loop and what the paper's tables compared", "**Tightening units**"):
         assert heading in text
     gp = json.loads((tmp / "reports/metrics/gp.json").read_text())

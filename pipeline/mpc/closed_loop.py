@@ -28,11 +28,12 @@ variance, the plant is the deterministic eq. (13).
 
 :class:`PlantOptions` select conventions other than eq. (13) as printed, e.g.
 those of the published simulation script (``pipeline/mpc/closed_loop.py``
-options ``av_delay=1, gp_input="measured", position_update="new",
-hv_measurement="measured"``; ``../shared/reference/README.md``): the HV's ARX
-driven by the last AV's velocity one step later, the GP fed the HV's actual
-velocity, the HV position integrated with the new velocity, and the
-controller given the actual HV velocities as the ARX history.
+options ``av_delay=1, gp_input="measured", position_update="new"``;
+``../shared/reference/README.md``): the HV's ARX driven by the last AV's
+velocity one step later, the GP fed the HV's actual velocity, and the HV
+position integrated with the new velocity.  What the controller measures is
+always the sensor's view: the HV's actual velocities, never the plant's ARX
+states (a controller that wants them runs its own filter, :mod:`pipeline.mpc.observer`).
 """
 
 from dataclasses import dataclass
@@ -61,19 +62,18 @@ class PlantOptions:
         The HV velocity in the GP's input: the ARX state (eq. 13) or the actual velocity.
     position_update : {"previous", "new"}
         ``p^H_{k+1} = p^H_k + T v~_k`` (eq. 13b, as the AVs) or ``+ T v~_{k+1}`` (the published script).
-    hv_measurement : {"arx", "measured"}
-        The HV velocity history the controller is given: the plant's ARX states or the actual
-        (GP-corrected) velocities, as a sensor would measure them.
+
+    The controller is always given what a sensor measures: the AV states, the HV position and the
+    HV's actual velocities (how it uses them is ``Settings.prediction_start``).
     """
 
     av_delay: int = 0
     gp_input: str = "arx"
     position_update: str = "previous"
-    hv_measurement: str = "arx"
 
     def __post_init__(self):
         for name, allowed in (("av_delay", (0, 1)), ("gp_input", ("arx", "measured")),
-                              ("position_update", ("previous", "new")), ("hv_measurement", ("arx", "measured"))):
+                              ("position_update", ("previous", "new"))):
             if getattr(self, name) not in allowed:
                 raise ValueError(f"plant option {name} = {getattr(self, name)!r}; use one of {allowed}")
 
@@ -163,10 +163,7 @@ class Plant:
         """What the controllers see (copies of the states), with the horizon's reference ``v_ref``."""
         B = self.batch
         ref = np.asarray(v_ref, dtype=float)
-        if self.options.hv_measurement == "arx":
-            vh = self.vh_hist
-        else:   # the actual velocity now, and its history
-            vh = np.column_stack([self.vh_actual, self.actual_hist[:, :4]])
+        vh = np.column_stack([self.vh_actual, self.actual_hist[:, :4]])    # a sensor measures the actual velocity
         return Measurements(v_av=self.v_av.copy(), p_av=self.p_av.copy(), p_h=self.p_h.copy(),
                             vh_hist=vh.copy(), vl_hist=self.vl_hist.copy(),
                             v_ref=np.broadcast_to(ref, (B, ref.shape[-1])).copy())
@@ -211,7 +208,7 @@ def make_controller(kind, settings, arx=None, gp=None):
 BATCH_KEYS = ("iterations", "slack_sum", "slack_max", "success", "margin", "fallback", "status")
 
 
-def run(controller, plant, segments, duration, T, N, keep_measurements=False):
+def run(controller, plant, segments, duration, T, N, keep_measurements=False, keep_predictions=False):
     """Run ``plant.batch`` closed loops in lockstep; the record of every step (dict of arrays).
 
     Parameters
@@ -225,9 +222,13 @@ def run(controller, plant, segments, duration, T, N, keep_measurements=False):
     N : int
         Horizon (the reference is held over it).
     keep_measurements : bool
-        Also keep each step's :class:`Measurements` and the controller's plan
-        (the warm start it linearised and took the variance along) under
-        ``"measurements"`` / ``"plans"``.
+        Also keep each step's :class:`Measurements` as the controller's prediction used
+        them, the controller's plan (the warm start it linearised and took the variance
+        along) and, for a correlated chance constraint, its margins and shifts, under
+        ``"measurements"`` / ``"plans"`` / ``"chances"``.
+    keep_predictions : bool
+        Also keep the HV position each step predicts at stages 1..N and its standard
+        deviation (``controller.predict_hv``) under ``"pred_mu"`` / ``"pred_sd"`` (B, steps, N).
 
     Returns
     -------
@@ -248,16 +249,19 @@ def run(controller, plant, segments, duration, T, N, keep_measurements=False):
     for k in ("v_av", "p_av", "acc"):
         rec[k] = np.empty((B, steps, na))
     cols = {k: [] for k in BATCH_KEYS}
-    measurements, plans = [], []
+    measurements, plans, chances, pred = [], [], [], []
     for k in range(steps):
         ref = float(reference_speed(segments, rec["t"][k]))
         m = plant.measure(np.full(N, ref))
         t0 = time.perf_counter()
         acc, info = controller.solve(m)
         rec["solve_s"][k] = time.perf_counter() - t0
-        if keep_measurements:
-            measurements.append(m)
+        if keep_measurements:   # as the controller's prediction used them (its own ARX states, if it starts there)
+            measurements.append(controller.effective)
             plans.append(np.array(controller.plan, copy=True))
+            chances.append(None if controller.chance is None else tuple(np.array(c) for c in controller.chance[:2]))
+        if keep_predictions:
+            pred.append(controller.predict_hv())
         rec["v_ref"][k] = ref
         rec["vh"][:, k], rec["ph"][:, k], rec["var"][:, k] = plant.vh_actual, plant.p_h, plant.var
         rec["v_av"][:, k], rec["p_av"][:, k], rec["acc"][:, k] = plant.v_av, plant.p_av, acc
@@ -270,7 +274,10 @@ def run(controller, plant, segments, duration, T, N, keep_measurements=False):
     rec["final"] = {"p_av": plant.p_av.copy(), "p_h": plant.p_h.copy()}
     rec["n_av"], rec["batch"] = na, B
     if keep_measurements:
-        rec["measurements"], rec["plans"] = measurements, plans
+        rec["measurements"], rec["plans"], rec["chances"] = measurements, plans, chances
+    if keep_predictions:
+        rec["pred_mu"] = np.stack([p[0] for p in pred], axis=1)
+        rec["pred_sd"] = np.stack([p[1] for p in pred], axis=1)
     return rec
 
 
@@ -282,14 +289,38 @@ def rollout_of(rec, b=0):
     if "measurements" in rec:
         out["measurements"] = [m.row(b) for m in rec["measurements"]]
         out["plans"] = [p[b] for p in rec["plans"]]
+        out["chances"] = [None if c is None else tuple(x[b] for x in c) for c in rec["chances"]]
+    for key in ("pred_mu", "pred_sd"):
+        if key in rec:
+            out[key] = rec[key][b]
     return out
 
 
-def run_one(controller, plant, segments, duration, T, N, keep_measurements=False):
+def run_one(controller, plant, segments, duration, T, N, keep_measurements=False, keep_predictions=False):
     """One closed loop (a batch of one): :func:`rollout_of` of :func:`run`."""
     if plant.batch != 1:
         raise ValueError(f"run_one needs a plant of one rollout, got {plant.batch}")
-    return rollout_of(run(controller, plant, segments, duration, T, N, keep_measurements), 0)
+    return rollout_of(run(controller, plant, segments, duration, T, N, keep_measurements, keep_predictions), 0)
+
+
+def calibration(rec, z, start=0):
+    """How the predicted HV positions of a :func:`run` record (``keep_predictions``) met the realised ones.
+
+    For every horizon stage i = 1..N, over the predictions made from step ``start`` on whose realised position
+    is known: their number, how many fell inside ``mean +- z sd``, how many beyond ``mean + z sd`` (the HV
+    farther ahead than the chance constraint allowed for), and the sum of squared errors (m^2).
+    Returns ``(4, N)``.
+    """
+    mu, sd = rec["pred_mu"], rec["pred_sd"]
+    B, steps, N = mu.shape
+    ph = np.concatenate([rec["ph"], rec["final"]["p_h"][:, None]], axis=1)     # positions at k = 0..steps
+    out = np.zeros((4, N))
+    for i in range(N):
+        k = np.arange(start, steps - i)            # predictions made at k of the position at k + i + 1
+        err = ph[:, k + i + 1] - mu[:, k, i]
+        band = z * sd[:, k, i]
+        out[:, i] = (err.size, np.sum(np.abs(err) <= band), np.sum(err > band), np.sum(np.ascontiguousarray(err)**2))
+    return out
 
 
 def gaps(rec):

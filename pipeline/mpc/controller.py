@@ -34,7 +34,9 @@ benchmark and the ``variance_effect`` metrics measure both.
 import casadi as ca
 import numpy as np
 
+from pipeline.mpc import chance
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
+from pipeline.mpc.observer import ARXObserver
 from pipeline.mpc.measurement import Measurement, Measurements  # noqa: F401  (Measurement: re-exported)
 from pipeline.mpc.settings import KINDS, Settings, tightening  # noqa: F401  (Settings: re-exported)
 
@@ -71,6 +73,7 @@ class Controller:
             raise ValueError("Controller is the CasADi reference (solver sqp or ipopt); "
                              "solver 'qp' is pipeline.mpc.qp.QPController")
         self.kind, self.s, self.arx, self.gp = kind, settings, arx, gp
+        self._observer = ARXObserver(arx) if kind != "csm" and settings.prediction_start == "arx" else None
         self._build()
         self.reset(1)
 
@@ -89,6 +92,7 @@ class Controller:
         vl_hist = S.sym("vl_hist", 4)      # v^{Na}_{k-1}, ..., v^{Na}_{k-4}
         v_ref = S.sym("v_ref", N)
         var_plan = S.sym("var_plan", N)    # Sigma^d along the shifted plan ("plan" mode)
+        chance_p = S.sym("chance", 2 * N)  # margin and mean shift of a correlated chance constraint (pipeline.mpc.chance)
 
         # AVs, eq. (21b)-(21c): v[i], p[i] for i = 0..N
         v = [v0]
@@ -131,16 +135,23 @@ class Controller:
             for i in range(N):
                 a_prev = ca.vertcat(vh[i - 1], vl_at(i - 1))
                 step = mu[i] + T * vh[i]
+                # the measured start already holds stage 0's correction (and its deviation)
+                gw = 0.0 if (i == 0 and s.prediction_start == "measured") else 1.0
                 if self.kind == "gp":
-                    step = step + T * self.gp_mean(a_prev)
+                    step = step + gw * T * self.gp_mean(a_prev)
                     var_d = self.gp_variance(a_prev)
                     sd = var_d if s.variance == "symbolic" else var_plan[i]
                     var_terms.append(var_d)
-                    var.append(var[i] + T**2 * (ca.sqrt(sd + 1e-12) if s.tightening == "std" else sd))
+                    var.append(var[i] + gw * T**2 * (ca.sqrt(sd + 1e-12) if s.tightening == "std" else sd))
+                    if s.correlated:   # the mean shift of the position is cumulative: add its increment
+                        step = step + chance_p[N + i] - (chance_p[N + i - 1] if i > 0 else 0)
                 mu.append(step)
             if self.kind == "gp":
-                margin = [s.delta + s.delta_ext + tightening(s.p_def, var[i] + 1e-12, sqrt=ca.sqrt)
-                          for i in range(1, N + 1)]
+                if s.correlated:      # the margins of pipeline.mpc.chance, computed along the plan
+                    margin = [chance_p[i] for i in range(N)]
+                else:
+                    margin = [s.delta + s.delta_ext + tightening(s.p_def, var[i] + 1e-12, sqrt=ca.sqrt)
+                              for i in range(1, N + 1)]
                 # Sigma^d along a given plan, for "plan" mode and for reporting
                 self._var_fn = ca.Function("var_d", [acc, v0, vh_hist, vl_hist], [ca.vertcat(*var_terms)])
             else:
@@ -163,7 +174,7 @@ class Controller:
         self._g_shapes = [(N, na)] + ([(N, na - 1)] if na > 1 else []) + [(N, 1)]
         self._x_shapes = [(N, na), (N, max(na - 1, 0)), (N, 1)]
         x = ca.vertcat(ca.vec(acc), ca.vec(s_av), ca.vec(s_hv))
-        P = ca.vertcat(v0, p0, ph0, vh_hist, vl_hist, v_ref, var_plan)
+        P = ca.vertcat(v0, p0, ph0, vh_hist, vl_hist, v_ref, var_plan, chance_p)
         n_g_v = N * na
         self.lbg = np.concatenate([np.full(n_g_v, s.v_min), np.zeros(g.shape[0] - n_g_v)])
         self.ubg = np.concatenate([np.full(n_g_v, s.v_max), np.full(g.shape[0] - n_g_v, np.inf)])
@@ -229,7 +240,12 @@ class Controller:
         """Start ``batch`` new rollouts (no warm start carried over)."""
         self.batch = int(batch)
         self._prevs = [None] * self.batch
+        self._last = [None] * self.batch
         self.plan = None
+        self.chance = None
+        self.effective = None
+        if self._observer is not None:
+            self._observer.reset(self.batch)
 
     @property
     def _prev(self):
@@ -239,8 +255,9 @@ class Controller:
     def _prev(self, value):
         self._prevs[0] = value
 
-    def _params(self, m, var_plan):
-        return np.concatenate([m.v_av, m.p_av, [m.p_h], m.vh_hist, m.vl_hist, m.v_ref, var_plan])
+    def _params(self, m, var_plan, chance_mv=None):
+        ch = np.zeros(2 * self.s.N) if chance_mv is None else np.concatenate(chance_mv)
+        return np.concatenate([m.v_av, m.p_av, [m.p_h], m.vh_hist, m.vl_hist, m.v_ref, var_plan, ch])
 
     def plan_variance(self, m, x0):
         """``Sigma^d`` along the plan ``x0`` (``plan`` mode), zeros for the other kinds and modes."""
@@ -250,6 +267,24 @@ class Controller:
             return np.asarray(self._var_fn(acc_guess, m.v_av, m.vh_hist, m.vl_hist)).ravel()
         return np.zeros(s.N)
 
+    def chance_of(self, m, measured, var_plan):
+        """``(margin, shift)`` of the correlated chance constraint at the (prediction-ready) measurement ``m``
+        with the sensor's HV velocities ``measured`` (5,); ``None`` for the independent form."""
+        s = self.s
+        if self.kind != "gp" or not s.correlated:
+            return None
+        z_now = None
+        if s.residual_measured:
+            vh, vl = m.vh_hist, m.vl_hist
+            if s.prediction_start == "arx":
+                model = vh[0]
+            else:
+                model = self.arx.step([vh[1], vh[2], vh[3], vh[4]], [vl[0], vl[1], vl[2], vl[3]])
+            mean, var = self.gp.predict([[vh[1], vl[0]]])
+            sd = chance.stage_sd(var[0], self.gp.noise, s.deviation_noise)
+            z_now = (measured[0] - model - mean[0]) / max(sd, 1e-9)
+        return chance.margins(var_plan, self.gp.noise, s, z_now)
+
     def solve(self, m):
         """One step of every rollout of the batch (:class:`Measurements`), or of one :class:`Measurement`.
 
@@ -257,21 +292,27 @@ class Controller:
         (the keys of :meth:`pipeline.mpc.qp.QPController.solve`); for one measurement ``acc`` (n_av,)
         and a dict of numbers.
         """
-        if isinstance(m, Measurement):
-            out = self._solve_one(m, 0)
-            self.plan = self._last_x0
-            return out
+        single = isinstance(m, Measurement)
+        if single:
+            m = Measurements.stack([m])
         if len(m) != self.batch:
             raise ValueError(f"{len(m)} measurements for a batch of {self.batch}; call reset({len(m)}) first")
-        out, plans = [], []
+        if self._observer is not None:
+            m = m.with_vh(self._observer.update(m.vl_hist), measured=m.vh_hist)
+        self.effective = m
+        out, plans, chances = [], [], []
         for b in range(len(m)):
-            out.append(self._solve_one(m.row(b), b))
+            out.append(self._solve_one(m.row(b), b, m.measured[b]))
             plans.append(self._last_x0)
+            chances.append(self._last_chance)
         self.plan = np.array(plans)
+        self.chance = None if chances[0] is None else tuple(np.array([c[i] for c in chances]) for i in range(2))
+        if single:
+            return out[0]
         info = {k: np.array([o[1][k] for o in out]) for k in out[0][1]}
         return np.array([o[0] for o in out]), info
 
-    def _solve_one(self, m, b):
+    def _solve_one(self, m, b, measured):
         prev = self._prevs[b]
         if prev is None:
             x0 = np.zeros(self.nx)
@@ -281,15 +322,17 @@ class Controller:
             lam_x0 = self._shift(prev["lam_x"], self._x_shapes)
             lam_g0 = self._shift(prev["lam_g"], self._g_shapes)
         var_plan = self.plan_variance(m, x0)
-        self._last_x0 = x0
-        sol, stats, fallback = self._nlp_solve(m, x0, lam_x0, lam_g0, var_plan)
+        ch = self.chance_of(m, measured, var_plan)
+        self._last_x0, self._last_chance = x0, ch
+        sol, stats, fallback = self._nlp_solve(m, x0, lam_x0, lam_g0, var_plan, ch)
         x = np.asarray(sol["x"]).ravel()
         self._prevs[b] = {"x": x, "lam_x": np.asarray(sol["lam_x"]).ravel(), "lam_g": np.asarray(sol["lam_g"]).ravel()}
+        self._last[b] = (m, x, var_plan, ch)
         s = self.s
         N, na = s.N, s.n_av
         acc = x[: N * na].reshape(na, N).T
         slack = x[N * na:]
-        traj = self._traj(x, self._params(m, var_plan))
+        traj = self._traj(x, self._params(m, var_plan, ch))
         info = {
             "status": stats["return_status"], "success": bool(stats["success"]),
             "iterations": int(stats.get("iter_count", -1)), "fallback": fallback,
@@ -298,18 +341,40 @@ class Controller:
         }
         return acc[0].copy(), info
 
-    def solve_from(self, m, x0, var_plan=None):
-        """Solve at measurement ``m`` from the start ``x0`` with the plan variance ``var_plan``
-        (default: along ``x0``); ``(x, success)``.  Leaves the rollouts' warm starts alone.
+    def predict_hv(self):
+        """The HV position the last step predicts at stages 1..N and its standard deviation, each (B, N)."""
+        s = self.s
+        mus, sds = [], []
+        for m, x, var_plan, ch in self._last:
+            mus.append(np.asarray(self._traj(x, self._params(m, var_plan, ch))[1]).ravel())
+            if self.kind != "gp":
+                sds.append(np.zeros(s.N))
+            elif ch is not None:          # the variance does not depend on the measured deviation
+                var, _ = chance.position_moments(chance.stage_sd(var_plan, self.gp.noise, s.deviation_noise), s.T,
+                                                 s.residual_rho, s.residual_measured, 0.0,
+                                                 1 if s.prediction_start == "measured" else 0)
+                sds.append(np.sqrt(var))
+            else:
+                gw = np.ones(s.N)
+                gw[0] = 0.0 if s.prediction_start == "measured" else 1.0
+                sds.append(np.sqrt(s.T**2 * np.cumsum(gw * var_plan)))
+        return np.array(mus), np.array(sds)
+
+    def solve_from(self, m, x0, var_plan=None, chance_mv=None):
+        """Solve at the prediction-ready measurement ``m`` (as the controller's prediction uses it) from the start
+        ``x0`` with the plan variance ``var_plan`` (default: along ``x0``) and, for a correlated chance
+        constraint, its ``(margin, shift)``; ``(x, success)``.  Leaves the rollouts' warm starts alone.
         ``x0`` may hold the accelerations only (slacks start at zero)."""
         x0 = np.concatenate([np.asarray(x0, dtype=float), np.zeros(self.nx - len(x0))])
         var_plan = self.plan_variance(m, x0) if var_plan is None else np.asarray(var_plan, dtype=float)
-        sol, stats, _ = self._nlp_solve(m, x0, np.zeros(self.nx), np.zeros(self.ng), var_plan)
+        if chance_mv is None and self.kind == "gp" and self.s.correlated:
+            raise ValueError("solve_from needs the (margin, shift) of the correlated chance constraint")
+        sol, stats, _ = self._nlp_solve(m, x0, np.zeros(self.nx), np.zeros(self.ng), var_plan, chance_mv)
         return np.asarray(sol["x"]).ravel(), bool(stats["success"])
 
-    def _nlp_solve(self, m, x0, lam_x0, lam_g0, var_plan):
+    def _nlp_solve(self, m, x0, lam_x0, lam_g0, var_plan, chance_mv=None):
         s = self.s
-        args = dict(x0=x0, lam_x0=lam_x0, lam_g0=lam_g0, p=self._params(m, var_plan),
+        args = dict(x0=x0, lam_x0=lam_x0, lam_g0=lam_g0, p=self._params(m, var_plan, chance_mv),
                     lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
         try:
             if s.solver == "sqp":

@@ -8,8 +8,10 @@ HV-gap row ``i`` (stage ``i + 1``) reads
 
 and its linearisation at a plan ``x_bar`` is ``rows[i] x - lo[i] >= 0`` with
 ``rows[i] = Ax_hv[i] - T sum_{j <= i} grad_j . RaX_j`` and ``lo[i] = cb[i] - base[i]``,
-``cb[i] = T sum_{j <= i} (mu_j - grad_j . ax_j)``.  Loops, not numpy calls: each
-call handles a whole batch for the price of one.
+``cb[i] = T sum_{j <= i} (mu_j - grad_j . ax_j)``.  Stage ``j``'s GP term is weighted by
+``gw[j]`` (0 for the first stage when the prediction starts from the measured HV velocity,
+which already holds that correction; 1 otherwise).  Loops, not numpy calls: each call handles
+a whole batch for the price of one.
 """
 
 import numpy as np
@@ -19,7 +21,7 @@ from pipeline.gp.kernels import se_point
 
 
 @njit(cache=True)
-def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, K):
+def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, K):
     """GP at every stage of every rollout and the linearised HV rows (see module doc); fills the outputs."""
     B, N2 = ax.shape
     N, nx = N2 // 2, RaX.shape[0]
@@ -32,9 +34,11 @@ def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, K):
             a0 = ax[b, 2 * j] + aM[b, 2 * j]
             a1 = ax[b, 2 * j + 1] + aM[b, 2 * j + 1]
             se_point(a0, a1, Zs, w, K[b * N + j], out)
-            gj, d0, d1 = c + out[0], out[1], out[2]
+            wj = gw[j]
+            gj, d0, d1 = wj * (c + out[0]), wj * out[1], wj * out[2]
             g[b, j], grad[b, 2 * j], grad[b, 2 * j + 1] = gj, d0, d1
-            hess[b, j, 0, 0], hess[b, j, 0, 1], hess[b, j, 1, 0], hess[b, j, 1, 1] = out[3], out[4], out[4], out[5]
+            hess[b, j, 0, 0], hess[b, j, 0, 1] = wj * out[3], wj * out[4]
+            hess[b, j, 1, 0], hess[b, j, 1, 1] = wj * out[4], wj * out[5]
             for q in range(nx):
                 cum[q] += T * (d0 * RaX[q, 2 * j] + d1 * RaX[q, 2 * j + 1])
                 rows[b, j, q] = Ax_hv[j, q] - cum[q]
@@ -43,19 +47,19 @@ def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, K):
 
 
 @njit(cache=True)
-def linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T):
+def linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw):
     """GP mean ``g`` (B, N), gradient (B, 2N), Hessian (B, N, 2, 2) at every stage, and the linearised
     HV rows ``rows`` (B, N, nx) with their bound terms ``cb`` (B, N)."""
     B, N2 = ax.shape
     N, nx = N2 // 2, RaX.shape[0]
     g, grad, hess = np.empty((B, N)), np.empty((B, N2)), np.empty((B, N, 2, 2))
     rows, cb = np.empty((B, N, nx)), np.empty((B, N))
-    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, np.empty((B * N, Zs.shape[0])))
+    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, np.empty((B * N, Zs.shape[0])))
     return g, grad, hess, rows, cb
 
 
 @njit(cache=True)
-def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, std, A, lo, hv0, nx):
+def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, gw, z, dd, std, A, lo, hv0, nx):
     """The first QP of a GP-MPC step, linearised at the shifted plan (inputs ``ax``, ``aM``).
 
     Writes the HV rows into ``A`` (B, ng, nx; rows ``hv0..hv0+N``) and their lower bounds into ``lo``
@@ -76,7 +80,7 @@ def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, std, A, lo
     g, grad, hess = np.empty((B, N)), np.empty((B, N2)), np.empty((B, N, 2, 2))
     rows, cb = np.empty((B, N, nx)), np.empty((B, N))
     K = np.empty((B * N, m))
-    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, g, grad, hess, rows, cb, K)
+    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, K)
     var, margin, base = np.empty((B, N)), np.empty((B, N)), np.empty((B, N))
     lob0 = nx + hv0
     for b in range(B):
@@ -90,7 +94,7 @@ def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, z, dd, std, A, lo
             v = prior - q
             v = v if v > 0.0 else 0.0
             var[b, j] = v
-            acc += T * T * (np.sqrt(v + 1e-12) if std else v)
+            acc += T * T * gw[j] * (np.sqrt(v + 1e-12) if std else v)
             mg = dd + z * np.sqrt(acc + 1e-12)
             margin[b, j] = mg
             base[b, j] = offs[b, lob0 + j] - mg
@@ -192,7 +196,7 @@ def soft_violation(x, A, lo, soft0, nx):
 
 
 @njit(cache=True)
-def merit(X, aM, f, lo, base, H, Ax, Zs, w, c, RaX, Ax_hv, T, soft0, hv0, l1, l2):
+def merit(X, aM, f, lo, base, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1, l2):
     """The exact-penalty objective of the GP-MPC step at the points ``X`` (n, nx) of n rollouts.
 
     ``0.5 x^T H x + f^T x`` plus ``l1 s + l2 s^2`` for every violated soft row: the AV gaps (linear,
@@ -226,7 +230,7 @@ def merit(X, aM, f, lo, base, H, Ax, Zs, w, c, RaX, Ax_hv, T, soft0, hv0, l1, l2
                 a0 += X[b, q] * RaX[q, 2 * j]
                 a1 += X[b, q] * RaX[q, 2 * j + 1]
             se_point(a0, a1, Zs, w, k, tmp)
-            cum += c + tmp[0]
+            cum += gw[j] * (c + tmp[0])
             ci = base[b, j] - T * cum
             for q in range(nx):
                 ci += Ax_hv[j, q] * X[b, q]

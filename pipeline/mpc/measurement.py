@@ -26,13 +26,16 @@ class Measurements:
 
     ``vector`` (B, 2 n_av + 10 + N) holds ``[v_av, p_av, p_h, vh_hist, vl_hist, v_ref]`` per rollout;
     the fields are views of it: ``v_av``, ``p_av`` (B, n_av); ``p_h`` (B,); ``vh_hist`` (B, 5);
-    ``vl_hist`` (B, 4); ``v_ref`` (B, N).
+    ``vl_hist`` (B, 4); ``v_ref`` (B, N).  From a plant, ``vh_hist`` are the HV velocities a sensor
+    measures (the actual, GP-corrected ones); a controller whose prediction starts from its own ARX
+    filter replaces them by its states (:meth:`with_vh`) and keeps them as :attr:`measured`.
     """
 
     def __init__(self, v_av, p_av, p_h, vh_hist, vl_hist, v_ref):
         p_h = np.asarray(p_h, dtype=float)
         self.vector = np.concatenate([v_av, p_av, p_h[:, None], vh_hist, vl_hist, v_ref], axis=1)
         self.n_av = np.shape(v_av)[1]
+        self._measured = None
 
     def __len__(self):
         return len(self.vector)
@@ -52,10 +55,24 @@ class Measurements:
         return Measurement(v_av=self.v_av[b].copy(), p_av=self.p_av[b].copy(), p_h=float(self.p_h[b]),
                            vh_hist=self.vh_hist[b].copy(), vl_hist=self.vl_hist[b].copy(), v_ref=self.v_ref[b].copy())
 
+    @property
+    def measured(self):
+        """The HV velocities a sensor measured (B, 5): ``vh_hist`` unless :meth:`with_vh` replaced it."""
+        return self.vh_hist if self._measured is None else self._measured
+
+    def with_vh(self, vh, measured=None):
+        """A copy whose ``vh_hist`` is ``vh`` (the prediction's start states), keeping the measured velocities."""
+        out = object.__new__(Measurements)
+        out.vector, out.n_av = self.vector.copy(), self.n_av
+        out.vector[:, 2 * self.n_av + 1:2 * self.n_av + 6] = vh
+        out._measured = np.array(self.measured if measured is None else measured, copy=True)
+        return out
+
     def subset(self, rows):
         """The measurements of the rollouts ``rows`` (an index array)."""
         out = object.__new__(Measurements)
         out.vector, out.n_av = self.vector[rows], self.n_av
+        out._measured = None if self._measured is None else self._measured[rows]
         return out
 
     @classmethod

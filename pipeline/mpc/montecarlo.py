@@ -15,11 +15,14 @@ import zlib
 import numpy as np
 
 from pipeline import stats
-from pipeline.mpc.closed_loop import Plant, PlantOptions, gaps, initial_positions, run
+from scipy.stats import norm
+
+from pipeline.mpc.closed_loop import Plant, PlantOptions, calibration, gaps, initial_positions, run
 
 #: per-rollout summary columns of :func:`rollouts`
 SUMMARY = ("min_gap", "min_gap_av_av", "collision", "frac_steps_gap_ok", "run_gap_ok", "distance_av1", "distance_hv",
-           "slack_total", "steps_with_slack", "solver_failures", "ipopt_fallbacks", "qp_iterations_mean", "margin_mean")
+           "slack_total", "steps_with_slack", "solver_failures", "ipopt_fallbacks", "qp_iterations_mean", "margin_mean",
+           "hv_speed_max")
 
 
 def rollout_rng(seed, scenario, plant, index):
@@ -29,7 +32,7 @@ def rollout_rng(seed, scenario, plant, index):
 
 
 def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rngs, correlation=0.0,
-             include_noise=True, exclude_start=5.0, options=PlantOptions()):
+             include_noise=True, exclude_start=5.0, options=PlantOptions(), calibrate=False):
     """Closed loops of ``len(rngs)`` rollouts in lockstep against stochastic HVs; ``(summary, gap_hv_av)``.
 
     Parameters
@@ -55,6 +58,9 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         Seconds at the start left out of the gap statistics (the initial transient).
     options : PlantOptions
         The plant's conventions (eq. 13 by default).
+    calibrate : bool
+        Also count how the predicted HV positions met the realised ones
+        (:func:`pipeline.mpc.closed_loop.calibration` with ``phi^-1(p_def)``).
 
     Returns
     -------
@@ -64,18 +70,25 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         ``exclude_start`` with gap >= Delta), ``run_gap_ok`` (all of them), ``distance_av1`` /
         ``distance_hv`` (m), ``slack_total``, ``steps_with_slack``, ``solver_failures``,
         ``ipopt_fallbacks``, ``qp_iterations_mean``, ``margin_mean`` (the first stage's HV margin
-        (21h) after ``exclude_start``, averaged over the steps).
+        (21h) after ``exclude_start``, averaged over the steps), ``hv_speed_max`` (the HV's top speed).
     gap : ndarray (B, steps)
         HV to last AV gap at every step.
+    counts : ndarray (3, N), with ``calibrate`` only
+        Predictions, inside the ``+- phi^-1(p_def) sd`` band, beyond it ahead, per horizon stage.
     """
     p_av, p_h = initial_positions(s.n_av, spacing)
     stochastic = not isinstance(rngs, (int, np.integer))
     plant = Plant(arx=plant_arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h, batch=None if stochastic else int(rngs),
                   rngs=rngs if stochastic else None, correlation=correlation, include_noise=include_noise,
                   options=options)
-    rec = run(controller, plant, segments, duration, s.T, s.N)
+    rec = run(controller, plant, segments, duration, s.T, s.N, keep_predictions=calibrate)
     gap, gap_av = gaps(rec)
     late = rec["t"] >= exclude_start
+
+    def per_rollout(x, reduce):
+        # a contiguous row per rollout: numpy's reduction order then depends on the row alone, not on the batch
+        return reduce(np.ascontiguousarray(x), axis=1)
+
     ok = gap[:, late] >= s.delta
     summary = {
         "min_gap": gap[:, late].min(axis=1),
@@ -83,14 +96,17 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         "collision": (gap.min(axis=1) <= 0.0) | ((gap_av.min(axis=(1, 2)) <= 0.0) if s.n_av > 1 else False),
         "frac_steps_gap_ok": ok.mean(axis=1), "run_gap_ok": ok.all(axis=1),
         "distance_av1": rec["final"]["p_av"][:, 0] - p_av[0], "distance_hv": rec["final"]["p_h"] - p_h,
-        "slack_total": rec["slack_sum"].sum(axis=1), "steps_with_slack": (rec["slack_max"] > 1e-6).sum(axis=1),
+        "slack_total": per_rollout(rec["slack_sum"], np.sum), "steps_with_slack": (rec["slack_max"] > 1e-6).sum(axis=1),
         "solver_failures": (~rec["success"].astype(bool)).sum(axis=1), "ipopt_fallbacks": rec["fallback"].sum(axis=1),
-        "qp_iterations_mean": rec["iterations"].mean(axis=1), "margin_mean": rec["margin"][:, late].mean(axis=1),
+        "qp_iterations_mean": rec["iterations"].mean(axis=1), "margin_mean": per_rollout(rec["margin"][:, late], np.mean),
+        "hv_speed_max": rec["vh"].max(axis=1),
     }
+    if calibrate:
+        return summary, gap, calibration(rec, float(norm.ppf(s.p_def)), int(np.argmax(late)))
     return summary, gap
 
 
-def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
+def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0, v_max=None):
     """Metrics with confidence intervals over the rollouts of one configuration.
 
     Parameters
@@ -99,6 +115,9 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
         Per-rollout summaries (the columns of :func:`rollouts`), e.g. a DataFrame.
     p_def : float
         The chance constraint's target probability, compared with the delivered ones.
+    v_max : float, optional
+        The AVs' speed limit: collisions in which the HV drove faster are counted
+        (``collisions_hv_beyond_v_max``; no AV could have kept ahead).
 
     Returns
     -------
@@ -130,6 +149,9 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0):
             out[key] = stats.estimate(col[key], np.mean, **boot)
     out["steps_with_slack_mean"] = float(col["steps_with_slack"].mean())
     out["solver_failures"] = int(col["solver_failures"].sum())
+    if "hv_speed_max" in col and v_max is not None:
+        hit = col["collision"] > 0
+        out["collisions_hv_beyond_v_max"] = int((hit & (col["hv_speed_max"] > v_max)).sum())
     if "ipopt_fallbacks" in col:
         out["ipopt_fallbacks"] = int(col["ipopt_fallbacks"].sum())
         out["qp_iterations_mean"] = float(col["qp_iterations_mean"].mean())

@@ -60,6 +60,9 @@ from pipeline.mpc.linearise import (
     soft_violation,
     solved,
 )
+from pipeline.gp.kernels import se_gp
+from pipeline.mpc import chance
+from pipeline.mpc.observer import ARXObserver
 from pipeline.mpc.settings import KINDS
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
@@ -177,6 +180,9 @@ class Problem:
         self.Ax, self.Am = np.ascontiguousarray(G[:, :nx]), G[:, nx:]
         self.nx, self.nm, self.ng = nx, nm, ng
         self.hv = slice(ng - N, ng)
+        # the last AV's predicted position at stages 1..N: the HV's prediction is this minus the gap rows
+        PL = np.array([p[i][na - 1] for i in range(1, N + 1)])
+        self.PLx, self.PLm = np.ascontiguousarray(PL[:, :nx].T), np.ascontiguousarray(PL[:, nx:].T)
         self.lo0 = np.concatenate([np.full(nx, s.acc_min), lb])
         self.hi0 = np.concatenate([np.full(nx, s.acc_max), ub])
         self.Wm = np.ascontiguousarray(np.concatenate([self.F, np.zeros((nx, nm)), self.Am]).T)   # (nm, 2 nx + ng)
@@ -230,6 +236,11 @@ class QPController:
             raise ValueError("the gp controller needs a GP")
         self.kind, self.s, self.arx, self.gp = kind, settings, arx, gp
         self.problem = P = Problem(kind, settings, arx, lengthscale=gp.lengthscale if kind == "gp" else (1.0, 1.0))
+        # (21d) from the controller's own ARX filter of the last AV, or from the measured HV velocities
+        self._observer = ARXObserver(arx) if kind != "csm" and settings.prediction_start == "arx" else None
+        self._gw = np.ones(settings.N)      # stage weights of the GP terms: the measured start holds stage 0's
+        if settings.prediction_start == "measured":
+            self._gw[0] = 0.0
         if kind == "gp":
             # the GP in lengthscale units: k = sf^2 exp(-|a' - Z'|^2 / 2), a' = a / l
             A = gp.A if gp.A is not None else _inverse_from_cholesky(gp.L)
@@ -239,6 +250,7 @@ class QPController:
             self._prior = gp.outputscale + gp.jitter
             self._Ax_hv = np.ascontiguousarray(P.Ax[P.hv])
             self._T2before = settings.T**2 * P.before             # T^2 * (sum over the stages j <= i)
+            self._Tbefore = settings.T * P.before
             self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
         self._reference = None
         self.reset(1)
@@ -252,6 +264,10 @@ class QPController:
         self._A_buf = None          # (B, ng, nx): the GP-MPC's constraint rows, HV rows rewritten every QP
         self._prev = None
         self._plan_of = None
+        self.effective = None       # the last step's measurements as the prediction uses them
+        self.chance = None          # the last step's (margin, shift, z_now) of a correlated chance constraint
+        if self._observer is not None:
+            self._observer.reset(self.batch)
 
     @property
     def plan(self):
@@ -289,10 +305,13 @@ class QPController:
             (the first stage's HV margin), ``status`` (DAQP exit flag; 0 where IPOPT answered).
         """
         P = self.problem
-        mv = m.vector
-        B = mv.shape[0]
+        B = len(m)
         if B != self.batch:
             self.reset(B)
+        if self._observer is not None:   # the prediction starts from the controller's own ARX states
+            m = m.with_vh(self._observer.update(m.vl_hist), measured=m.vh_hist)
+        self.effective = m
+        mv = m.vector
         self._plan_of = self._prev
         fo = rows_times(mv, P.Wm)
         f = fo[:, :P.nx]
@@ -303,7 +322,7 @@ class QPController:
         status = np.empty(B, dtype=int)
         iters = np.ones(B, dtype=int)
         if self.kind == "gp":
-            ok, margin, var_d = self._solve_gp(mv, f, offs, lo, hi, x, status, iters)
+            ok, margin, var_d = self._solve_gp(m, f, offs, lo, hi, x, status, iters)
             A = self._A_buf
         else:
             for b in range(B):
@@ -313,11 +332,13 @@ class QPController:
         if not ok.all():
             for b in np.flatnonzero(~ok):
                 ref = self._reference_controller()
-                xr, success[b] = ref.solve_from(m.row(b), self.plan[b], None if var_d is None else var_d[b])
+                ch = None if self.chance is None else tuple(c[b] for c in self.chance[:2])
+                xr, success[b] = ref.solve_from(m.row(b), self.plan[b], None if var_d is None else var_d[b], ch)
                 x[b] = xr[:P.nx]
                 status[b] = 0
                 self._models[b] = None        # the next step sets its DAQP workspace up afresh
         self._prev = x
+        self._last = (mv, x, offs, var_d)
         # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
         if A is None:
             slack_sum, slack_max = soft_violation(x, P.Ax[None], lo, P.soft.start, P.nx)
@@ -328,9 +349,10 @@ class QPController:
                 "status": status}
         return x[:, P.first], info
 
-    def _solve_gp(self, mv, f, offs, lo, hi, x, status, iters):
+    def _solve_gp(self, m, f, offs, lo, hi, x, status, iters):
         """The GP-MPC's QPs (module doc); fills ``x``, ``status``, ``iters``; ``(ok, margin, var_d)``."""
         P, s = self.problem, self.s
+        mv = m.vector
         B, hvb = len(mv), P.hvb
         if self._A_buf is None:
             self._A_buf = np.repeat(P.Ax[None], B, axis=0)
@@ -338,8 +360,16 @@ class QPController:
         aM = rows_times(mv, P.RaM)
         ax = rows_times(self.plan, P.RaX)
         grad, hess, var_d, margin, base = first_qp(ax, aM, offs, self._Zs, self._w, self.gp.mean_constant, self._A,
-                                                   self._prior, P.RaX, self._Ax_hv, s.T, P.z, s.delta + s.delta_ext,
-                                                   s.tightening == "std", A, lo, P.hv.start, P.nx)
+                                                   self._prior, P.RaX, self._Ax_hv, s.T, self._gw, P.z,
+                                                   s.delta + s.delta_ext, s.tightening == "std", A, lo, P.hv.start, P.nx)
+        self.chance = None
+        if s.correlated:     # the chance constraint of pipeline.mpc.chance replaces eq. (21f)'s independent sum
+            z_now = self._measured_residual(m) if s.residual_measured else None
+            margin, shift = chance.margins(var_d, self.gp.noise, s, z_now, P.z)
+            cb = lo[:, hvb] + base                              # the linearisation's bound terms
+            base = offs[:, hvb] - margin - shift
+            lo[:, hvb] = cb - base
+            self.chance = (margin, shift, z_now)
         lams = [None] * B
         for b in range(B):
             x[b], status[b], lams[b] = self._qp(b, f[b], A[b], hi[b], lo[b])
@@ -350,11 +380,54 @@ class QPController:
             ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
         return ok, margin, var_d
 
+    def predict_hv(self):
+        """The HV position the last step predicts at stages 1..N and its standard deviation, each (B, N).
+
+        The mean is the prediction (21d)-(21e) at the solution (with the measured deviation's shift for a
+        correlated chance constraint); the standard deviation the one the chance constraint (21h) uses."""
+        P, s = self.problem, self.s
+        mv, x, offs, var_d = self._last
+        gap = rows_times(x, P.Ax[P.hv].T) + offs[:, P.hvb]          # p_last - mu without the GP terms
+        p_last = rows_times(x, P.PLx) + rows_times(mv, P.PLm)
+        mu = p_last - gap
+        sd = np.zeros_like(mu)
+        if self.kind == "gp":
+            ax, aM = rows_times(x, P.RaX), rows_times(mv, P.RaM)
+            g = linearise(ax, aM, self._Zs, self._w, self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, self._gw)[0]
+            mu = mu + g @ self._Tbefore
+            if self.chance is not None:
+                mu = mu + self.chance[1]
+                sd = (self.chance[0] - s.delta - s.delta_ext) / P.z if P.z > 0 else np.sqrt(
+                    chance.position_moments(chance.stage_sd(var_d, self.gp.noise, s.deviation_noise), s.T,
+                                            s.residual_rho, s.residual_measured, self.chance[2],
+                                            1 if s.prediction_start == "measured" else 0)[0])
+            else:
+                sd = np.sqrt(s.T**2 * ((var_d * self._gw) @ P.before))
+        return mu, sd
+
+    def _measured_residual(self, m):
+        """The HV deviation measured at this step, standardised: ``(v~_k - prediction made at k-1) / s``.
+
+        The prediction of ``v~_k`` is the model's one-step prediction (eq. 3 from the prediction's start
+        states, plus the GP mean at ``a_{k-1}``); ``s`` the deviation's standard deviation there."""
+        s = self.s
+        vh, vl = m.vh_hist, m.vl_hist
+        if s.prediction_start == "arx":      # the model's velocity at k: the ARX state plus the GP at its input
+            model, a_prev = vh[:, 0], np.column_stack([vh[:, 1], vl[:, 0]])
+        else:                               # one step of eq. (3) from the measured velocities
+            model = self.arx.step([vh[:, 1], vh[:, 2], vh[:, 3], vh[:, 4]], [vl[:, 0], vl[:, 1], vl[:, 2], vl[:, 3]])
+            a_prev = np.column_stack([vh[:, 1], vl[:, 0]])
+        mean, _, _, var = se_gp(a_prev / self.gp.lengthscale, self._Zs, self._w, self.gp.mean_constant, self._A,
+                                self._prior, True)
+        sd = chance.stage_sd(var, self.gp.noise, s.deviation_noise)
+        return (m.measured[:, 0] - model - mean) / np.maximum(sd, 1e-9)
+
     def _merit(self, X, rollouts, f, lo, base, aM):
         """:func:`pipeline.mpc.linearise.merit` at the points ``X`` of the ``rollouts``."""
         P, s = self.problem, self.s
         return merit(X, aM[rollouts], f[rollouts], lo[rollouts], base[rollouts], P.H, P.Ax, self._Zs, self._w,
-                     self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, P.soft.start, P.hv.start, s.slack_l1, s.slack_l2)
+                     self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, self._gw, P.soft.start, P.hv.start, s.slack_l1,
+                     s.slack_l2)
 
     def _iterate(self, x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin):
         """SQP on the GP mean until each rollout's step is solved (module doc).
@@ -383,7 +456,7 @@ class QPController:
             xt = sub(x)
             ax = rows_times(xt, P.RaX)
             g, grad, hess, rows, cb = linearise(ax, sub(aM), self._Zs, self._w, self.gp.mean_constant, P.RaX,
-                                                self._Ax_hv, s.T)
+                                                self._Ax_hv, s.T, self._gw)
             done = solved(xt, g, grad, ax, sub(A)[:, P.hv], sub(lo)[:, hvb], sub(base), self._Ax_hv, sub(mu),
                           sub(lin["ax"]), sub(lin["grad"]), sub(lin["hess"]), sub(lin["curved"]), P.RaX, s.T,
                           s.qp_tol, self._tol_r) & sub(full)

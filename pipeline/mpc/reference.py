@@ -47,6 +47,7 @@ class ReferenceController(Controller):
         self._mean_cb = _GPCallback("gp_mean", lambda a: gp.mean(a)[0])
         self._var_cb = _GPCallback("gp_var", lambda a: gp.predict(a)[1][0])
         super().__init__("gp", dataclasses.replace(settings, variance="symbolic", solver="ipopt"), arx=arx, gp=gp)
+        self._observer = None   # given the measurements as another controller's prediction used them
 
     def gp_mean(self, a):
         return self._mean_cb(a)
@@ -60,8 +61,8 @@ class ReferenceController(Controller):
                 "ipopt.tol": self.s.tol}
         return ca.nlpsol("mpc_reference", "ipopt", self._nlp, opts)
 
-    def _solve_one(self, m, b):
+    def _solve_one(self, m, b, measured):
         """Rebuild the whole problem and solver, then solve from a cold start."""
         self._build()
         self._prevs[b] = None
-        return super()._solve_one(m, b)
+        return super()._solve_one(m, b, measured)

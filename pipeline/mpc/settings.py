@@ -49,6 +49,11 @@ class Settings:
     hard_gaps: bool = False    # the safety constraints (21g, 21h, 22c) hard from the second stage on (the first
                                # stage's gaps follow from the measured state alone: they stay soft)
     tightening: str = "variance"   # variance: (21f) sums T^2 Sigma^d | std: T^2 sqrt(Sigma^d) (the published code)
+    prediction_start: str = "arx"  # (21d) starts from: arx, the controller's own ARX filter of the last AV
+                                   # (pipeline/mpc/observer.py) | measured, the HV velocities a sensor measures
+    residual_rho: float = 0.0      # AR(1) coefficient of the HV's standardised deviation (0: independent, eq. 15d)
+    residual_measured: bool = False    # condition the horizon on the deviation measured at this step
+    deviation_noise: bool = False      # the deviation's variance includes the GP's observation noise
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -59,10 +64,22 @@ class Settings:
             raise ValueError("variance 'symbolic' makes the step a nonlinear program: use solver sqp or ipopt with it")
         if self.qp_max_iter < 1:
             raise ValueError("settings.qp_max_iter must be at least 1")
+        if self.prediction_start not in ("arx", "measured"):
+            raise ValueError(f"settings.prediction_start must be 'arx' or 'measured', got {self.prediction_start!r}")
+        if not -1.0 < self.residual_rho < 1.0:
+            raise ValueError(f"settings.residual_rho must be in (-1, 1), got {self.residual_rho}")
+        if self.correlated and (self.variance != "plan" or self.tightening != "variance"):
+            raise ValueError("the correlated chance constraint (residual_rho, residual_measured, deviation_noise) "
+                             "needs variance 'plan' and tightening 'variance'")
         if self.tightening not in ("variance", "std"):
             raise ValueError(f"settings.tightening must be 'variance' or 'std', got {self.tightening!r}")
         if self.vel_change < 0 or self.acc_change < 0:
             raise ValueError("settings.vel_change and acc_change are weights: >= 0")
+
+    @property
+    def correlated(self):
+        """The chance constraint of :mod:`pipeline.mpc.chance` instead of eq. (15d)/(21f)'s independent sum."""
+        return self.residual_rho != 0.0 or self.residual_measured or self.deviation_noise
 
 
 def tightening(p_def, variance, sqrt=np.sqrt):

@@ -34,9 +34,8 @@ def _steps(params):
 
 def _timed(params, tasks, workers, backend, desc):
     with tempfile.TemporaryDirectory() as tmp:
-        frame, pct, seconds, memory = run_collect(tasks, Path(tmp) / "rows.parquet", _steps(params), workers, backend,
-                                                  desc=desc)
-    return frame, seconds, memory
+        c = run_collect(tasks, Path(tmp) / "rows.parquet", _steps(params), workers, backend, desc=desc)
+    return c.frame, c.seconds, c.memory
 
 
 def main(params):
@@ -81,9 +80,9 @@ def main_scale(params, rollouts=None):
     tasks = make_tasks(params, sc["scenario"], sc["plant"], sc["controller"], n)
     with tempfile.TemporaryDirectory() as tmp:
         rows = Path(tmp) / "rows.parquet"
-        frame, pct, seconds, memory = run_collect(tasks, rows, _steps(params), mc["workers"], mc["backend"],
-                                                  desc=f"{n} rollouts")
+        c = run_collect(tasks, rows, _steps(params), mc["workers"], mc["backend"], desc=f"{n} rollouts")
         parquet_bytes = rows.stat().st_size
+    frame, seconds, memory = c.frame, c.seconds, c.memory
     out = {"scenario": sc["scenario"], "plant": sc["plant"], "controller": sc["controller"], "rollouts": int(len(frame)),
            "workers": mc["workers"], "chunk": mc["chunk"], "wall_seconds": seconds,
            "rollouts_per_second": len(frame) / seconds, "peak_rss_main_mb": memory["main_maxrss_kb"] / 1024,

@@ -24,6 +24,7 @@ uses no HV model).
 import json
 
 import numpy as np
+from scipy.stats import norm
 
 from pipeline import config, plots, tracking
 from pipeline.artifacts import PLANTS
@@ -36,16 +37,16 @@ from pipeline.study import plant_correlation
 ID_COLUMNS = ["scenario", "plant", "controller", "p_def", "rollout", "fold"]
 
 
-def summarise_group(g, mc, seed):
+def summarise_group(g, mc, seed, v_max=None):
     """:func:`summarise` of one configuration's rows."""
     return summarise(g.drop(columns=ID_COLUMNS), float(g.p_def.iloc[0]), mc["confidence"], mc["bootstrap_resamples"],
-                     seed)
+                     seed, v_max=v_max)
 
 
-def summaries(frame, mc, seed):
+def summaries(frame, mc, seed, v_max=None):
     out = {}
     for (scenario, plant, controller, _), g in frame.groupby(["scenario", "plant", "controller", "p_def"], sort=True):
-        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise_group(g, mc, seed)
+        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise_group(g, mc, seed, v_max)
     return out
 
 
@@ -64,21 +65,35 @@ def plant_gp_accuracy(params):
             "var_max_abs": max((g["var_max_abs"] for g in grids.values()), default=None)}
 
 
+def calibration_table(counts):
+    """``{scenario: {plant: {controller: {n, coverage, exceedance, rmse}}}}`` of :attr:`Collected.calibration`."""
+    out = {}
+    for (scenario, plant, name, _), c in sorted(counts.items()):
+        n = np.maximum(c[0], 1)
+        out.setdefault(scenario, {}).setdefault(plant, {})[name] = {
+            "n": c[0].astype(int).tolist(), "coverage": (c[1] / n).tolist(), "exceedance": (c[2] / n).tolist(),
+            "rmse": np.sqrt(c[3] / n).tolist()}
+    return out
+
+
 def main(params):
     mc = config.section(params, "montecarlo")
     tasks = [t for scenario in mc["scenarios"] for plant in mc["plants"] for controller in mc["controllers"]
-             for t in make_tasks(params, scenario, plant, controller, mc["rollouts"])]
+             for t in make_tasks(params, scenario, plant, controller, mc["rollouts"], calibrate=mc["calibration"])]
     rows_path = config.MONTECARLO / "rollouts.parquet"
+    p_def = config.section(params, "mpc", "p_def")
     with Staged() as out:
-        frame, pct, seconds, memory = run_collect(tasks, out.path(rows_path), steps_of(params), mc["workers"],
-                                                  mc["backend"], scheduler=mc.get("scheduler"))
-        n = len(frame)
-        metrics = {"results": summaries(frame, mc, params["seed"]), "rollouts_total": n, "wall_seconds": seconds,
-                   "rollouts_per_second": n / seconds, "workers": mc["workers"], "backend": mc["backend"],
-                   "chunk": mc["chunk"], "memory": memory, "plant_gp": plant_gp_accuracy(params),
+        c = run_collect(tasks, out.path(rows_path), steps_of(params), mc["workers"], mc["backend"],
+                        scheduler=mc.get("scheduler"))
+        frame, pct, n = c.frame, c.percentiles, len(c.frame)
+        v_max = config.section(params, "mpc", "v")[1]
+        metrics = {"results": summaries(frame, mc, params["seed"], v_max), "rollouts_total": n, "wall_seconds": c.seconds,
+                   "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
+                   "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(params),
                    "correlation": {p: plant_correlation(d) for p, d in mc["plants"].items()},
-                   "delta": config.section(params, "mpc", "delta"), "p_def": config.section(params, "mpc", "p_def"),
-                   "solver": config.section(params, "mpc", "solver", "name"),
+                   "delta": config.section(params, "mpc", "delta"), "p_def": p_def,
+                   "solver": config.section(params, "mpc", "solver", "name"), "controllers": list(mc["controllers"]),
+                   "calibration": {"band": float(norm.ppf(p_def)), "per": calibration_table(c.calibration)},
                    "ci_method": "proportions: Clopper-Pearson; others: percentile bootstrap over rollouts"}
         fig_dir = config.FIGURES / "montecarlo"
         figures = []
@@ -96,19 +111,25 @@ def main(params):
                        out.path(path))
             figures.append(path)
             for plant in mc["plants"]:
-                fans = {c: (pct[(scenario, plant, c, metrics["p_def"])],
-                            metrics["results"][scenario][plant][c]["rollouts"]) for c in mc["controllers"]}
+                fans = {name: (pct[(scenario, plant, name, p_def)], metrics["results"][scenario][plant][name]["rollouts"])
+                        for name in mc["controllers"]}
                 path = fig_dir / f"gap_fan_{scenario}_{plant}.png"
                 plots.save(plots.gap_fan(t, fans, delta, title=f"{scenario}, plant {plant}: HV-AV gap"), out.path(path))
                 figures.append(path)
+        gp_cal = {sc: {pl: {k: v for k, v in cs.items() if k.startswith("gp")} for pl, cs in ps.items()}
+                  for sc, ps in metrics["calibration"]["per"].items()}
+        if any(cs for ps in gp_cal.values() for cs in ps.values()):
+            path = fig_dir / "calibration.png"
+            plots.save(plots.calibration(gp_cal, p_def), out.path(path))
+            figures.append(path)
         out.json(config.MONTECARLO_METRICS, metrics)
     flat = {f"{s}.{p}.{c}.{k}": (v["value"] if isinstance(v, dict) else v)
             for s, ps in metrics["results"].items() for p, cs in ps.items() for c, m in cs.items()
             for k, v in m.items() if k not in ("p_def", "confidence")}
     tracking.log_run(experiment="closed-loop-montecarlo", run_name="montecarlo",
-                     params={**mc, "mpc.p_def": metrics["p_def"], "dataset": config.section(params, "data", "dataset")},
+                     params={**mc, "mpc.p_def": p_def, "dataset": config.section(params, "data", "dataset")},
                      metrics={**flat, "rollouts_per_second": metrics["rollouts_per_second"],
-                              "wall_seconds": seconds}, artifacts=[config.MONTECARLO_METRICS, *figures],
+                              "wall_seconds": c.seconds}, artifacts=[config.MONTECARLO_METRICS, *figures],
                      tags={"stage": "montecarlo"})
     return metrics
 
@@ -123,45 +144,53 @@ def main_sweep(params):
     except KeyError:
         raise PipelineError(f"{config.MONTECARLO_METRICS}: no {scenario}/{plant} results; montecarlo.sweep must "
                             "name a scenario and plant of montecarlo.scenarios / montecarlo.plants") from None
-    tasks = [t for p_def in sw["p_def"] for t in make_tasks(params, scenario, plant, "gp", sw["rollouts"], p_def)]
+    names = sw["controllers"]
+    tasks = [t for name in names for p_def in sw["p_def"]
+             for t in make_tasks(params, scenario, plant, name, sw["rollouts"], p_def)]
     path = config.FIGURES / "montecarlo_sweep" / "tradeoff.png"
     with Staged() as out:
-        frame, _, seconds, memory = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), steps_of(params),
-                                                mc["workers"], mc["backend"], desc="p_def sweep",
-                                                scheduler=mc.get("scheduler"))
-        gp = {f"{p_def:g}": summarise_group(g, mc, params["seed"]) for p_def, g in frame.groupby("p_def", sort=True)}
-        metrics = {"scenario": scenario, "plant": plant, "rollouts": sw["rollouts"], "gp": gp, "others": others,
-                   "wall_seconds": seconds, "rollouts_per_second": len(frame) / seconds, "memory": memory}
-        plots.save(plots.tradeoff(gp, others, title=f"{scenario}, plant {plant}: safety vs efficiency"), out.path(path))
+        c = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), steps_of(params), mc["workers"], mc["backend"],
+                        desc="p_def sweep", scheduler=mc.get("scheduler"))
+        curves = {name: {f"{p_def:g}": summarise_group(g, mc, params["seed"])
+                         for p_def, g in c.frame[c.frame.controller == name].groupby("p_def", sort=True)}
+                  for name in names}
+        metrics = {"scenario": scenario, "plant": plant, "rollouts": sw["rollouts"], "gp": curves.get("gp", {}),
+                   "curves": curves, "others": others, "wall_seconds": c.seconds,
+                   "rollouts_per_second": len(c.frame) / c.seconds, "memory": c.memory}
+        plots.save(plots.tradeoff(curves, others, title=f"{scenario}, plant {plant}: p_def sweep"), out.path(path))
         out.json(config.MONTECARLO_SWEEP_METRICS, metrics)
     return metrics
 
 
 def main_profiles(params):
-    """Stage ``montecarlo_profiles``: the like-for-like costs and the published tightening units, measured.
+    """Stage ``montecarlo_profiles``: controllers under other conventions, each beside today's run.
 
     ``montecarlo.compare.like_for_like``: nominal and GP-MPC under that profile (one scenario and plant)
     beside the same controllers under ``mpc.profile`` (today's run, ``montecarlo.json``); does the GP-MPC
     still travel farther and keep a larger gap when both share one cost?  ``montecarlo.compare.tightening``:
     the GP-MPC with the standard-deviation tightening on one plant in every scenario, beside the variance
-    form: its margin and P(step).
+    form: its margin and P(step).  ``montecarlo.compare.prediction_start``: nominal and GP-MPC predicting
+    from the measured HV velocities instead of their own ARX filter, on the listed plants in every scenario,
+    with the accuracy of their predicted HV positions over the horizon.
     """
     mc = config.section(params, "montecarlo")
     cmp_ = mc["compare"]
-    base = json.loads(config.MONTECARLO_METRICS.read_text())["results"]
+    base = json.loads(config.MONTECARLO_METRICS.read_text())
     n = cmp_["rollouts"]
-    lf, tg = cmp_["like_for_like"], cmp_["tightening"]
+    lf, tg, ps = cmp_["like_for_like"], cmp_["tightening"], cmp_["prediction_start"]
     tasks = [t for c in ("nominal", "gp") for t in make_tasks(params, lf["scenario"], lf["plant"], c, n,
                                                               profile=lf["profile"], label=f"{c}@{lf['profile']}")]
     tasks += [t for scenario in mc["scenarios"]
               for t in make_tasks(params, scenario, tg["plant"], "gp", n, label="gp@std", tightening="std")]
+    tasks += [t for scenario in mc["scenarios"] for plant in ps["plants"] for c in ps["controllers"]
+              for t in make_tasks(params, scenario, plant, c, n, label=f"{c}@measured", calibrate=True,
+                                  prediction_start="measured")]
     with Staged() as out:
-        frame, _, seconds, memory = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), steps_of(params),
-                                                mc["workers"], mc["backend"], desc="profiles",
-                                                scheduler=mc.get("scheduler"))
-        res = summaries(frame, mc, params["seed"])
-        today = {c: base[lf["scenario"]][lf["plant"]][c] for c in ("nominal", "gp")}
-        shared = {c: res[lf["scenario"]][lf["plant"]][f"{c}@{lf['profile']}"] for c in ("nominal", "gp")}
+        c = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), steps_of(params), mc["workers"],
+                        mc["backend"], desc="profiles", scheduler=mc.get("scheduler"))
+        res, cal = summaries(c.frame, mc, params["seed"]), calibration_table(c.calibration)
+        today = {k: base["results"][lf["scenario"]][lf["plant"]][k] for k in ("nominal", "gp")}
+        shared = {k: res[lf["scenario"]][lf["plant"]][f"{k}@{lf['profile']}"] for k in ("nominal", "gp")}
 
         def verdict(r):
             d = r["gp"]["distance_av1"]["value"] - r["nominal"]["distance_av1"]["value"]
@@ -169,12 +198,17 @@ def main_profiles(params):
             return {"distance_gp_minus_nominal": d, "min_gap_p5_gp_minus_nominal": g, "gp_farther": d > 0,
                     "gp_larger_gap": g > 0}
 
-        metrics = {"rollouts": n, "wall_seconds": seconds, "memory": memory,
+        start = {s: {p: {k: {"arx": base["results"][s][p][k], "measured": res[s][p][f"{k}@measured"],
+                             "calibration_arx": base["calibration"]["per"].get(s, {}).get(p, {}).get(k),
+                             "calibration_measured": cal.get(s, {}).get(p, {}).get(f"{k}@measured")}
+                         for k in ps["controllers"]} for p in ps["plants"]} for s in mc["scenarios"]}
+        metrics = {"rollouts": n, "wall_seconds": c.seconds, "memory": c.memory,
                    "like_for_like": {"scenario": lf["scenario"], "plant": lf["plant"], "profile": lf["profile"],
                                      "today": today, "shared_cost": shared,
                                      "gp_vs_nominal_today": verdict(today), "gp_vs_nominal_shared_cost": verdict(shared)},
                    "tightening": {"plant": tg["plant"], "p_def": config.section(params, "mpc", "p_def"),
-                                  "scenarios": {s: {"variance": base[s][tg["plant"]]["gp"],
-                                                    "std": res[s][tg["plant"]]["gp@std"]} for s in mc["scenarios"]}}}
+                                  "scenarios": {s: {"variance": base["results"][s][tg["plant"]]["gp"],
+                                                    "std": res[s][tg["plant"]]["gp@std"]} for s in mc["scenarios"]}},
+                   "prediction_start": {"plants": ps["plants"], "controllers": ps["controllers"], "results": start}}
         out.json(config.MONTECARLO_PROFILES_METRICS, metrics)
     return metrics

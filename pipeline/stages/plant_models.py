@@ -12,6 +12,11 @@
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
+``residuals.json``
+    the controllers' model of the HV's deviation: the AR(1) fit of their GP's
+    standardised one-step residuals (``pooled`` and per driver, with intervals), and
+    for each leave-one-driver-out fold the fit of that fold's controller GP on the
+    other drivers' runs (so the controller facing driver d never sees d's data).
 ``noise.json``
     the lag-1 autocorrelation of the plant GP's standardised one-step residuals
     on the train runs at the sample rate: the AR(1) coefficient that
@@ -27,39 +32,27 @@ at probe states goes into ``summary.json`` (``grids``).
 
 import json
 
-import numpy as np
 import pandas as pd
 
 from pipeline import config
 from pipeline.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
 from pipeline.atomic import Staged
-from pipeline.gp.discrepancy import INPUTS, discrepancy_frame, training_arrays
+from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate
+from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
 from pipeline.progress import progress
 
 
 def train_model(runs, arx, variant, params, all_splits):
-    """ARX ``arx`` and a GP of ``variant`` trained on the eq. (10) discrepancies of ``runs``."""
+    """ARX ``arx`` and a GP of ``variant`` trained on the eq. (10) discrepancies of ``runs``; ``(gp, n, frame)``."""
     table = runs.assign(split="train") if all_splits else runs
     frame = discrepancy_frame(table, arx, subsample=config.section(params, "gp_data", "subsample"),
                               offset=config.section(params, "gp_data", "offset"))
     X, y = training_arrays(frame)
     res = fit(variant, X, y, config.section(params, "gp", variant), seed=params["seed"])
-    return to_portable(variant, res.model, res.likelihood, X), int(len(y))
-
-
-def residual_correlation(frame, gp):
-    """Lag-1 autocorrelation of ``(d - mu) / sqrt(Sigma + sigma^2)`` within each train run, pooled."""
-    num = den = 0.0
-    for _, rows in frame[(frame.split == "train") & frame.valid].groupby("run_id"):
-        mean, var = gp.predict(rows[list(INPUTS)].to_numpy(), include_noise=True)
-        z = (rows.d.to_numpy() - mean) / np.sqrt(var)
-        z = z - z.mean()
-        num += float(np.sum(z[1:] * z[:-1]))
-        den += float(np.sum(z * z))
-    return num / den
+    return to_portable(variant, res.model, res.likelihood, X), int(len(y)), frame
 
 
 def main(params):
@@ -74,12 +67,13 @@ def main(params):
             jobs.append((f"lodo/{d}/plant", runs[runs.driver == d], f"driver:{d}", variants["plant"], True))
             jobs.append((f"lodo/{d}/controller", runs[runs.driver != d], f"without:{d}", variants["controller"], True))
     summary = {"drivers": drivers, "models": {}, "grids": {}}
+    residuals = {"lodo": {}}
     form = plant_gp_form(params)
     grids = []   # (name, gp, directory) of every plant GP to tabulate
     with Staged() as out:
         for name, part, source, variant, all_splits in progress(jobs, desc="plant models", unit="model"):
             entry = arx_entry(arx_data, source)
-            gp, n = train_model(part, load_arx(source=source), variant, params, all_splits)
+            gp, n, frame = train_model(part, load_arx(source=source), variant, params, all_splits)
             directory = PLANTS / name
             out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
@@ -87,6 +81,8 @@ def main(params):
                                        "runs": sorted(part.run_id.unique()), "noise": gp.noise}
             if not name.endswith("/controller"):
                 grids.append((name, gp))
+            else:   # the fold's controller learns its residual model from the drivers it was trained on
+                residuals["lodo"][name.split("/")[1]] = ar1(list(standardised_residuals(frame, gp).values()))
         plant_gp = config.section(params, "mpc", "plant_gp")
         own_gp = load_gp(plant_gp)
         source = config.section(params, "hv_model", "arx_source")
@@ -99,9 +95,19 @@ def main(params):
                 grid, err = tabulate(gp, spacing=form["spacing"], margin=form["margin"])
                 grid.save(out.path(PLANTS / name / "grid.npz"))
                 summary["grids"][name] = err.to_dict()
-        rho = residual_correlation(pd.read_parquet(config.DISCREPANCY), own_gp)
+        disc = pd.read_parquet(config.DISCREPANCY)
+        rho = ar1(list(standardised_residuals(disc, own_gp).values()))["rho"]
         summary["correlation"] = {"estimated": rho, "of": f"models/gp/{plant_gp}",
                                   "method": "lag-1 autocorrelation of standardised one-step residuals, train runs"}
+        # the controllers' residual model: their own GP on the data it was trained on, pooled and per driver
+        ctrl_gp_name = config.section(params, "mpc", "controller_gp")
+        z = standardised_residuals(disc, load_gp(ctrl_gp_name))
+        driver_of = dict(runs.groupby("run_id").driver.first())
+        residuals.update({"of": f"models/gp/{ctrl_gp_name}", "pooled": ar1(list(z.values())),
+                          "drivers": {d: ar1([v for r, v in z.items() if driver_of[r] == d])
+                                      for d in drivers if any(driver_of[r] == d for r in z)},
+                          "method": "AR(1) fit of the standardised one-step residuals (pipeline/gp/residuals.py)"})
+        out.json(PLANTS / "residuals.json", residuals)
         out.json(PLANTS / "noise.json", summary["correlation"])
         out.json(PLANTS / "summary.json", summary)
     return summary

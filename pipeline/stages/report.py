@@ -278,6 +278,39 @@ def section_published(replay, prof, mcp):
     return "\n".join(parts)
 
 
+def section_measurement(prof, mcp):
+    """Where the HV prediction (21d) starts: the controllers' own ARX filter or the measured HV velocities."""
+    names = prof.get("order")
+    parts = ["## What the controller measures: where the HV prediction starts", "",
+             "A sensor gives the controller the HV's position and actual (GP-corrected) velocity; the plant's "
+             "internal ARX states stay inside the plant. The prediction (21d) starts either from the controller's "
+             "own ARX filter of the last AV's velocity (`prediction_start: arx`, which for the controller's own plant "
+             "reproduces the plant's states exactly) or from the measured velocities (`measured`, the published code's "
+             "convention; the first stage's GP correction is then already in the measurement).", ""]
+    if "measured_start" in names:
+        by = {n: {(r["scenario"], r["controller"]): r for r in prof.get("profiles", n, "table")} for n in names}
+        rows = [[sc, c, cells(by["printed"][(sc, c)]["ours"]), cells(by["measured_start"][(sc, c)]["ours"])]
+                for sc, c in by["printed"]]
+        parts += ["Tables 1-3 (final AV1 / AV2 / HV positions, minimum gap after 5 s):", "",
+                  table(["scenario", "controller", "own ARX filter", "measured start"], rows), ""]
+    ps = mcp.get("prediction_start")
+    rows = []
+    for sc, pls in ps["results"].items():
+        for pl, cs in pls.items():
+            for c, d in cs.items():
+                for label, key in (("own ARX filter", "arx"), ("measured start", "measured")):
+                    m = d[key]
+                    cal = d.get(f"calibration_{key}")
+                    rmse = " / ".join(f"{cal['rmse'][i]:.2f}" for i in (0, 4, 9)) if cal else "n/a"
+                    rows.append([sc, pl, c, label, ci(m["p_step_gap_ok"], 3), ci(m["min_gap_p5"]),
+                                 ci(m["distance_av1"], 1), ci(m["collision_rate"], 1, pct=True), rmse])
+    parts += [f"Monte Carlo ({mcp.get('rollouts')} rollouts per row; the RMSE of the predicted HV position at stages 1 / 5 "
+              "/ 10, m):", "",
+              table(["scenario", "plant", "controller", "prediction start", "P(step)", "min gap p5 m", "AV1 distance m",
+                     "collision rate", "position RMSE"], rows)]
+    return "\n".join(parts)
+
+
 def ci(m, nd=2, pct=False):
     """``value [low, high]`` of a metric with an interval."""
     k = 100.0 if pct else 1.0
@@ -311,32 +344,57 @@ def section_montecarlo(mc, sweep, bench, scale, params):
                 rows.append([plant, c, ci(m["collision_rate"], 1, pct=True), ci(m["p_step_gap_ok"], 3),
                              ci(m["p_run_gap_ok"], 2), ci(m["min_gap_p5"]), ci(m["min_gap_median"]),
                              ci(m["distance_av1"], 1), ci(m["slack_total"], 1)])
-            g = res[scenario][plant].get("gp")
-            if g is not None:
+            for gname in [c for c in p["controllers"] if c.startswith("gp")]:
+                g = res[scenario][plant][gname]
                 q = g["p_step_gap_ok"]
-                verdict = ("consistent with at least p_def" if q["meets_p_def"] else "below p_def (the interval "
-                           "excludes it)")
-                answers.append(f"- {scenario}, plant `{plant}`: GP-MPC P(step) {ci(q, 3)}, {verdict}; "
-                               f"collision rate {ci(g['collision_rate'], 1, pct=True)}; nominal "
-                               f"{ci(res[scenario][plant]['nominal']['p_step_gap_ok'], 3) if 'nominal' in res[scenario][plant] else 'n/a'}.")
+                verdict = ("at or above p_def (the whole interval)" if q["ci_low"] >= p_def else
+                           "consistent with p_def" if q["ci_high"] >= p_def else "below p_def (the interval excludes it)")
+                beyond = g.get("collisions_hv_beyond_v_max")
+                answers.append(f"- {scenario}, plant `{plant}`, `{gname}`: P(step) {ci(q, 3)}, {verdict}; collision rate "
+                               f"{ci(g['collision_rate'], 1, pct=True)}"
+                               + (f" ({beyond} of {g['collision_rate']['count']} with the HV faster than the AVs' "
+                                  "speed limit, which no AV can keep ahead of)" if g["collision_rate"]["count"] and beyond
+                                  is not None else "") + f"; AV1 distance {ci(g['distance_av1'], 1)} m.")
         parts += [f"### {scenario}", "",
                   table(["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
                          "min gap median m", "AV1 distance m", "slack (sum)"], rows), "",
                   figure(config.FIGURES / "montecarlo" / f"min_gap_{scenario}.png", f"minimum gap, {scenario}"), "",
                   *[figure(config.FIGURES / "montecarlo" / f"gap_fan_{scenario}_{plant}.png", f"gap fan {scenario} {plant}")
                     for plant in p["plants"]], ""]
-    parts += ["### Does the GP-MPC deliver p_def?", "",
-              "The chance constraint (21h) is set per predicted step with p_def = " f"{p_def}; the answer per plant:",
-              "", *answers, ""]
-    srows = [[f"GP-MPC, p_def {k}", ci(v["min_gap_p5"]), ci(v["distance_av1"], 1), ci(v["p_step_gap_ok"], 3),
-              ci(v["collision_rate"], 1, pct=True)] for k, v in sweep.get("gp").items()]
-    srows += [[c, ci(v["min_gap_p5"]), ci(v["distance_av1"], 1), ci(v["p_step_gap_ok"], 3),
+    cal = mc.get("calibration")
+    crows = []
+    for sc, ps in cal["per"].items():
+        for pl, cs in ps.items():
+            for name, c in cs.items():
+                if not name.startswith("gp"):
+                    continue
+                crows.append([sc, pl, name] + [f"{c['exceedance'][i]:.3f}" for i in (0, 4, 9)]
+                             + [f"{c['coverage'][i]:.3f}" for i in (0, 4, 9)] + [f"{c['rmse'][i]:.2f}" for i in (0, 4, 9)])
+    parts += ["### Does the chance constraint hold for correlated and unseen drivers?", "",
+              f"The chance constraint (21h) is set per predicted step with p_def = {p_def}. `gp` is eq. (21) as printed "
+              "(each step's deviation fresh, the GP's latent variance); `gp_ar1` (`mpc.variants`) models the deviation "
+              "as an AR(1) process whose coefficient it estimates from its own training data (for the leave-one-"
+              "driver-out folds from the other drivers only), conditions on the deviation it has just measured and "
+              "includes the observation noise (`pipeline/mpc/chance.py`). Per plant:", "", *answers, "",
+              "**Calibration** of the predicted HV position over the horizon: the share of realised positions beyond "
+              f"the bound mean + {fmt(cal['band'], 3)} sd the chance constraint allowed for (should be "
+              f"{fmt(1 - p_def, 2)}), the coverage of the two-sided band (should be {fmt(2 * p_def - 1, 2)}) and the "
+              "RMSE (m), at stages 1, 5 and 10 (0.1, 0.5 and 1 s ahead).", "",
+              table(["scenario", "plant", "controller", "beyond i=1", "i=5", "i=10", "coverage i=1", "i=5", "i=10",
+                     "rmse i=1", "i=5", "i=10"], crows), "",
+              figure(config.FIGURES / "montecarlo" / "calibration.png", "calibration"), ""]
+    srows = []
+    for name, pts in sweep.get("curves").items():
+        srows += [[f"{name}, p_def {k}", ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1),
+                   ci(v["collision_rate"], 1, pct=True)] for k, v in pts.items()]
+    srows += [[c, ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1),
                ci(v["collision_rate"], 1, pct=True)] for c, v in sweep.get("others").items()]
     ws = bench.get("workers")
     parts += ["### Safety-efficiency trade-off over p_def", "",
               f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
-              "point (nominal and CSM: the main run's rollouts).", "",
-              table(["controller", "min gap p5 m", "AV1 distance m", "P(step)", "collision rate"], srows), "",
+              "point (nominal and CSM: the main run's rollouts). Left panel: does the delivered P(step) track p_def; "
+              "right: what it costs in distance.", "",
+              table(["controller", "P(step)", "min gap p5 m", "AV1 distance m", "collision rate"], srows), "",
               figure(config.FIGURES / "montecarlo_sweep" / "tradeoff.png", "trade-off"), "",
               "### Monte-Carlo throughput", "",
               f"`bench-montecarlo`: {bench.get('rollouts')} rollouts ({bench.get('scenario')}, plant "
@@ -379,6 +437,7 @@ def main(params):
         "Generated by `python -m pipeline report`; do not edit by hand.", "",
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_gp(gp, variants), "", section_mpc(mpc, bench), "", section_published(replay, prof, mcp), "",
+        section_measurement(prof, mcp), "",
         section_montecarlo(mc, sweep, bench_mc, scale, params), "",
     ]
     write_text(REPORT, "\n".join(parts))

@@ -1,0 +1,90 @@
+"""The chance constraint (21h) for a temporally correlated HV deviation.
+
+Eq. (15d)/(21f) sums the GP variances of the horizon's stages as if each step's
+deviation were fresh.  Here the HV velocity at stage ``j`` of the horizon deviates
+from the model by ``s_j z_{k+j}`` with ``s_j`` the GP's predictive standard
+deviation at that stage (latent, plus the observation noise with
+``deviation_noise``) and ``z`` a stationary AR(1) process of coefficient ``rho``.
+The HV position after ``i + 1`` steps sums the velocities of stages ``j0..i``
+(``j0 = 1`` when the prediction starts from the measured velocity, whose
+deviation is already in it), so
+
+.. math::
+    \\operatorname{Var}(p_{k+i+1}) = T^2 \\sum_{j,l=j_0}^{i} s_j s_l C_{jl}, \\qquad
+    C_{jl} = \\rho^{|j-l|} - \\rho^{j+l} [\\text{conditional}],
+
+and, given the deviation ``z_k`` measured at this step (``residual_measured``), the
+mean moves by ``T sum_{j=j0}^{i} s_j rho^j z_k``.  With ``rho = 0``, no
+conditioning, no noise and ``j0 = 0`` this is eq. (15d).
+
+:func:`position_moments` is the reference implementation (numpy, any batch); the
+QP engine and the CasADi controller both take their margins from it.
+"""
+
+import numpy as np
+
+
+def stage_sd(var_d, noise, deviation_noise):
+    """``s_j``: the deviation's standard deviation at each stage from the latent variances ``var_d``."""
+    return np.sqrt(np.asarray(var_d, dtype=float) + (noise if deviation_noise else 0.0))
+
+
+def correlation(N, rho, conditional):
+    """``C`` (N, N): ``rho^|j-l|`` minus ``rho^(j+l)`` when conditioned on the deviation at this step."""
+    j = np.arange(N)
+    C = rho ** np.abs(j[:, None] - j[None, :])
+    if conditional:
+        C = C - rho ** (j[:, None] + j[None, :])
+    return C
+
+
+def position_moments(s, T, rho, conditional=False, z_now=None, first=0):
+    """Variance and mean shift of the predicted HV position at stages ``i = 0..N-1`` (positions ``k+1..k+N``).
+
+    Parameters
+    ----------
+    s : array_like (..., N)
+        Per-stage deviation standard deviations.
+    T : float
+    rho : float
+    conditional : bool
+        Condition on the measured standardised deviation ``z_now``.
+    z_now : array_like (...,), optional
+        The deviation measured at this step, standardised (needed with ``conditional``).
+    first : {0, 1}
+        The first stage whose velocity is uncertain (1 when the prediction starts from the measured velocity).
+
+    Returns
+    -------
+    var : ndarray (..., N)
+    shift : ndarray (..., N)
+
+    Examples
+    --------
+    >>> var, shift = position_moments([1.0, 1.0, 1.0], 0.1, 0.0)
+    >>> [round(float(v), 4) for v in var], shift.tolist()
+    ([0.01, 0.02, 0.03], [0.0, 0.0, 0.0])
+    """
+    s = np.asarray(s, dtype=float)
+    N = s.shape[-1]
+    w = s * (np.arange(N) >= first)
+    C = correlation(N, rho, conditional)
+    P = w[..., :, None] * w[..., None, :] * C
+    var = T * T * np.diagonal(np.cumsum(np.cumsum(P, axis=-1), axis=-2), axis1=-2, axis2=-1)
+    shift = np.zeros_like(w)
+    if conditional:
+        z = np.asarray(z_now, dtype=float)[..., None]
+        shift = T * np.cumsum(w * rho ** np.arange(N) * z, axis=-1)
+    return np.maximum(var, 0.0), shift
+
+
+def margins(var_d, noise, settings, z_now=None, z_p=None):
+    """Margin (21h) and mean shift per stage for the settings' chance constraint: ``(margin, shift)`` (..., N)."""
+    from scipy.stats import norm
+
+    s = settings
+    first = 1 if s.prediction_start == "measured" else 0
+    var, shift = position_moments(stage_sd(var_d, noise, s.deviation_noise), s.T, s.residual_rho, s.residual_measured,
+                                  z_now, first)
+    z_p = float(norm.ppf(s.p_def)) if z_p is None else z_p
+    return s.delta + s.delta_ext + z_p * np.sqrt(var + 1e-12), shift

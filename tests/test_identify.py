@@ -104,3 +104,45 @@ def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
         artifacts.load_arx(source="driver:XX")
     with pytest.raises(PipelineError, match="use paper, fitted"):
         artifacts.load_arx(source="pooled")
+
+
+@pytest.mark.parametrize("td_bounds,expect", [((0.05, 0.6), {"Td": "upper"}), ((1.3, 2.0), {"Td": "lower"}),
+                                              ((0.05, 2.0), {})])
+def test_a_fit_stopped_by_a_bound_is_flagged(td_bounds, expect):
+    """The truth (Td = 1.0 s) outside the box: the fit ends on the bound and says so; inside it, no flag."""
+    from pipeline.hv.identify import at_bounds
+
+    t = np.arange(1200) * 0.1
+    u = np.interp(t, [0, 10, 40, 50, 80, 90, 120], [0, 15, 15, 22, 22, 10, 10])
+    y = TRUTH.discretise(0.1).simulate(u)
+    bounds = {**BOUNDS, "Td": list(td_bounds)}
+    fit = fit_tf([(u, y)], dt=0.1, bounds=bounds, initial=PAPER, n_starts=2, seed=0)
+    assert at_bounds(fit.tf, bounds) == expect
+
+
+def test_identify_stage_writes_the_flags_and_warns(tmp_path, monkeypatch, caplog):
+    import json
+    import shutil
+
+    import yaml
+    from conftest import REPO
+
+    from pipeline.stages import average, identify, ingest
+
+    (tmp_path / "data_raw").mkdir()
+    shutil.copy(REPO / "data_raw" / "default_drivers.mat", tmp_path / "data_raw")
+    monkeypatch.chdir(tmp_path)
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["data"]["dataset"] = "default"
+    params["identify"].update(n_starts=1, max_nfev=20, groups={"n_starts": 1})
+    params["identify"]["bounds"]["Td"] = [0.05, 0.2]   # the default drivers' delays are 0.4-1.0 s
+    ingest.main(params)
+    average.main(params)
+    with caplog.at_level("WARNING"):
+        result = identify.main(params)
+    assert result["fitted_at_bound"] == {"Td": "upper"}
+    assert json.loads((tmp_path / "models/transfer_function.json").read_text())["fitted_at_bound"] == {"Td": "upper"}
+    assert all(f["at_bound"].get("Td") == "upper" for f in result["drivers"].values())
+    lines = [r.getMessage() for r in caplog.records if "stopped on a bound" in r.getMessage()]
+    assert lines and lines[0].startswith("identify: pooled fit stopped on a bound: Td = 0.200 on its upper bound")
+    assert all("\n" not in line for line in lines)

@@ -104,3 +104,42 @@ def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nf
     tf = HumanTF.from_array(best[0])
     per = [rms(r) for r in output_error(tf, traces, dt, pade_order)]
     return FitResult(tf=tf, rmse=best[1], rmse_per_trace=per, starts=starts)
+
+
+def at_bounds(tf, bounds, rtol=1e-3):
+    """Parameters of a fit that ended on a bound of the search box.
+
+    A fit stopped by a bound is the bound's value, not an estimate: widen the bound
+    (``identify.bounds``) and fit again, or read the parameter as "at least"/"at most".
+
+    Parameters
+    ----------
+    tf : HumanTF or dict
+        The fitted parameters.
+    bounds : dict
+        ``{name: (low, high)}`` as passed to :func:`fit_tf`.
+    rtol : float
+        Distance to a bound, as a fraction of the bound's width, that counts as on it.
+
+    Returns
+    -------
+    dict
+        ``{name: "lower" | "upper"}`` for the parameters on a bound (empty when none).
+
+    Examples
+    --------
+    >>> b = {"K": (0.5, 1.5), "Tz": (0, 15), "gamma": (0.2, 2), "Tw": (0.3, 10), "Td": (0.05, 2)}
+    >>> at_bounds({"K": 1.0, "Tz": 6.9, "gamma": 1.72, "Tw": 4.8, "Td": 2.0}, b)
+    {'Td': 'upper'}
+    """
+    values = tf.to_dict() if hasattr(tf, "to_dict") else tf
+    out = {}
+    for name in HumanTF.NAMES:
+        lo, hi = (float(v) for v in bounds[name])
+        tol = rtol * (hi - lo)
+        if values[name] - lo <= tol:
+            out[name] = "lower"
+        elif hi - values[name] <= tol:
+            out[name] = "upper"
+    return out
+

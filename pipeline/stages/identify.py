@@ -7,8 +7,13 @@ runs (leave-one-driver-out, used by the Monte-Carlo mismatch plant) are fitted
 jointly to the individual runs of the group, all splits (a driver's runs are
 split across train and test, so the train runs alone would leave scenarios
 out), with the first start at the pooled fit.
+
+Every fit records ``at_bound`` (:func:`pipeline.hv.identify.at_bounds`: the
+parameters that ended on a bound of ``identify.bounds``), and the stage prints
+one warning line per such fit.
 """
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -17,10 +22,12 @@ import pandas as pd
 from pipeline import config
 from pipeline.atomic import write_json
 from pipeline.errors import PipelineError
-from pipeline.hv.identify import fit_tf, output_error
+from pipeline.hv.identify import at_bounds, fit_tf, output_error
 from pipeline.hv.tf import HumanTF
 from pipeline.metrics import rms
 from pipeline.progress import progress
+
+log = logging.getLogger(__name__)
 
 
 def select_traces(avg, subset, traces):
@@ -64,7 +71,7 @@ def fit_groups(runs, pooled, paper, dt, p, seed, pade_order):
         # first start at the pooled fit, so a group's model is never worse than it on the group's runs
         f = fit_tf(tr, dt=dt, bounds=p["bounds"], initial=pooled.to_dict(), n_starts=p["groups"]["n_starts"],
                    seed=seed, pade_order=pade_order, max_nfev=p["max_nfev"])
-        out[kind][name] = {"tf": f.tf.to_dict(), "runs": ids, "rmse": f.rmse,
+        out[kind][name] = {"tf": f.tf.to_dict(), "at_bound": at_bounds(f.tf, p["bounds"]), "runs": ids, "rmse": f.rmse,
                            "rmse_paper": rms(np.concatenate(output_error(paper, tr, dt, pade_order))),
                            "rmse_pooled": rms(np.concatenate(output_error(pooled, tr, dt, pade_order)))}
     return out
@@ -94,6 +101,8 @@ def main(params):
     result = {
         "equation": "G_H(s) = K (1 + Tz s) / (1 + 2 gamma Tw s + Tw^2 s^2) exp(-Td s)   [paper eq. 1]",
         "fitted": fit.tf.to_dict(),
+        "fitted_at_bound": at_bounds(fit.tf, p["bounds"]),
+        "bounds": {k: list(map(float, v)) for k, v in p["bounds"].items()},
         "paper_eq11": paper.to_dict(),
         "fit_rmse": fit.rmse,
         "paper_rmse_on_same_traces": rms(np.concatenate(paper_res)),
@@ -105,4 +114,14 @@ def main(params):
     result.update(fit_groups(pd.read_parquet(config.RUNS), fit.tf, paper, dt, p, params["seed"], pade_order))
     result["driver_spread"] = spread(result["drivers"])
     write_json(config.TF_JSON, result)
+    flagged = [(label, flags, values) for label, flags, values in
+               [("pooled fit", result["fitted_at_bound"], result["fitted"])] +
+               [(f"{kind} {name}", f["at_bound"], f["tf"]) for kind in ("drivers", "datasets", "leave_one_driver_out")
+                for name, f in result[kind].items()] if flags]
+    for label, flags, values in flagged[:5]:
+        log.warning("identify: %s stopped on a bound: %s; widen identify.bounds in params.yaml and rerun "
+                    "(README: fitting real road data)", label,
+                    ", ".join(f"{k} = {values[k]:.3f} on its {side} bound {p['bounds'][k]}" for k, side in flags.items()))
+    if len(flagged) > 5:
+        log.warning("identify: %d more fits stopped on a bound (`at_bound` in %s)", len(flagged) - 5, config.TF_JSON)
     return result

@@ -77,10 +77,19 @@ def section_data(dq):
         table(["run", "driver", "scenario", "split", "samples", "duration s", "flags"], rows)])
 
 
+def on_bound(value, side):
+    """A fitted value, marked when the fit stopped on a bound of ``identify.bounds``."""
+    return f"{fmt(value, 3)} **[{side} bound]**" if side else fmt(value, 3)
+
+
+BOUND_NOTE = ("**[upper/lower bound]**: the fit stopped on a bound of `identify.bounds`, so the value is the bound, "
+              "not an estimate; widen that bound in `params.yaml` and rerun (README, *Fitting real road data*).")
+
+
 def section_tf(tf, arx, ident, test_runs):
-    fitted = tf.get("fitted")
-    rows = [[k, fmt(fitted[k], 3), fmt(PAPER_TF[k], 3), fmt(100 * (fitted[k] - PAPER_TF[k]) / PAPER_TF[k], 1) + " %"]
-            for k in PAPER_TF]
+    fitted, flags = tf.get("fitted"), tf.get("fitted_at_bound")
+    rows = [[k, on_bound(fitted[k], flags.get(k)), fmt(PAPER_TF[k], 3),
+             fmt(100 * (fitted[k] - PAPER_TF[k]) / PAPER_TF[k], 1) + " %"] for k in PAPER_TF]
     coef = [[name] + [fmt(x, 4) for x in arx.get(src, "c") + arx.get(src, "b")] for name, src in
             (("fitted", "fitted"), ("paper eq. (11)", "paper"))]
     rmse_rows = [[r] + [fmt(ident.get("per_run", r, k), 3) for k in ("rmse_arx_paper", "rmse_arx_fitted", "rmse_csm")]
@@ -94,6 +103,7 @@ def section_tf(tf, arx, ident, test_runs):
         f"fit RMSE {fmt(tf.get('fit_rmse'), 3)} m/s; the paper's TF on the same traces: "
         f"{fmt(tf.get('paper_rmse_on_same_traces'), 3)} m/s.", "",
         table(["parameter", "fitted", "paper", "difference"], rows), "",
+        *([BOUND_NOTE, ""] if flags else []),
         "ARX coefficients (eq. 2-3, Pade(2) + ZOH at T):", "",
         table(["source", "c1", "c2", "c3", "c4", "b1", "b2", "b3", "b4"], coef), "",
         "Open-loop ARX velocity RMSE on the test runs (m/s); the paper reports 1.88 for its ARX:", "",
@@ -108,15 +118,18 @@ def section_tf(tf, arx, ident, test_runs):
 def section_drivers(tf, ident):
     names = list(PAPER_TF)
     drivers = ident.get("drivers")
-    rows = [[d] + [fmt(v["tf"][k], 3) for k in names] + [fmt(tf.get("drivers", d, "rmse"), 3),
+    rows = [[d] + [on_bound(v["tf"][k], tf.get("drivers", d, "at_bound").get(k)) for k in names] +
+            [fmt(tf.get("drivers", d, "rmse"), 3),
             fmt(tf.get("drivers", d, "rmse_pooled"), 3), fmt(tf.get("drivers", d, "rmse_paper"), 3)]
             for d, v in sorted(drivers.items())]
     sp = tf.get("driver_spread")
     rows.append(["**mean +/- sd**"] + [f"{fmt(sp[k]['mean'], 3)} +/- {fmt(sp[k]['std'], 3)}" for k in names] + ["", "", ""])
-    rows.append(["pooled fit"] + [fmt(tf.get("fitted", k), 3) for k in names] + ["", "", ""])
+    rows.append(["pooled fit"] + [on_bound(tf.get("fitted", k), tf.get("fitted_at_bound").get(k)) for k in names]
+                + ["", "", ""])
     rows.append(["paper eq. (11)"] + [fmt(PAPER_TF[k], 3) for k in names] + ["", "", ""])
-    ds = [[name, len(v["runs"])] + [fmt(v["tf"][k], 3) for k in names] + [fmt(v["rmse"], 3)]
+    ds = [[name, len(v["runs"])] + [on_bound(v["tf"][k], v["at_bound"].get(k)) for k in names] + [fmt(v["rmse"], 3)]
           for name, v in sorted(tf.get("datasets").items())]
+    flagged = any(f["at_bound"] for kind in ("drivers", "datasets") for f in tf.get(kind).values())
     return "\n".join([
         "## Per-driver models", "",
         "Eq. (1) fitted jointly to each driver's runs (all splits; in sample), first start at the pooled fit. "
@@ -125,6 +138,7 @@ def section_drivers(tf, ident):
         table(["driver"] + names + ["RMSE own", "RMSE pooled", "RMSE eq. (11)"], rows), "",
         "Per dataset (source file):", "",
         table(["dataset", "runs"] + names + ["RMSE"], ds), "",
+        *([BOUND_NOTE, ""] if flagged else []),
         figure(config.FIGURES / "arx" / "drivers.png", "parameters per driver")])
 
 

@@ -240,8 +240,6 @@ class Collector:
             self._traces[cfg] = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32,
                                                           shape=(self.sizes[cfg], self.steps))
         self._traces[cfg][res.indices] = res.gaps
-        if res.calibration is not None:
-            self.calibration[cfg] = self.calibration.get(cfg, 0) + res.calibration
         self.worker_maxrss_kb[res.pid] = max(self.worker_maxrss_kb.get(res.pid, 0), res.maxrss_kb)
         self._pending[number] = (task, res)
         while self._next in self._pending:
@@ -249,6 +247,8 @@ class Collector:
             self._next += 1
 
     def _write(self, task, res):
+        if res.calibration is not None:   # summed in task order, so the sums do not depend on arrival order
+            self.calibration[task.config] = self.calibration.get(task.config, 0) + res.calibration
         n = len(res.indices)
         cols = {"scenario": pa.array([task.scenario] * n, pa.string()), "plant": pa.array([task.plant] * n, pa.string()),
                 "controller": pa.array([task.name] * n, pa.string()),

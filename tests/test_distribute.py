@@ -112,3 +112,17 @@ def test_task_config_and_chunks():
     assert t.config == ("s", "p", "gp", 0.9)
     assert distribute.chunked(list(range(7)), 3) == [(0, 1, 2), (3, 4, 5), (6,)]
     assert dataclasses.replace(t, indices=(1, 2)).config == t.config
+
+
+def test_calibration_sums_do_not_depend_on_the_order_results_arrive(models, tmp_path):
+    tasks = [dataclasses.replace(t, calibrate=True) for t in tasks_of(models, count=9, chunk=2, duration=2.0)]
+    results = [distribute.run_task(t) for t in tasks]
+    sums = []
+    for order in (range(len(tasks)), reversed(range(len(tasks))), [2, 0, 4, 1, 3]):
+        with Collector(tmp_path / "rows.parquet", {tasks[0].config: 9}, 20) as col:
+            for n in order:
+                col.add(n, tasks[n], results[n])
+            sums.append(col.calibration[tasks[0].config])
+    assert sums[0].shape[0] >= 3 and sums[0][0].sum() > 0
+    for s in sums[1:]:
+        assert np.array_equal(s, sums[0])   # bit for bit: summed in task order whatever the arrival order

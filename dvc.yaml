@@ -175,6 +175,7 @@ stages:
         - pipeline/hv/arx.py
         - pipeline/hv/tf.py
         - pipeline/metrics.py
+        - pipeline/mlflow_gp.py
         - pipeline/plots.py
         - pipeline/progress.py
         - pipeline/stages/__init__.py
@@ -519,6 +520,7 @@ stages:
       - data_processed/runs.parquet
       - data_processed/discrepancy.parquet
       - models/arx.json
+      - models/gp/sparse
       - models/gp/exact
     params:
       - seed

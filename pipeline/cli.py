@@ -79,12 +79,27 @@ def parse_mapping(text):
     return out
 
 
-def build_parser():
-    p = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
+def verbosity(default):
+    """``-v``/``-q``, accepted before and after the command (after it, they default to "not given")."""
+    p = argparse.ArgumentParser(add_help=False)
     g = p.add_mutually_exclusive_group()
-    g.add_argument("-v", "--verbose", action="store_true", help="debug logging and tracebacks on errors")
-    g.add_argument("-q", "--quiet", action="store_true", help="no progress bars, warnings only")
+    g.add_argument("-v", "--verbose", action="store_true", default=default,
+                   help="debug logging and tracebacks on errors")
+    g.add_argument("-q", "--quiet", action="store_true", default=default, help="no progress bars, warnings only")
+    return p
+
+
+def build_parser():
+    p = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0],
+                                parents=[verbosity(False)])
+    common = verbosity(argparse.SUPPRESS)
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_parser = sub.add_parser
+
+    def add(name, **kw):
+        return add_parser(name, parents=[common], **kw)
+
+    sub.add_parser = add
     for name in STAGES:
         sp = sub.add_parser(name, help=HELP[name], aliases=[name.replace("_", "-")] if "_" in name else [])
         if name == "train_gp":
@@ -113,6 +128,10 @@ def build_parser():
     a.add_argument("--split", choices=["train", "test"], help="force the split of its runs (default: train)")
     a.add_argument("--columns", help="column mapping NAME=COLUMN,... (names: time, v_leader, v_follower, ...)")
     a.add_argument("--units", default="m/s", choices=["m/s", "km/h", "ft/s"], help="velocity unit of the file")
+    u = sub.add_parser("ui", help="start the MLflow UI on this repository's store and print the links to the runs")
+    u.add_argument("--host", default="127.0.0.1")
+    u.add_argument("--port", type=int, default=5000)
+    u.add_argument("--print-urls", action="store_true", help="only print the links (for a UI already running)")
     return p
 
 
@@ -137,6 +156,9 @@ def run(args):
         print(f"{target}: verified sha256 {fetch.REFERENCE_SHA256[:12]}... from {origin}; `dvc repro replay` uses it")
         return 0
     params = config.load_params()
+    if args.command == "ui":
+        return importlib.import_module("pipeline.ui").main(config.section(params, "gp", "experiment"), host=args.host,
+                                                           port=args.port, print_only=args.print_urls)
     if args.command == "add-dataset":
         add_dataset = importlib.import_module("pipeline.stages.add_dataset")
 

@@ -1,10 +1,21 @@
-"""MLflow tracking: one run per trained model variant.
+"""MLflow tracking: one run per trained model variant, one parent run per study.
 
 The store is ``sqlite:///<repository>/mlflow.db`` unless ``MLFLOW_TRACKING_URI``
 is set (e.g. ``http://127.0.0.1:5000`` for a shared ``mlflow server``).  A run
-is opened only once training and evaluation have succeeded, and everything is
-logged in a few batched calls, so a failed stage leaves no empty run and a
-stage restored from DVC's run cache (which executes nothing) adds none.
+is opened only once training and evaluation have succeeded, with the stage's
+real start time (so its duration spans the training), and everything is logged
+in a few batched calls; if logging itself fails the run is deleted, so a failed
+stage leaves no empty run, and a stage restored from DVC's run cache (which
+executes nothing) adds none.
+
+Each run carries MLflow's own source tags (``mlflow.source.git.commit``,
+``mlflow.source.name``, ``mlflow.source.type``, the entry point in
+``mlflow.project.entryPoint``), the DVC experiment name when ``dvc exp run``
+runs it, its dataset inputs (:class:`Dataset`: the DVC-tracked file's md5 as the
+digest, its path as the source) and optionally a pyfunc model (:class:`Model`).
+Experiments are tagged as classic model training
+(``mlflow.experimentKind = custom_model_development``) and can carry a saved
+Runs view (:class:`View`).
 
 With the sqlite file, writers on one machine (parallel ``dvc queue`` workers)
 take turns through a file lock beside the database (``mlflow.db.lock``), so two
@@ -13,13 +24,18 @@ locked".  Several machines need a shared ``mlflow server`` instead.
 """
 
 import contextlib
+import json
 import logging
 import os
 import subprocess
 import time
+import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 
 DEFAULT_DB = "mlflow.db"
+EXPERIMENT_KIND = ("mlflow.experimentKind", "custom_model_development")
+VIEW_TAG_PREFIX = "mlflow.sharedViewState."
 
 
 def repo_root(cwd=None):
@@ -41,12 +57,120 @@ def tracking_uri():
     return uri if uri else f"sqlite:///{(repo_root() / DEFAULT_DB).resolve()}"
 
 
-def git_commit():
+def _git(*args):
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True)
+        out = subprocess.run(["git", *args], capture_output=True, text=True, timeout=10, check=True)
         return out.stdout.strip()
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return None
+
+
+def git_commit():
+    return _git("rev-parse", "HEAD") or "unknown"
+
+
+def source_tags(source, entry_point):
+    """MLflow's standard source tags for a stage script run from this checkout."""
+    tags = {"mlflow.source.name": source, "mlflow.source.type": "LOCAL", "mlflow.project.entryPoint": entry_point,
+            "mlflow.source.git.commit": git_commit()}
+    branch, url = _git("rev-parse", "--abbrev-ref", "HEAD"), _git("config", "--get", "remote.origin.url")
+    if branch and branch != "HEAD":
+        tags["mlflow.source.git.branch"] = branch
+    if url:
+        tags["mlflow.source.git.repoURL"] = url
+    dirty = _git("status", "--porcelain", "--untracked-files=no", "--", "pipeline", "pyproject.toml")
+    if dirty is not None:   # the code, not dvc.lock or outputs (which every repro changes)
+        tags["code_changed_since_commit"] = str(bool(dirty)).lower()
+    user = os.environ.get("USER") or os.environ.get("LOGNAME")
+    if user:
+        tags["mlflow.user"] = user
+    return tags
+
+
+@dataclass
+class Dataset:
+    """A dataset input: ``frame`` (what the run used) read from the DVC-tracked ``path``."""
+
+    path: Path
+    name: str
+    context: str
+    frame: object
+    targets: str = None
+
+
+@dataclass
+class Model:
+    """A pyfunc model from code: ``code`` is the file that calls ``mlflow.models.set_model``."""
+
+    code: Path
+    artifacts: dict
+    signature: object
+    input_example: object
+    name: str = "model"
+    pip_requirements: list = field(default_factory=list)
+
+
+@dataclass
+class Child:
+    """A nested run under the parent (``mlflow.parentRunId``) with its own params and metrics."""
+
+    run_name: str
+    params: dict
+    metrics: dict
+    tags: dict = field(default_factory=dict)
+
+
+@dataclass
+class View:
+    """A saved Runs view of the experiment (the UI's "Views" menu; link ``?viewStateShareKey=<key>``).
+
+    ``columns`` are the UI's column keys, e.g. ``"metrics.`rmse`"``, ``"params.`variant`"``,
+    ``"attributes.`Duration`"``; ``group_by`` a param whose values group the rows (nested runs then show as
+    rows of their group: a shared view cannot open a parent run, MLflow keeps that per user).
+    """
+
+    key: str
+    name: str
+    columns: list
+    order_by: str = None
+    ascending: bool = True
+    search: str = ""
+    bar_charts: list = field(default_factory=list)
+    group_by: str = None
+
+    def state(self):
+        state = {"selectedColumns": list(self.columns), "searchFilter": self.search, "runsHiddenMode": "SHOW_ALL"}
+        if self.order_by:
+            state.update(orderByKey=self.order_by, orderByAsc=self.ascending)
+        if self.group_by:
+            state["groupBy"] = {"aggregateFunction": "average",
+                                "groupByKeys": [{"mode": "param", "groupByData": self.group_by}]}
+        if self.bar_charts:
+            section = f"{self.key}-section"
+            state["compareRunSections"] = [{"uuid": section, "name": self.name, "display": True, "isReordered": False,
+                                            "deleted": False, "isExpanded": True}]
+            state["compareRunCharts"] = [{"uuid": f"{self.key}-{m}", "type": "BAR", "metricKey": m,
+                                          "metricSectionId": section, "isGenerated": False, "deleted": False,
+                                          "runsCountToCompare": 50} for m in self.bar_charts]
+            state["isAccordionReordered"] = True
+        return state
+
+    def tag(self, now_ms):
+        """The experiment tag in the envelope the UI's own "Save view" writes."""
+        return VIEW_TAG_PREFIX + self.key, json.dumps({"name": self.name, "createdAt": now_ms,
+                                                       "state": json.dumps(self.state())})
+
+
+def metric_column(name):
+    return f"metrics.`{name}`"
+
+
+def param_column(name):
+    return f"params.`{name}`"
+
+
+def attribute_column(name):
+    return f"attributes.`{name}`"
 
 
 def _flatten(d, prefix=""):
@@ -60,8 +184,20 @@ def _flatten(d, prefix=""):
     return out
 
 
-def log_run(experiment, run_name, params, metrics, series=None, artifacts=(), tags=None):
-    """Create one finished MLflow run holding everything at once; return its run id.
+def numeric(metrics):
+    """Flattened numeric metrics (bools as 0/1; ``None`` and strings dropped)."""
+    out = {}
+    for k, v in _flatten(metrics).items():
+        if isinstance(v, bool):
+            out[k] = float(v)
+        elif isinstance(v, (int, float)) and v is not None:
+            out[k] = float(v)
+    return out
+
+
+def log_run(experiment, run_name, params, metrics, series=None, artifacts=(), tags=None, *, source, entry_point,
+            start_time=None, datasets=(), model=None, children=(), view=None):
+    """Create one finished MLflow run holding everything; return its run id.
 
     Parameters
     ----------
@@ -70,59 +206,110 @@ def log_run(experiment, run_name, params, metrics, series=None, artifacts=(), ta
     params : dict
         Nested dicts are flattened with dots; values are stringified by MLflow.
     metrics : dict
-        Flat or nested numeric values; ``None`` values are skipped.
+        Flat or nested numeric values; ``None`` and string values are skipped.
     series : dict, optional
         ``{name: [values]}`` logged as step series (e.g. the loss per iteration).
     artifacts : iterable of Path
         Files to attach (figures, the metrics JSON).
     tags : dict, optional
+    source, entry_point : str
+        The stage script (``mlflow.source.name``) and the DVC stage (``mlflow.project.entryPoint``).
+    start_time : float, optional
+        Epoch seconds when the stage began (default: now); the run ends when logging ends.
+    datasets : iterable of Dataset
+    model : Model, optional
+    children : iterable of Child
+        Nested runs, each with the parent's start time.
+    view : View, optional
+        Saved Runs view written to the experiment (replacing one with the same key).
     """
     for name in ("alembic", "mlflow"):
         logging.getLogger(name).setLevel(logging.WARNING)
-
     uri = tracking_uri()
     lock = contextlib.nullcontext()
     if uri.startswith("sqlite:///"):
         from filelock import FileLock
         lock = FileLock(uri[len("sqlite:///"):] + ".lock", timeout=600)
-    with lock:
-        return _log(uri, experiment, run_name, params, metrics, series, artifacts, tags)
-
-
-def _log(uri, experiment, run_name, params, metrics, series, artifacts, tags):
-    from mlflow.entities import Metric, Param
-    from mlflow.tracking import MlflowClient
-
-    client = MlflowClient(tracking_uri=uri)
-    exp = client.get_experiment_by_name(experiment)
-    if exp is None:
-        location = None
-        if uri.startswith("sqlite:"):
-            location = (repo_root() / "mlartifacts").resolve().as_uri()
-        exp_id = client.create_experiment(experiment, artifact_location=location)
-    else:
-        exp_id = exp.experiment_id
-    all_tags = {"mlflow.runName": run_name, "git_commit": git_commit(), **(tags or {})}
+    all_tags = {"mlflow.runName": run_name, **source_tags(source, entry_point), **(tags or {})}
     exp_name = os.environ.get("DVC_EXP_NAME")
     if exp_name:
         all_tags["dvc_experiment"] = exp_name
-    run = client.create_run(exp_id, run_name=run_name, tags=all_tags)
+    start_ms = int(1000 * (start_time if start_time is not None else time.time()))
+    with lock, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return _log(uri, experiment, run_name, params, metrics, series, artifacts, all_tags, start_ms, datasets,
+                    model, children, view)
+
+
+def ensure_experiment(client, experiment, uri):
+    exp = client.get_experiment_by_name(experiment)
+    if exp is None:
+        location = (repo_root() / "mlartifacts").resolve().as_uri() if uri.startswith("sqlite:") else None
+        return client.create_experiment(experiment, artifact_location=location, tags=dict([EXPERIMENT_KIND]))
+    if exp.tags.get(EXPERIMENT_KIND[0]) != EXPERIMENT_KIND[1]:
+        client.set_experiment_tag(exp.experiment_id, *EXPERIMENT_KIND)
+    return exp.experiment_id
+
+
+def _batch(client, rid, params, metrics, series, now):
+    from mlflow.entities import Metric, Param
+
+    flat_p = [Param(k, str(v)[:6000]) for k, v in _flatten(params).items()]
+    flat_m = [Metric(k, v, now, 0) for k, v in numeric(metrics).items()]
+    steps = [Metric(name, float(v), now, i) for name, values in (series or {}).items() for i, v in enumerate(values)]
+    for chunk in range(0, len(flat_p), 100):
+        client.log_batch(rid, params=flat_p[chunk:chunk + 100])
+    ms = flat_m + steps
+    for chunk in range(0, len(ms), 1000):
+        client.log_batch(rid, metrics=ms[chunk:chunk + 1000])
+
+
+def _log(uri, experiment, run_name, params, metrics, series, artifacts, tags, start_ms, datasets, model, children,
+         view):
+    import mlflow
+    from mlflow.entities import DatasetInput, InputTag
+    from mlflow.tracking import MlflowClient
+
+    from pipeline.atomic import file_digest
+
+    client = MlflowClient(tracking_uri=uri)
+    exp_id = ensure_experiment(client, experiment, uri)
+    run = client.create_run(exp_id, start_time=start_ms, run_name=run_name, tags=tags)
     rid = run.info.run_id
+    made = [rid]
     try:
         now = int(time.time() * 1000)
-        flat_p = [Param(k, str(v)[:6000]) for k, v in _flatten(params).items()]
-        flat_m = [Metric(k, float(v), now, 0) for k, v in _flatten(metrics).items()
-                  if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None]
-        steps = [Metric(name, float(v), now, i) for name, values in (series or {}).items() for i, v in enumerate(values)]
-        for chunk in range(0, len(flat_p), 100):
-            client.log_batch(rid, params=flat_p[chunk:chunk + 100])
-        ms = flat_m + steps
-        for chunk in range(0, len(ms), 1000):
-            client.log_batch(rid, metrics=ms[chunk:chunk + 1000])
+        _batch(client, rid, params, metrics, series, now)
+        inputs = []
+        for d in datasets:
+            ds = mlflow.data.from_pandas(d.frame, source=str(d.path), name=d.name, targets=d.targets,
+                                         digest=file_digest(d.path, "md5"))
+            inputs.append(DatasetInput(ds._to_mlflow_entity(), tags=[InputTag("mlflow.data.context", d.context)]))
+        if inputs:
+            client.log_inputs(rid, datasets=inputs)
         for path in artifacts:
             client.log_artifact(rid, str(path))
+        for child in children:
+            child_tags = {"mlflow.runName": child.run_name, "mlflow.parentRunId": rid,
+                          **{k: v for k, v in tags.items() if k.startswith("mlflow.source") or k == "dvc_experiment"},
+                          **child.tags}
+            c = client.create_run(exp_id, start_time=start_ms, run_name=child.run_name, tags=child_tags)
+            made.append(c.info.run_id)
+            _batch(client, c.info.run_id, child.params, child.metrics, None, now)
+            client.set_terminated(c.info.run_id, "FINISHED")
+        if model is not None:
+            mlflow.set_tracking_uri(uri)
+            with mlflow.start_run(run_id=rid):
+                mlflow.pyfunc.log_model(name=model.name, python_model=str(model.code),
+                                        artifacts={k: str(v) for k, v in model.artifacts.items()},
+                                        signature=model.signature, input_example=model.input_example,
+                                        pip_requirements=model.pip_requirements)
         client.set_terminated(rid, "FINISHED")
+        if view is not None:
+            client.set_experiment_tag(exp_id, *view.tag(int(time.time() * 1000)))
     except BaseException:
-        client.set_terminated(rid, "FAILED")
+        for r in made:
+            with contextlib.suppress(Exception):
+                client.delete_run(r)
         raise
     return rid

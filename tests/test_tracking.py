@@ -103,7 +103,7 @@ def test_train_gp_logs_to_a_real_mlflow_server(tmp_path, mlflow_server, monkeypa
     assert run.data.metrics["coverage_2sigma_mean"] == pytest.approx(metrics["coverage_2sigma_mean"])
     history = client.get_metric_history(run.info.run_id, "train_loss")
     assert len(history) == metrics["iterations"]
-    assert run.data.tags["git_commit"]
+    assert run.data.tags["mlflow.source.git.commit"]
     names = {a.path for a in client.list_artifacts(run.info.run_id)}
     assert "sparse.json" in names and "logdata1_SC.png" in names
     on_disk = json.loads(Path("reports/metrics/gp/sparse.json").read_text())

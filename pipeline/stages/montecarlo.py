@@ -7,11 +7,14 @@ chunks on the workers (:mod:`pipeline.distribute`); writes
 rollouts per second, peak memory), ``reports/montecarlo/rollouts.parquet``
 (one row per rollout, streamed), ``reports/montecarlo/gap_percentiles.npz``
 (the 5/25/50/75/95 % gap per step and configuration) and the figures in
-``reports/figures/montecarlo/``, and logs one MLflow run.
+``reports/figures/montecarlo/``, and logs one MLflow parent run with one child
+run per scenario x plant x controller (the same metric names in every child, so
+the UI compares them as rows).
 
 ``montecarlo_sweep``: GP-MPC over ``sweep.p_def`` on one scenario and plant,
 beside the nominal and CSM points of ``montecarlo``: the safety-efficiency
-trade-off (``reports/metrics/montecarlo_sweep.json``, ``tradeoff.png``).
+trade-off (``reports/metrics/montecarlo_sweep.json``, ``tradeoff.png``); one
+MLflow parent run with a child per controller x p_def.
 
 Plants (``montecarlo.plants``, :func:`pipeline.study.plant_folds`): ``own`` is
 the controller's ARX with the ``mpc.plant_gp`` GP; ``fitted_tf`` and
@@ -22,6 +25,7 @@ uses no HV model).
 """
 
 import json
+import time
 
 import numpy as np
 from scipy.stats import norm
@@ -35,6 +39,44 @@ from pipeline.mpc.montecarlo import summarise
 from pipeline.study import plant_correlation
 
 ID_COLUMNS = ["scenario", "plant", "controller", "p_def", "rollout", "fold"]
+EXPERIMENT = "closed-loop-montecarlo"
+SOURCE = "pipeline/stages/montecarlo.py"
+
+
+def child_metrics(summary):
+    """One configuration's summary as flat MLflow metrics: ``name`` is the value, ``name_ci_low`` etc. the rest."""
+    out = {}
+    for k, v in summary.items():
+        if k in ("p_def", "confidence"):
+            continue
+        if isinstance(v, dict):
+            out.update({(k if sub == "value" else f"{k}_{sub}"): x for sub, x in v.items()})
+        else:
+            out[k] = v
+    return tracking.numeric(out)
+
+
+def mc_view(key, name, search, group_by):
+    cols = [tracking.param_column(p) for p in ("scenario", "plant", "controller", "p_def")]
+    cols += [tracking.metric_column(m) for m in ("collision_rate", "p_step_gap_ok", "p_step_gap_ok_ci_low",
+                                                 "p_step_gap_ok_ci_high", "min_gap_p5", "distance_av1", "rollouts")]
+    return tracking.View(key=key, name=name, columns=cols, search=search, group_by=group_by,
+                         bar_charts=["p_step_gap_ok", "collision_rate", "min_gap_p5", "distance_av1"])
+
+
+def children(results, stage, extra=None):
+    """:class:`tracking.Child` runs of ``{scenario: {plant: {label: summary}}}``."""
+    out = []
+    for scenario, ps in results.items():
+        for plant, cs in ps.items():
+            for label, m in cs.items():
+                controller = label.split("@")[0]
+                out.append(tracking.Child(
+                    run_name=f"{scenario}/{plant}/{label}",
+                    params={"scenario": scenario, "plant": plant, "controller": controller, "label": label,
+                            "p_def": m["p_def"], **(extra or {})},
+                    metrics=child_metrics(m), tags={"stage": stage, "configuration": "true"}))
+    return out
 
 
 def summarise_group(g, mc, seed, v_max=None):
@@ -77,6 +119,7 @@ def calibration_table(counts):
 
 
 def main(params):
+    started = time.time()
     mc = config.section(params, "montecarlo")
     tasks = [t for scenario in mc["scenarios"] for plant in mc["plants"] for controller in mc["controllers"]
              for t in make_tasks(params, scenario, plant, controller, mc["rollouts"], calibrate=mc["calibration"])]
@@ -123,18 +166,21 @@ def main(params):
             plots.save(plots.calibration(gp_cal, p_def), out.path(path))
             figures.append(path)
         out.json(config.MONTECARLO_METRICS, metrics)
-    flat = {f"{s}.{p}.{c}.{k}": (v["value"] if isinstance(v, dict) else v)
-            for s, ps in metrics["results"].items() for p, cs in ps.items() for c, m in cs.items()
-            for k, v in m.items() if k not in ("p_def", "confidence")}
-    tracking.log_run(experiment="closed-loop-montecarlo", run_name="montecarlo",
+    tracking.log_run(experiment=EXPERIMENT, run_name="montecarlo",
                      params={**mc, "mpc.p_def": p_def, "dataset": config.section(params, "data", "dataset")},
-                     metrics={**flat, "rollouts_per_second": metrics["rollouts_per_second"],
-                              "wall_seconds": c.seconds}, artifacts=[config.MONTECARLO_METRICS, *figures],
-                     tags={"stage": "montecarlo"})
+                     metrics={"rollouts_total": n, "rollouts_per_second": metrics["rollouts_per_second"],
+                              "wall_seconds": c.seconds, "main_maxrss_kb": c.memory.get("main_maxrss_kb")},
+                     artifacts=[config.MONTECARLO_METRICS, *figures], tags={"stage": "montecarlo"},
+                     source=SOURCE, entry_point="montecarlo", start_time=started,
+                     children=children(metrics["results"], "montecarlo",
+                                       {"rollouts_per_configuration": mc["rollouts"]}),
+                     view=mc_view("configurations", "Monte Carlo: scenario x plant x controller, grouped by plant",
+                                  "tags.stage = 'montecarlo' and tags.configuration = 'true'", "plant"))
     return metrics
 
 
 def main_sweep(params):
+    started = time.time()
     mc = config.section(params, "montecarlo")
     sw = mc["sweep"]
     scenario, plant = sw["scenario"], sw["plant"]
@@ -159,6 +205,16 @@ def main_sweep(params):
                    "rollouts_per_second": len(c.frame) / c.seconds, "memory": c.memory}
         plots.save(plots.tradeoff(curves, others, title=f"{scenario}, plant {plant}: p_def sweep"), out.path(path))
         out.json(config.MONTECARLO_SWEEP_METRICS, metrics)
+    kids = [child for name, by_p in curves.items() for p_def, m in by_p.items()
+            for child in children({scenario: {plant: {f"{name}@p_def={p_def}": m}}}, "montecarlo_sweep")]
+    tracking.log_run(experiment=EXPERIMENT, run_name="montecarlo-sweep",
+                     params={"sweep": sw, "dataset": config.section(params, "data", "dataset")},
+                     metrics={"rollouts_total": len(c.frame), "rollouts_per_second": metrics["rollouts_per_second"],
+                              "wall_seconds": c.seconds},
+                     artifacts=[config.MONTECARLO_SWEEP_METRICS, path], tags={"stage": "montecarlo_sweep"},
+                     source=SOURCE, entry_point="montecarlo_sweep", start_time=started, children=kids,
+                     view=mc_view("sweep", "p_def sweep: one row per controller x p_def",
+                                  "tags.stage = 'montecarlo_sweep' and tags.configuration = 'true'", "controller"))
     return metrics
 
 

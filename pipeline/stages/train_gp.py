@@ -3,11 +3,15 @@
 Writes ``models/gp/<variant>/`` (``state_dict.pt`` + ``rebuild.npz`` +
 ``model.json`` to rebuild the gpytorch model, ``portable.npz``/``portable.json``
 for torch-free prediction), ``reports/metrics/gp/<variant>.json`` and the
-Fig. 3-style figures in ``reports/figures/gp/<variant>/``, then logs one MLflow run.
+Fig. 3-style figures in ``reports/figures/gp/<variant>/``, then logs one MLflow run:
+its duration spans the stage (data, training, evaluation, files), its dataset
+inputs are the training rows of the discrepancy table and the test runs, and its
+model is the variant as a pyfunc (:mod:`pipeline.mlflow_gp`), loadable by run id.
 """
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -17,7 +21,7 @@ from pipeline import config, plots, tracking
 from pipeline.artifacts import load_arx
 from pipeline.atomic import Staged, file_digest
 from pipeline.errors import PipelineError
-from pipeline.gp.discrepancy import training_arrays
+from pipeline.gp.discrepancy import INPUTS, TARGET, training_arrays
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.export import to_portable
 from pipeline.gp.models import VARIANTS
@@ -61,7 +65,36 @@ def evaluate(frame, table, gp, arx):
     return per_run, curves
 
 
+def gp_views():
+    """The ``hv-discrepancy`` Runs view: the variants as rows, hold-out accuracy, time, data and model as columns."""
+    cols = [tracking.attribute_column(a) for a in ("Duration", "Dataset", "Source", "Version", "Models")]
+    cols += [tracking.param_column("variant")]
+    cols += [tracking.metric_column(m) for m in ("rmse_arx_gp_mean", "rmse_arx_mean", "coverage_2sigma_mean",
+                                                 "nlpd_mean", "train_seconds", "n_train")]
+    return tracking.View(key="gp-variants", name="GP variants: hold-out accuracy", columns=cols,
+                         order_by=tracking.metric_column("rmse_arx_gp_mean"), ascending=True,
+                         bar_charts=["rmse_arx_gp_mean", "coverage_2sigma_mean", "train_seconds"])
+
+
+def model_spec(npz, json_path, example):
+    """The pyfunc model of one variant (:mod:`pipeline.mlflow_gp`): signature, example and requirements."""
+    import mlflow
+    import scipy
+    from mlflow.models import ModelSignature
+    from mlflow.types import ColSpec, Schema
+
+    from pipeline import mlflow_gp
+
+    signature = ModelSignature(inputs=Schema([ColSpec("double", c) for c in mlflow_gp.INPUTS]),
+                               outputs=Schema([ColSpec("double", c) for c in mlflow_gp.OUTPUTS]))
+    reqs = [f"mlflow=={mlflow.__version__}", f"numpy=={np.__version__}", f"scipy=={scipy.__version__}",
+            f"pandas=={pd.__version__}"]
+    return tracking.Model(code=Path(mlflow_gp.__file__), artifacts={"portable_npz": npz, "portable_json": json_path},
+                          signature=signature, input_example=example, pip_requirements=reqs)
+
+
 def main(params, variant):
+    started = time.time()
     if variant not in VARIANTS:
         raise PipelineError(f"unknown GP variant {variant!r}; use one of {', '.join(VARIANTS)}")
     p = config.section(params, "gp", variant)
@@ -122,6 +155,15 @@ def main(params, variant):
         | {f"hp.{k}": v for k, v in hp_flat(metrics["hyperparameters"]).items()},
         series={"train_loss": res.losses},
         artifacts=[metrics_path, *figures],
-        tags={"stage": f"train_gp@{variant}"},
+        tags={"stage": f"train_gp@{variant}"}, source="pipeline/stages/train_gp.py", entry_point=f"train_gp@{variant}",
+        start_time=started,
+        datasets=[tracking.Dataset(config.DISCREPANCY, "discrepancy", "training",
+                                   frame[frame.train_sample][["run_id", "time", *INPUTS, TARGET]].reset_index(drop=True),
+                                   targets=TARGET),
+                  tracking.Dataset(config.RUNS, "test-runs", "evaluation",
+                                   table[table.split == "test"].reset_index(drop=True))],
+        model=model_spec(out_dir / "portable.npz", out_dir / "portable.json",
+                         frame[frame.split == "test"][list(INPUTS)].head(5).reset_index(drop=True)),
+        view=gp_views(),
     )
     return metrics

@@ -57,6 +57,7 @@ stages:
       - pipeline/hv/identify.py
       - pipeline/hv/tf.py
       - pipeline/metrics.py
+      - pipeline/parallel.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/identify.py
@@ -168,8 +169,10 @@ stages:
         - pipeline/gp/discrepancy.py
         - pipeline/gp/evaluate.py
         - pipeline/gp/export.py
+        - pipeline/gp/memory.py
         - pipeline/gp/models.py
         - pipeline/gp/portable.py
+        - pipeline/gp/size.py
         - pipeline/gp/train.py
         - pipeline/hv/__init__.py
         - pipeline/hv/arx.py
@@ -181,6 +184,7 @@ stages:
         - pipeline/stages/__init__.py
         - pipeline/stages/train_gp.py
         - pipeline/tracking.py
+        - pipeline/training.py
         - data_processed/discrepancy.parquet
         - data_processed/runs.parquet
         - models/arx.json
@@ -188,6 +192,7 @@ stages:
         - seed
         - gp.experiment
         - gp.latency_repeats
+        - resources.memory_gb
         - gp.${item}
         - gp_data.subsample
         - hv_model.arx_source
@@ -200,6 +205,45 @@ stages:
       plots:
         - reports/figures/gp/${item}:
             cache: false
+
+  bench_gp:
+    cmd: python -m pipeline bench_gp
+    deps:
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/artifacts.py
+      - pipeline/atomic.py
+      - pipeline/cli.py
+      - pipeline/config.py
+      - pipeline/errors.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/discrepancy.py
+      - pipeline/gp/evaluate.py
+      - pipeline/gp/export.py
+      - pipeline/gp/memory.py
+      - pipeline/gp/models.py
+      - pipeline/gp/portable.py
+      - pipeline/gp/size.py
+      - pipeline/gp/train.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/metrics.py
+      - pipeline/progress.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/bench_gp.py
+      - pipeline/training.py
+      - data_processed/discrepancy.parquet
+      - data_processed/runs.parquet
+      - models/arx.json
+    params:
+      - seed
+      - gp.exact
+      - hv_model.arx_source
+      - resources.memory_gb
+    metrics:
+      - reports/metrics/bench_gp.json:
+          cache: false
 
   gp_metrics:
     cmd: python -m pipeline gp_metrics
@@ -507,9 +551,11 @@ stages:
       - pipeline/gp/discrepancy.py
       - pipeline/gp/export.py
       - pipeline/gp/grid.py
+      - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
       - pipeline/gp/residuals.py
+      - pipeline/gp/size.py
       - pipeline/gp/train.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -517,6 +563,7 @@ stages:
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/plant_models.py
+      - pipeline/training.py
       - data_processed/runs.parquet
       - data_processed/discrepancy.parquet
       - models/arx.json
@@ -524,6 +571,7 @@ stages:
       - models/gp/exact
     params:
       - seed
+      - resources.memory_gb
       - gp_data
       - gp.exact
       - gp.sparse
@@ -549,6 +597,7 @@ stages:
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
+      - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -565,6 +614,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/parallel.py
       - pipeline/plots.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
@@ -577,6 +627,7 @@ stages:
       - models/gp/exact
       - models/plants
     params:
+      - resources.memory_gb
       - seed
       - sample_time
       - hv_model.arx_source
@@ -639,6 +690,7 @@ stages:
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
+      - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -655,6 +707,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/parallel.py
       - pipeline/plots.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
@@ -668,6 +721,7 @@ stages:
       - models/plants
       - reports/metrics/montecarlo.json
     params:
+      - resources.memory_gb
       - seed
       - sample_time
       - hv_model.arx_source
@@ -727,6 +781,7 @@ stages:
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
+      - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -743,6 +798,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/parallel.py
       - pipeline/plots.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
@@ -812,6 +868,7 @@ stages:
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
+      - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -828,6 +885,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/parallel.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py
@@ -890,6 +948,7 @@ stages:
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
+      - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
@@ -906,6 +965,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/parallel.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py

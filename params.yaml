@@ -3,6 +3,11 @@
 
 sample_time: 0.1          # T of the paper, s: resampling grid, ARX discretisation, MPC step
 seed: 0
+resources:
+  # Memory the GP stages may use (GiB), or auto = 80 % of what the machine has available when a
+  # stage starts. A GP that would need more is refused before training, with the estimate and the
+  # params to change (README: large datasets).
+  memory_gb: auto
 
 data:
   # Which dataset the pipeline runs on.  `default` is shipped with the repository
@@ -15,6 +20,16 @@ data:
         - path: data_raw/default_drivers.mat
       train: [logdata1_SA, logdata1_SB, logdata2_SB, logdata2_SC, logdata3_SB, logdata3_SC]
       test: [logdata1_SC, logdata2_SA, logdata3_SA]
+    large:
+      # `python -m pipeline make-default-data --large` writes it (not committed); every tenth driver is test
+      sources:
+        - path: data_raw/large_drivers.mat
+      test: [logdata1_D009, logdata2_D009, logdata3_D009, logdata1_D019, logdata2_D019, logdata3_D019,
+             logdata1_D029, logdata2_D029, logdata3_D029, logdata1_D039, logdata2_D039,
+             logdata3_D039, logdata1_D049, logdata2_D049, logdata3_D049, logdata1_D059,
+             logdata2_D059, logdata3_D059, logdata1_D069, logdata2_D069, logdata3_D069,
+             logdata1_D079, logdata2_D079, logdata3_D079, logdata1_D089, logdata2_D089,
+             logdata3_D089, logdata1_D099, logdata2_D099, logdata3_D099]
     g1:
       sources:
         - path: data_raw/G1.mat
@@ -39,6 +54,12 @@ identify:
   # jointly to the group's individual runs (all splits); reported, and selectable below.
   groups:
     n_starts: 4
+    # Above kfold_above drivers the leave-one-driver-out fits (and the Monte-Carlo mismatch
+    # plants' controllers) become k-fold by driver: `folds` fits, each leaving out a fold.
+    kfold_above: 20
+    folds: 10
+  workers: 2              # the per-driver, per-dataset and leave-out fits as parallel tasks (1 = in this process)
+  backend: loky           # loky | dask (pipeline/parallel.py)
   initial: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
   bounds:
     K: [0.5, 1.5]
@@ -72,6 +93,18 @@ gp:
     iterations: 30        # optimiser steps at most
     tolerance: 1.0e-6     # stop when the loss changes less than this (relative) between steps
     init: {lengthscale: 5.0, noise_fraction: 0.1}
+    # Large data: the exact GP trains on at most max_points rows (a deterministic subset, the same
+    # share of every run; null = all), with dense Cholesky up to max_cholesky_size rows and
+    # gpytorch's conjugate gradients + stochastic Lanczos quadrature above (cg_tolerance,
+    # num_trace_samples probe vectors, fixed for the run). max_preconditioner_size stays 0: with
+    # fixed probes this gpytorch's pivoted-Cholesky preconditioner biases the log determinant
+    # (measured on the default data: -657 instead of -4.5 at one point; README, large datasets).
+    max_points: 5000
+    max_cholesky_size: 3000
+    cg_tolerance: 0.001
+    max_preconditioner_size: 0
+    num_trace_samples: 30
+    lanczos_iterations: 50   # Lanczos quadrature steps per probe (gpytorch's default 20 biased the fit)
   sparse:
     ard: false
     num_inducing: 50
@@ -192,6 +225,8 @@ simulator:
   disturbance_sd: 0.4
   disturbance_tau: 3.0
   noise_sd: 0.05
+  # `make-default-data --large`: the same driver model, 100 drivers x 3 scenarios (data.dataset: large)
+  large: {drivers: 100, seed: 2025}
 
 montecarlo:
   # Closed loop with uncertain and mismatched human drivers (stages plant_models,

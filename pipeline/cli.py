@@ -24,6 +24,7 @@ STAGES = {
     "discrepancy": "pipeline.stages.discrepancy",
     "train_gp": "pipeline.stages.train_gp",
     "gp_metrics": "pipeline.stages.gp_metrics",
+    "bench_gp": "pipeline.stages.bench_gp",
     "mpc": "pipeline.stages.mpc",
     "mpc_metrics": "pipeline.stages.mpc_metrics",
     "bench_mpc": "pipeline.stages.bench_mpc",
@@ -47,6 +48,8 @@ HELP = {
     "discrepancy": "GP discrepancy datasets (eq. 9-10) -> data_processed/discrepancy.parquet",
     "train_gp": "train, export, evaluate and track one GP variant -> models/gp/VARIANT/",
     "gp_metrics": "gather the GP variants' metrics -> reports/metrics/gp.json",
+    "bench_gp": "the exact GP by dense Cholesky and by conjugate gradients: time, memory, RMSE, hyperparameters -> "
+                "reports/metrics/bench_gp.json",
     "mpc": "one closed-loop run (scenario x controller) -> reports/mpc/",
     "mpc_metrics": "gather the closed-loop runs beside the paper's Tables 1-3 -> reports/metrics/mpc.json",
     "bench_mpc": "per-step controller wall time vs the published code's formulation -> reports/metrics/bench_mpc.json",
@@ -120,7 +123,9 @@ def build_parser():
     f = sub.add_parser("fetch-reference", help="place the published nominal braking run in data_raw/reference/ "
                                                "(sha256-checked) for the replay stage")
     f.add_argument("--from", dest="source", metavar="PATH", help="copy from PATH instead of downloading")
-    sub.add_parser("make-default-data", help="rewrite data_raw/default_drivers.mat with the driver simulator")
+    m = sub.add_parser("make-default-data", help="rewrite data_raw/default_drivers.mat with the driver simulator")
+    m.add_argument("--large", action="store_true", help="write the large study set (simulator.large: 100 drivers) "
+                                                        "to data_raw/large_drivers.mat instead")
     a = sub.add_parser("add-dataset", help="validate a driver log, copy it into data_raw/ and record it for ingest")
     a.add_argument("path", metavar="PATH")
     a.add_argument("--driver", required=True, help="driver name")
@@ -174,7 +179,7 @@ def run(args):
     if args.command == "make-default-data":
         make_default_data = importlib.import_module("pipeline.stages.make_default_data")
 
-        print(f"wrote {make_default_data.main(params)}")
+        print(f"wrote {make_default_data.main(params, large=args.large)}")
         return 0
     name = args.command.replace("-", "_")
     t0 = time.perf_counter()

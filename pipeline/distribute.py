@@ -17,6 +17,8 @@ many rollouts a configuration has.
 """
 
 import dataclasses
+import json
+import logging
 import os
 import resource
 import shutil
@@ -30,14 +32,17 @@ import pyarrow.parquet as pq
 
 from pipeline import config, study
 from pipeline.errors import PipelineError
+from pipeline.gp import memory as size
 from pipeline.gp.grid import GriddedGP
 from pipeline.gp.portable import PortableGP
 from pipeline.mpc.closed_loop import PlantOptions, make_controller
 from pipeline.mpc.montecarlo import rollout_rng, rollouts
+from pipeline.parallel import BACKENDS, map_unordered
 from pipeline.progress import progress
 
-BACKENDS = ("loky", "dask")
 PERCENTILES = (5, 25, 50, 75, 95)
+
+log = logging.getLogger(__name__)
 
 # per-process caches: a worker loads each GP and builds each controller once
 _GPS, _CONTROLLERS = {}, {}
@@ -168,44 +173,8 @@ def execute(tasks, workers, backend="loky", on_result=None, desc="rollouts", sch
     return time.perf_counter() - t0
 
 
-def _numbered(n, task):
-    return n, run_task(task)
-
-
 def _results(tasks, workers, backend, scheduler):
-    if workers == 1:
-        for n, t in enumerate(tasks):
-            yield n, run_task(t)
-    elif backend == "loky":
-        from joblib import Parallel, delayed
-
-        yield from Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-            delayed(_numbered)(n, t) for n, t in enumerate(tasks))
-    else:
-        yield from _dask_results(tasks, workers, scheduler)
-
-
-def _dask_results(tasks, workers, scheduler):
-    try:
-        from dask.distributed import Client, LocalCluster, as_completed
-    except ImportError:
-        raise PipelineError("montecarlo.backend: dask needs `pip install 'dask[distributed]'`; "
-                            "or use backend: loky") from None
-    address = scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS")
-    cluster = None
-    if not address:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=40)
-        address = cluster.scheduler_address
-    try:
-        with Client(address) as client:
-            futures = client.map(_numbered, range(len(tasks)), tasks, pure=False)
-            for fut in as_completed(futures):
-                yield fut.result()
-                fut.release()
-    finally:
-        if cluster is not None:
-            cluster.close()
+    yield from map_unordered(run_task, tasks, workers, backend, scheduler)
 
 
 class Collector:
@@ -308,8 +277,43 @@ class Collected:
     calibration: dict
 
 
-def run_collect(tasks, rows_path, steps, workers, backend="loky", desc="rollouts", scheduler=None):
-    """:func:`execute` into a :class:`Collector`; a :class:`Collected`."""
+def worker_bytes(tasks):
+    """Peak bytes of one worker that runs ``tasks``: a process plus every GP it loads and keeps.
+
+    A worker caches each GP it meets (plant and controller, one per fold), and an
+    exact plant GP keeps its ``N x N`` factor even when tabulated on a grid (the
+    exact prediction outside the grid), so that is what bounds a Monte Carlo on
+    large data; the grid itself and the rollouts' state are small.
+    """
+    dirs = {m.gp_dir for t in tasks for m in (t.plant_model, t.controller_model) if m is not None and m.gp_dir}
+    total = size.PROCESS_BYTES
+    for d in dirs:
+        meta = json.loads((Path(d) / "portable.json").read_text())
+        total += size.exported_bytes(meta["variant"], meta.get("n_support", 0), m=meta.get("n_support", 0))
+    return total, len(dirs)
+
+
+def check_memory(tasks, workers, budget):
+    """One log line with the workers' memory; :class:`PipelineError` when it exceeds ``budget`` bytes."""
+    per, n_gps = worker_bytes(tasks)
+    procs = max(int(workers), 1)
+    need = per * procs
+    line = (f"{sum(len(t.indices) for t in tasks):,} rollouts on {procs} worker(s); {n_gps} GPs per worker, "
+            f"about {size.gib(per):.2f} GiB each, {size.gib(need):.2f} GiB of a {size.gib(budget):.1f} GiB budget")
+    if need > budget:
+        raise PipelineError(f"Monte Carlo: {line}; lower montecarlo.workers or gp.exact.max_points (the exact "
+                            "plant GP's factor is N x N per worker), or raise resources.memory_gb")
+    log.info("Monte Carlo: %s", line)
+    return need
+
+
+def run_collect(tasks, rows_path, steps, workers, backend="loky", desc="rollouts", scheduler=None, budget=None):
+    """:func:`execute` into a :class:`Collector`; a :class:`Collected`.
+
+    With ``budget`` (bytes), the workers' memory is checked first (:func:`check_memory`).
+    """
+    if budget is not None:
+        check_memory(tasks, workers, budget)
     sizes = {}
     for t in tasks:
         sizes[t.config] = sizes.get(t.config, 0) + len(t.indices)

@@ -146,3 +146,37 @@ def test_identify_stage_writes_the_flags_and_warns(tmp_path, monkeypatch, caplog
     lines = [r.getMessage() for r in caplog.records if "stopped on a bound" in r.getMessage()]
     assert lines and lines[0].startswith("identify: pooled fit stopped on a bound: Td = 0.200 on its upper bound")
     assert all("\n" not in line for line in lines)
+
+
+def five_drivers():
+    frames = []
+    for i in range(5):
+        model = DriverModel(tf=TRUTH, param_cv=0.1, td_sd=0.05, distraction_rate=0.0, disturbance_sd=0.05,
+                            noise_sd=0.02)
+        t = simulated_table(model, drivers=1, seed=30 + i)
+        t["run_id"] = f"D{i}_" + t["run_id"]
+        t["driver"], t["source"] = f"D{i}", f"D{i}.mat"
+        frames.append(t)
+    return pd.concat(frames, ignore_index=True)
+
+
+@pytest.mark.slow
+def test_group_fits_in_worker_processes_equal_the_serial_fits_and_k_fold_leaves_out_whole_folds():
+    from pipeline.stages.identify import fit_groups
+
+    runs = five_drivers()
+    p = {"bounds": BOUNDS, "max_nfev": 60, "groups": {"n_starts": 1, "kfold_above": 4, "folds": 2}}
+    serial = fit_groups(runs, HumanTF(**PAPER), HumanTF(**PAPER), 0.1, p, seed=0, pade_order=2)
+    parallel = fit_groups(runs, HumanTF(**PAPER), HumanTF(**PAPER), 0.1, p, seed=0, pade_order=2, workers=2)
+    assert parallel == serial                    # bit for bit, whatever order the workers finish in
+    lodo = serial["leave_one_driver_out"]
+    assert set(lodo) == {f"D{i}" for i in range(5)}
+    assert lodo["D0"]["held_out"] == ["D0", "D2", "D4"] and lodo["D1"]["held_out"] == ["D1", "D3"]
+    assert lodo["D0"]["tf"] == lodo["D2"]["tf"] == lodo["D4"]["tf"] != lodo["D1"]["tf"]
+    for d, fit in lodo.items():                 # a fold's fit never sees the runs of the drivers it leaves out
+        seen = set(runs[runs.run_id.isin(fit["runs"])].driver)
+        assert seen == {f"D{i}" for i in range(5)} - set(fit["held_out"]), d
+    below = fit_groups(runs, HumanTF(**PAPER), HumanTF(**PAPER), 0.1, {**p, "groups": {"n_starts": 1}}, seed=0,
+                       pade_order=2)
+    assert all("held_out" not in f for f in below["leave_one_driver_out"].values())
+    assert below["leave_one_driver_out"]["D3"]["runs"] == sorted(runs[runs.driver != "D3"].run_id.unique())

@@ -11,9 +11,41 @@ from scipy.cluster.vq import kmeans2
 from pipeline.gp.models import build, kernel_of
 
 #: gpytorch switches to iterative (CG/Lanczos) solves above 800 points by
-#: default; the toolkit's datasets fit comfortably in dense Cholesky, which
-#: keeps training and prediction exact and reproducible.
+#: default; sparse, svgp and every export use dense Cholesky up to this size, which
+#: keeps prediction exact and reproducible.  The exact variant's training switches at
+#: its own ``max_cholesky_size`` (params), above which it runs gpytorch's conjugate
+#: gradients and stochastic Lanczos quadrature (:func:`linear_algebra`).
 CHOLESKY_LIMIT = 100_000
+
+
+def linear_algebra(p):
+    """gpytorch settings of an exact GP's training: dense Cholesky up to ``max_cholesky_size`` points, CG above.
+
+    Above it the solves are conjugate gradients (``cg_tolerance``) and the log
+    determinant is stochastic Lanczos quadrature (``lanczos_iterations`` steps) with
+    ``num_trace_samples`` probe vectors, fixed for the whole run (``deterministic_probes``) so that the loss is a
+    deterministic function of the hyperparameters (L-BFGS's line search needs that)
+    and the same seed gives the same model.  ``max_preconditioner_size`` (rank of a
+    pivoted-Cholesky preconditioner) defaults to 0: combined with fixed probes, the
+    installed gpytorch's preconditioned log determinant is far off (-657 against an
+    exact -4.5 on the default data's discrepancies; random probes scatter around the
+    exact value), which drove L-BFGS to a zero lengthscale.  (linear_operator marks
+    fixed probes as deprecated; without a preconditioner they are what makes the
+    objective deterministic, so the deprecation warning is silenced here.)
+    """
+    import contextlib
+    import warnings
+
+    stack = contextlib.ExitStack()
+    stack.enter_context(warnings.catch_warnings())
+    warnings.filterwarnings("ignore", message="The deterministic probes feature is now deprecated")
+    stack.enter_context(gpytorch.settings.max_cholesky_size(int(p.get("max_cholesky_size", CHOLESKY_LIMIT))))
+    stack.enter_context(gpytorch.settings.cg_tolerance(float(p.get("cg_tolerance", 0.001))))
+    stack.enter_context(gpytorch.settings.max_preconditioner_size(int(p.get("max_preconditioner_size", 0))))
+    stack.enter_context(gpytorch.settings.num_trace_samples(int(p.get("num_trace_samples", 30))))
+    stack.enter_context(gpytorch.settings.max_lanczos_quadrature_iterations(int(p.get("lanczos_iterations", 50))))
+    stack.enter_context(gpytorch.settings.deterministic_probes(True))
+    return stack
 
 
 @dataclass
@@ -144,10 +176,14 @@ def fit(variant, X, y, p, seed, progress=None):
     total = p["epochs"] if variant == "svgp" else p["iterations"]
     bar = progress(total=total, desc=f"train {variant}", unit="it") if progress else _NullBar()
     t0 = time.perf_counter()
-    with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
-        if variant == "svgp":
+    if variant == "svgp":
+        with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
             losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, p, seed, bar)
-        else:
+    elif variant == "exact":
+        with linear_algebra(p):
+            losses, converged = _optimise_full(model, likelihood, x_t, y_t, p, bar)
+    else:
+        with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
             losses, converged = _optimise_full(model, likelihood, x_t, y_t, p, bar)
     seconds = time.perf_counter() - t0
     bar.close()

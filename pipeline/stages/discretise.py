@@ -20,7 +20,8 @@ def main(params):
 
     out["fitted"] = entry(HumanTF(**tf_data["fitted"]))
     out["paper"] = entry(HumanTF(**p["paper_tf"]))
-    for section in GROUPS.values():
-        out[section] = {name: entry(HumanTF(**fit["tf"])) for name, fit in tf_data.get(section, {}).items()}
+    for section in GROUPS.values():   # k-fold leave-out fits keep the drivers they leave out (``held_out``)
+        out[section] = {name: {**entry(HumanTF(**fit["tf"])), **({"held_out": fit["held_out"]} if "held_out" in fit else {})}
+                        for name, fit in tf_data.get(section, {}).items()}
     write_json(config.ARX_JSON, out)
     return out

@@ -25,6 +25,7 @@ from pipeline.errors import PipelineError
 from pipeline.hv.identify import at_bounds, fit_tf, output_error
 from pipeline.hv.tf import HumanTF
 from pipeline.metrics import rms
+from pipeline.parallel import map_unordered
 from pipeline.progress import progress
 
 log = logging.getLogger(__name__)
@@ -48,32 +49,80 @@ def select_traces(avg, subset, traces):
     return out
 
 
-def run_groups(runs):
-    """``{kind: {name: [run_id, ...]}}`` for the per-driver, per-dataset and leave-one-out fits."""
+def driver_folds(drivers, kfold_above=None, folds=10):
+    """``{driver: [drivers held out with it]}``: leave one driver out, or k-fold by driver above ``kfold_above``.
+
+    With more than ``kfold_above`` drivers, the sorted drivers are dealt round-robin into
+    ``folds`` folds (driver ``i`` into fold ``i mod folds``), so each fit leaves out a
+    whole fold and the study pays ``folds`` fits instead of one per driver.
+
+    Examples
+    --------
+    >>> driver_folds(["a", "b", "c"])
+    {'a': ['a'], 'b': ['b'], 'c': ['c']}
+    >>> driver_folds(["a", "b", "c", "d", "e"], kfold_above=4, folds=2)
+    {'a': ['a', 'c', 'e'], 'b': ['b', 'd'], 'c': ['a', 'c', 'e'], 'd': ['b', 'd'], 'e': ['a', 'c', 'e']}
+    """
+    drivers = sorted(drivers)
+    if kfold_above is None or len(drivers) <= kfold_above:
+        return {d: [d] for d in drivers}
+    k = min(int(folds), len(drivers))
+    fold = {d: i % k for i, d in enumerate(drivers)}
+    return {d: [e for e in drivers if fold[e] == fold[d]] for d in drivers}
+
+
+def run_groups(runs, kfold_above=None, folds=10):
+    """``{kind: {name: [run_id, ...]}}`` for the per-driver, per-dataset and leave-out fits, and the held-out sets.
+
+    The leave-out fits are named by their held-out drivers joined with ``+`` (one driver
+    without k-fold); :func:`fit_groups` files each under every driver it leaves out.
+    """
     drivers = sorted(runs.driver.unique())
     by = {"drivers": {d: sorted(runs[runs.driver == d].run_id.unique()) for d in drivers},
           "datasets": {Path(s).name: sorted(runs[runs.source == s].run_id.unique()) for s in sorted(runs.source.unique())}}
-    by["leave_one_driver_out"] = {d: sorted(runs[runs.driver != d].run_id.unique()) for d in drivers} if len(drivers) > 1 else {}
-    return by
+    held = driver_folds(drivers, kfold_above, folds) if len(drivers) > 1 else {}
+    by["leave_one_driver_out"] = {"+".join(h): sorted(runs[~runs.driver.isin(h)].run_id.unique())
+                                  for h in {tuple(h): None for h in held.values()}}
+    return by, held
 
 
-def fit_groups(runs, pooled, paper, dt, p, seed, pade_order):
+def fit_one(job):
+    """One group's fit of eq. (1) (a task of :func:`fit_groups`, run in this process or a worker)."""
+    tr, pooled, paper, dt, p, seed, pade_order = job
+    # first start at the pooled fit, so a group's model is never worse than it on the group's runs
+    f = fit_tf(tr, dt=dt, bounds=p["bounds"], initial=pooled.to_dict(), n_starts=p["groups"]["n_starts"],
+               seed=seed, pade_order=pade_order, max_nfev=p["max_nfev"])
+    return {"tf": f.tf.to_dict(), "at_bound": at_bounds(f.tf, p["bounds"]), "rmse": f.rmse,
+            "rmse_paper": rms(np.concatenate(output_error(paper, tr, dt, pade_order))),
+            "rmse_pooled": rms(np.concatenate(output_error(pooled, tr, dt, pade_order)))}
+
+
+def fit_groups(runs, pooled, paper, dt, p, seed, pade_order, workers=1, backend="loky"):
     """Fit eq. (1) to each group of :func:`run_groups`; ``{kind: {name: fit}}``.
 
-    ``p`` is the ``identify`` params section (bounds, ``max_nfev``, ``groups.n_starts``).
+    ``p`` is the ``identify`` params section (bounds, ``max_nfev``, ``groups.n_starts``,
+    ``groups.kfold_above``, ``groups.folds``).  The fits are independent tasks on
+    ``workers`` processes (:func:`pipeline.parallel.map_unordered`); each is
+    seeded by ``seed`` alone, so the result does not depend on workers or order.
+    Leave-out fits are filed under every driver they leave out, with ``held_out``.
     """
     per_run = {r: (g.v_leader.to_numpy(), g.v_follower.to_numpy(), g.valid.to_numpy()) for r, g in runs.groupby("run_id")}
-    groups = run_groups(runs)
-    out = {kind: {} for kind in groups}
+    g = p["groups"]
+    groups, held = run_groups(runs, g.get("kfold_above"), g.get("folds", 10))
     todo = [(kind, name, ids) for kind, named in groups.items() for name, ids in named.items()]
-    for kind, name, ids in progress(todo, desc="identify per driver", unit="fit"):
-        tr = [per_run[r] for r in ids]
-        # first start at the pooled fit, so a group's model is never worse than it on the group's runs
-        f = fit_tf(tr, dt=dt, bounds=p["bounds"], initial=pooled.to_dict(), n_starts=p["groups"]["n_starts"],
-                   seed=seed, pade_order=pade_order, max_nfev=p["max_nfev"])
-        out[kind][name] = {"tf": f.tf.to_dict(), "at_bound": at_bounds(f.tf, p["bounds"]), "runs": ids, "rmse": f.rmse,
-                           "rmse_paper": rms(np.concatenate(output_error(paper, tr, dt, pade_order))),
-                           "rmse_pooled": rms(np.concatenate(output_error(pooled, tr, dt, pade_order)))}
+    jobs = [([per_run[r] for r in ids], pooled, paper, dt, p, seed, pade_order) for _, _, ids in todo]
+    fits = [None] * len(jobs)
+    with progress(total=len(jobs), desc="identify per driver", unit="fit") as bar:
+        for n, fit in map_unordered(fit_one, jobs, workers, backend):
+            fits[n] = fit
+            bar.update(1)
+    out = {kind: {} for kind in groups}
+    for (kind, name, ids), fit in zip(todo, fits):
+        out[kind][name] = {"tf": fit["tf"], "at_bound": fit["at_bound"], "runs": ids,
+                           **{k: v for k, v in fit.items() if k not in ("tf", "at_bound")}}
+    lodo = out["leave_one_driver_out"]
+    if any(len(h) > 1 for h in held.values()):
+        out["leave_one_driver_out"] = {d: {**lodo["+".join(h)], "held_out": h} for d, h in held.items()}
     return out
 
 
@@ -111,7 +160,8 @@ def main(params):
         "subset": p["subset"], "sample_time": dt, "pade_order": pade_order, "starts": fit.starts,
     }
 
-    result.update(fit_groups(pd.read_parquet(config.RUNS), fit.tf, paper, dt, p, params["seed"], pade_order))
+    result.update(fit_groups(pd.read_parquet(config.RUNS), fit.tf, paper, dt, p, params["seed"], pade_order,
+                             workers=p.get("workers", 1), backend=p.get("backend", "loky")))
     result["driver_spread"] = spread(result["drivers"])
     write_json(config.TF_JSON, result)
     flagged = [(label, flags, values) for label, flags, values in

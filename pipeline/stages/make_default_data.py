@@ -5,6 +5,11 @@ The shipped default dataset is the output of this command with the
 runs offline.  Runs are named like G1's (``logdata{S}_{D}``).  It also writes
 ``examples/driver_30hz.csv``, one more driver logged at 30 Hz in km/h with its
 own column names, for trying ``add-dataset``.
+
+``make-default-data --large`` writes instead the large study set of
+``simulator.large`` (100 drivers x 3 scenarios x 180 s at 10 Hz, drivers
+``D000``...; about 100,000 GP training points at the default subsampling) to
+``data_raw/large_drivers.mat`` (not committed), the data of ``data.dataset: large``.
 """
 
 from pathlib import Path
@@ -18,6 +23,7 @@ from pipeline.hv.simulator import G1_LIKE_PROFILES, DriverModel, simulate_run
 from pipeline.hv.tf import HumanTF
 
 TARGET = Path("data_raw/default_drivers.mat")
+LARGE = Path("data_raw/large_drivers.mat")
 EXAMPLE = Path("examples/driver_30hz.csv")
 
 
@@ -52,8 +58,20 @@ def example_30hz(p):
     return pd.DataFrame({"t_s": log[:, 0], "lead_kmh": log[:, 4] * 3.6, "own_kmh": log[:, 7] * 3.6})
 
 
-def main(params, target=TARGET, example=EXAMPLE):
+def large_section(p):
+    """The ``simulator`` section with ``large``'s driver count and seed: drivers ``D000``, ``D001``, ..."""
+    large = p["large"]
+    return {**p, "drivers": [f"D{i:03d}" for i in range(int(large["drivers"]))], "seed": large["seed"]}
+
+
+def main(params, target=TARGET, example=EXAMPLE, large=False):
     p = config.section(params, "simulator")
+    if large:
+        logs, _ = simulate_dataset(large_section(p))
+        with atomic_path(LARGE if target == TARGET else target) as tmp:
+            with open(tmp, "wb") as f:
+                scipy.io.savemat(f, logs, do_compression=True)
+        return LARGE if target == TARGET else target
     logs, _ = simulate_dataset(p)
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as f:

@@ -35,6 +35,7 @@ from pipeline.artifacts import PLANTS
 from pipeline.atomic import Staged
 from pipeline.distribute import PERCENTILES, make_tasks, run_collect
 from pipeline.errors import PipelineError
+from pipeline.gp import memory as size
 from pipeline.mpc.montecarlo import summarise
 from pipeline.study import plant_correlation
 
@@ -118,6 +119,14 @@ def calibration_table(counts):
     return out
 
 
+def budget(params):
+    """``resources.memory_gb`` in bytes (a params error as a one-line :class:`PipelineError`)."""
+    try:
+        return size.budget_bytes(config.section(params, "resources", "memory_gb"))
+    except ValueError as e:
+        raise PipelineError(f"params.yaml: {e}") from None
+
+
 def main(params):
     started = time.time()
     mc = config.section(params, "montecarlo")
@@ -127,7 +136,7 @@ def main(params):
     p_def = config.section(params, "mpc", "p_def")
     with Staged() as out:
         c = run_collect(tasks, out.path(rows_path), steps_of(params), mc["workers"], mc["backend"],
-                        scheduler=mc.get("scheduler"))
+                        scheduler=mc.get("scheduler"), budget=budget(params))
         frame, pct, n = c.frame, c.percentiles, len(c.frame)
         v_max = config.section(params, "mpc", "v")[1]
         metrics = {"results": summaries(frame, mc, params["seed"], v_max), "rollouts_total": n, "wall_seconds": c.seconds,
@@ -196,6 +205,7 @@ def main_sweep(params):
     path = config.FIGURES / "montecarlo_sweep" / "tradeoff.png"
     with Staged() as out:
         c = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), steps_of(params), mc["workers"], mc["backend"],
+                        budget=budget(params),
                         desc="p_def sweep", scheduler=mc.get("scheduler"))
         curves = {name: {f"{p_def:g}": summarise_group(g, mc, params["seed"])
                          for p_def, g in c.frame[c.frame.controller == name].groupby("p_def", sort=True)}

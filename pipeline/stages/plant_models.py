@@ -31,28 +31,37 @@ at probe states goes into ``summary.json`` (``grids``).
 """
 
 import json
+import logging
 
 import pandas as pd
 
 from pipeline import config
 from pipeline.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
 from pipeline.atomic import Staged
-from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
+from pipeline.gp.discrepancy import discrepancy_frame
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
 from pipeline.progress import progress
+from pipeline.training import planned
+
+log = logging.getLogger(__name__)
 
 
-def train_model(runs, arx, variant, params, all_splits):
-    """ARX ``arx`` and a GP of ``variant`` trained on the eq. (10) discrepancies of ``runs``; ``(gp, n, frame)``."""
+def discrepancies(runs, arx, params, all_splits):
+    """The eq. (10) discrepancy table of ``runs`` against ``arx`` (every split as training with ``all_splits``)."""
     table = runs.assign(split="train") if all_splits else runs
-    frame = discrepancy_frame(table, arx, subsample=config.section(params, "gp_data", "subsample"),
-                              offset=config.section(params, "gp_data", "offset"))
-    X, y = training_arrays(frame)
+    return discrepancy_frame(table, arx, subsample=config.section(params, "gp_data", "subsample"),
+                             offset=config.section(params, "gp_data", "offset"))
+
+
+def train_model(frame, variant, params, where):
+    """A GP of ``variant`` trained on the discrepancies ``frame`` (sized and checked first); ``(gp, estimate)``."""
+    X, y, _, est = planned(variant, frame, config.section(params, "gp", variant), params, where, timed=False,
+                           level=logging.DEBUG)
     res = fit(variant, X, y, config.section(params, "gp", variant), seed=params["seed"])
-    return to_portable(variant, res.model, res.likelihood, X), int(len(y)), frame
+    return to_portable(variant, res.model, res.likelihood, X), est
 
 
 def main(params):
@@ -62,27 +71,50 @@ def main(params):
     arx_data = json.loads(config.ARX_JSON.read_text())
     drivers = sorted(runs.driver.unique())
     jobs = [("fitted_tf", runs, "fitted", variants["plant"], False)]
+    held = {}   # the controller facing driver d never saw the drivers held out with d (d alone, or d's k-fold)
     if len(drivers) > 1:
         for d in drivers:
+            held[d] = arx_data["leave_one_driver_out"][d].get("held_out", [d])
             jobs.append((f"lodo/{d}/plant", runs[runs.driver == d], f"driver:{d}", variants["plant"], True))
-            jobs.append((f"lodo/{d}/controller", runs[runs.driver != d], f"without:{d}", variants["controller"], True))
+            if held[d][0] == d:   # one controller per fold, trained once and filed under each of its drivers
+                jobs.append((f"lodo/{d}/controller", runs[~runs.driver.isin(held[d])], f"without:{d}",
+                             variants["controller"], True))
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     residuals = {"lodo": {}}
     form = plant_gp_form(params)
     grids = []   # (name, gp, directory) of every plant GP to tabulate
+    # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
+    # not kept (with many drivers they would hold the data once per fold)
+    sizes = {name: planned(variant, discrepancies(part, load_arx(source=source), params, all_splits),
+                           config.section(params, "gp", variant), params, f"plant_models {name}", timed=False,
+                           level=None)[3]
+             for name, part, source, variant, all_splits in jobs}
+    largest = max(sizes, key=lambda k: sizes[k].peak_bytes)
+    log.info("plant_models: %d GPs; the largest, %s: %s", len(sizes), largest, sizes[largest].line())
     with Staged() as out:
         for name, part, source, variant, all_splits in progress(jobs, desc="plant models", unit="model"):
             entry = arx_entry(arx_data, source)
-            gp, n, frame = train_model(part, load_arx(source=source), variant, params, all_splits)
+            frame = discrepancies(part, load_arx(source=source), params, all_splits)
+            gp, est = train_model(frame, variant, params, f"plant_models {name}")
+            n = est.n
             directory = PLANTS / name
             out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": n,
+                                       "n_available": est.n_available,
                                        "runs": sorted(part.run_id.unique()), "noise": gp.noise}
             if not name.endswith("/controller"):
                 grids.append((name, gp))
             else:   # the fold's controller learns its residual model from the drivers it was trained on
-                residuals["lodo"][name.split("/")[1]] = ar1(list(standardised_residuals(frame, gp).values()))
+                fold_ar1 = ar1(list(standardised_residuals(frame, gp).values()))
+                for other in held[name.split("/")[1]][1:]:   # the fold's other drivers get the same controller
+                    twin = PLANTS / f"lodo/{other}/controller"
+                    out.json(twin / "arx.json", {"source": f"without:{other}", "c": entry["c"], "b": entry["b"],
+                                                 "tf": entry["tf"]})
+                    gp.save_to(out.path(twin / "portable.npz"), out.path(twin / "portable.json"))
+                    summary["models"][f"lodo/{other}/controller"] = {**summary["models"][name], "same_as": name}
+                    residuals["lodo"][other] = fold_ar1
+                residuals["lodo"][name.split("/")[1]] = fold_ar1
         plant_gp = config.section(params, "mpc", "plant_gp")
         own_gp = load_gp(plant_gp)
         source = config.section(params, "hv_model", "arx_source")

@@ -21,12 +21,13 @@ from pipeline import config, plots, tracking
 from pipeline.artifacts import load_arx
 from pipeline.atomic import Staged, file_digest
 from pipeline.errors import PipelineError
-from pipeline.gp.discrepancy import INPUTS, TARGET, training_arrays
+from pipeline.gp.discrepancy import INPUTS, TARGET
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.export import to_portable
 from pipeline.gp.models import VARIANTS
 from pipeline.gp.train import device_of, fit, hyperparameters
 from pipeline.progress import progress
+from pipeline.training import planned
 
 
 def latency(gp, a, repeats):
@@ -105,7 +106,7 @@ def main(params, variant):
         raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
     frame = pd.read_parquet(config.DISCREPANCY)
     table = pd.read_parquet(config.RUNS)
-    X, y = training_arrays(frame)
+    X, y, index, est = planned(variant, frame, p, params, f"train_gp@{variant}")
     arx = load_arx(params)
     res = fit(variant, X, y, p, seed=seed, progress=progress)
     gp = to_portable(variant, res.model, res.likelihood, X)
@@ -113,7 +114,8 @@ def main(params, variant):
     test_inputs = frame[frame.split == "test"][["vh_prev", "vl_prev"]].to_numpy()
     metrics = {
         **summarise(per_run), "train_seconds": res.seconds, "iterations": res.iterations,
-        "converged": res.converged, "n_train": int(len(y)), "final_loss": res.losses[-1],
+        "converged": res.converged, "n_train": int(len(y)), "n_available": est.n_available,
+        "subset": bool(est.n < est.n_available), "size_estimate": est.to_dict(), "final_loss": res.losses[-1],
         **latency(gp, test_inputs, config.section(params, "gp", "latency_repeats")),
         "hyperparameters": hyperparameters(res.model, res.likelihood), "per_run": per_run,
         "variance_convention": "coverage and NLPD use latent + noise variance",
@@ -155,11 +157,14 @@ def main(params, variant):
         | {f"hp.{k}": v for k, v in hp_flat(metrics["hyperparameters"]).items()},
         series={"train_loss": res.losses},
         artifacts=[metrics_path, *figures],
-        tags={"stage": f"train_gp@{variant}"}, source="pipeline/stages/train_gp.py", entry_point=f"train_gp@{variant}",
+        tags={"stage": f"train_gp@{variant}", "training_set": (
+            f"stratified subset: {est.n} of {est.n_available} points (gp.{variant}.max_points)"
+            if est.n < est.n_available else f"all {est.n} points"), "linear_algebra": est.path},
+        source="pipeline/stages/train_gp.py", entry_point=f"train_gp@{variant}",
         start_time=started,
         datasets=[tracking.Dataset(config.DISCREPANCY, "discrepancy", "training",
-                                   frame[frame.train_sample][["run_id", "time", *INPUTS, TARGET]].reset_index(drop=True),
-                                   targets=TARGET),
+                                   frame[frame.train_sample][["run_id", "time", *INPUTS, TARGET]]
+                                   .iloc[index].reset_index(drop=True), targets=TARGET),
                   tracking.Dataset(config.RUNS, "test-runs", "evaluation",
                                    table[table.split == "test"].reset_index(drop=True))],
         model=model_spec(out_dir / "portable.npz", out_dir / "portable.json",

@@ -1,0 +1,82 @@
+"""Stage ``bench_gp``: the exact GP by dense Cholesky and by conjugate gradients, side by side.
+
+Both train on the exact variant's own training rows (``gp.exact``, its
+``max_points`` subset included), each in a fresh process so that its peak
+memory is its own, from the same initialisation and seed; the only difference is
+``max_cholesky_size`` (all rows vs 0).  Recorded per path: the estimate printed
+before training (:mod:`pipeline.gp.size`), the measured training time and peak
+memory, the hyperparameters, and the ARX+GP hold-out RMSE on the test runs
+(eq. 9b, the protocol of ``train_gp``).  ``reports/metrics/bench_gp.json``.
+"""
+
+import multiprocessing
+import resource
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pandas as pd
+
+from pipeline import config
+from pipeline.artifacts import load_arx
+from pipeline.atomic import write_json
+from pipeline.gp import size
+from pipeline.gp.evaluate import score_run, summarise
+from pipeline.gp.export import to_portable
+from pipeline.gp.train import fit, hyperparameters
+from pipeline.training import planned
+
+PATHS = ("cholesky", "cg")
+
+
+def train_one(job):
+    """Train in this (fresh) process; the portable GP's pieces, hyperparameters, time and peak memory."""
+    X, y, p, seed = job
+    res = fit("exact", X, y, p, seed=seed)
+    gp = to_portable("exact", res.model, res.likelihood, X)
+    return {"gp": gp, "hyperparameters": hyperparameters(res.model, res.likelihood), "train_seconds": res.seconds,
+            "evaluations": res.iterations, "converged": res.converged,
+            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+
+
+def holdout(frame, table, gp, arx):
+    per_run = {}
+    for run_id, rows in frame[frame.split == "test"].groupby("run_id", sort=True):
+        rows = rows.sort_values("time")
+        u = table[table.run_id == run_id].sort_values("time").v_leader.to_numpy()
+        per_run[run_id] = score_run(rows, gp, arx, u)
+    return summarise(per_run)
+
+
+def main(params):
+    p = config.section(params, "gp", "exact")
+    seed = params["seed"]
+    frame = pd.read_parquet(config.DISCREPANCY)
+    table = pd.read_parquet(config.RUNS)
+    arx = load_arx(params)
+    X, y, _, _ = planned("exact", frame, p, params, "bench_gp", timed=False)
+    budget = size.budget_bytes(config.section(params, "resources", "memory_gb"))
+    out = {"n_train": int(len(y)), "paths": {}}
+    for path in PATHS:
+        q = {**p, "max_cholesky_size": len(y) if path == "cholesky" else 0}
+        est = size.estimate("exact", X, y, q, seed=seed)
+        size.check(est, budget, size.knobs("exact", budget, path))
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            r = pool.submit(train_one, (X, y, q, seed)).result()
+        wall = time.perf_counter() - t0
+        scores = holdout(frame, table, r.pop("gp"), arx)
+        out["paths"][path] = {**r, "wall_seconds": wall, "estimate": est.to_dict(),
+                              "rmse_arx_gp_mean": scores["rmse_arx_gp_mean"], "nlpd_mean": scores["nlpd_mean"],
+                              "coverage_2sigma_mean": scores["coverage_2sigma_mean"]}
+        print(f"bench-gp: {path}: {est.line(budget)}; measured {r['train_seconds']:.1f} s, "
+              f"peak {r['peak_rss_mb']:.0f} MB, hold-out RMSE {scores['rmse_arx_gp_mean']:.4f} m/s")
+    dense, cg = out["paths"]["cholesky"], out["paths"]["cg"]
+    out["cg_vs_cholesky"] = {
+        "rmse_relative": cg["rmse_arx_gp_mean"] / dense["rmse_arx_gp_mean"] - 1.0,
+        "hyperparameters_relative": {k: float(np.ravel(cg["hyperparameters"][k])[0] / np.ravel(dense["hyperparameters"][k])[0] - 1.0)
+                                     for k in ("outputscale", "lengthscale", "noise")},
+        "time_ratio": cg["train_seconds"] / dense["train_seconds"],
+        "memory_ratio": cg["peak_rss_mb"] / dense["peak_rss_mb"]}
+    write_json(config.BENCH_GP_METRICS, out)
+    return out

@@ -239,6 +239,7 @@ stages:
     params:
       - seed
       - gp.exact
+      - bench_gp
       - hv_model.arx_source
       - resources.memory_gb
     metrics:
@@ -1031,6 +1032,7 @@ stages:
       - models/arx.json
       - reports/metrics/identify.json
       - reports/metrics/gp.json
+      - reports/metrics/bench_gp.json
       - reports/metrics/mpc.json
       - reports/metrics/bench_mpc.json
       - reports/metrics/montecarlo.json

@@ -58,6 +58,7 @@ identify:
     # plants' controllers) become k-fold by driver: `folds` fits, each leaving out a fold.
     kfold_above: 20
     folds: 10
+    kfold_starts: 1       # starts of a k-fold leave-out fit (90 % of the data: the pooled fit is next to its optimum)
   workers: 2              # the per-driver, per-dataset and leave-out fits as parallel tasks (1 = in this process)
   backend: loky           # loky | dask (pipeline/parallel.py)
   initial: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
@@ -100,7 +101,7 @@ gp:
     # fixed probes this gpytorch's pivoted-Cholesky preconditioner biases the log determinant
     # (measured on the default data: -657 instead of -4.5 at one point; README, large datasets).
     max_points: 5000
-    max_cholesky_size: 3000
+    max_cholesky_size: 6000   # dense up to here, CG above (bench_gp measures both on the same rows)
     cg_tolerance: 0.001
     max_preconditioner_size: 0
     num_trace_samples: 30
@@ -121,6 +122,11 @@ gp:
     batch_size: 256
     device: cpu           # torch device of training: cpu | cuda | cuda:N (a CUDA build of torch)
     init: {lengthscale: 5.0, noise_fraction: 0.1}
+
+bench_gp:
+  # rows of the dense-vs-CG comparison: the exact variant's training rows, thinned (stratified by run)
+  # to at most this many, so that the comparison stays minutes on a large dataset
+  max_points: 3000
 
 mpc:
   # Paper Sec. 4.1; T is sample_time.

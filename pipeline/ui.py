@@ -8,6 +8,8 @@ latest run of each GP variant.
 """
 
 import json
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -87,7 +89,9 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
         raise PipelineError(f"{uri[len('sqlite:///'):]}: no MLflow store yet; `dvc repro` (or any train_gp) creates it")
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port),
            "--workers", "1"]
-    proc = subprocess.Popen(cmd)
+    # its own process group: mlflow ui starts a uvicorn server and a job runner, stopped together below
+    proc = subprocess.Popen(cmd, start_new_session=True)
+    previous = signal.signal(signal.SIGTERM, _interrupt)   # `kill` stops the server too, not only this process
     try:
         found = links(uri, base, gp_experiment)   # while the server starts
         wait_healthy(base, proc)
@@ -96,9 +100,25 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
             print(f"{label}\n  {url}", flush=True)
         return proc.wait()
     except KeyboardInterrupt:
-        proc.terminate()
-        proc.wait(timeout=20)
-        raise
+        return 130
     finally:
-        if proc.poll() is None:
-            proc.terminate()
+        signal.signal(signal.SIGTERM, previous)
+        _stop(proc)
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _stop(proc, timeout=20):
+    """Stop the server's whole process group (SIGTERM, then SIGKILL)."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    except ProcessLookupError:
+        pass

@@ -278,3 +278,12 @@ def test_ui_command_lands_a_browser_on_the_gp_runs(study, tmp_path):
             proc.wait(timeout=30)
         except subprocess.TimeoutExpired:
             proc.kill()
+    deadline = time.time() + 15
+    while time.time() < deadline and listening(port):   # `kill` of the command stops the server it started
+        time.sleep(0.5)
+    assert not listening(port), "the MLflow server outlived `python -m pipeline ui`"
+
+
+def listening(port):
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0

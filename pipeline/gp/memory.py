@@ -9,9 +9,10 @@ these formulas without importing the training code.
 import os
 
 #: ``N x N`` float64 matrices alive at the peak of exact-GP training with dense Cholesky: measured
-#: 6.7-8.5 at N = 3000-6000 and 14.7-21 at N = 1000-2000 (:data:`SMALL_N` and below, where it is small
-#: in bytes and the allocator's share is larger); the estimate takes the top of each range.
-DENSE_COPIES = 9.0
+#: 11.1 over a whole L-BFGS training and export on 5,000 rows of the large set (6.7-8.5 in single
+#: evaluations at N = 3000-6000), 14.7-21 at N = 1000-2000 (:data:`SMALL_N` and below, where it is
+#: small in bytes and the allocator's share is larger); the estimate takes the top of each range.
+DENSE_COPIES = 11.0
 DENSE_COPIES_SMALL = 21.0
 SMALL_N = 2500
 #: the same with gpytorch's conjugate gradients and Lanczos (no factor; measured 6.1-6.3 at N >= 4000).
@@ -75,8 +76,8 @@ def training_bytes(variant, n, d=2, m=0, batch=0, path="cholesky"):
 
     Examples
     --------
-    >>> round(gib(training_bytes("exact", 14_419)), 1)   # the 13.6 GB seen at 14,419 points
-    14.3
+    >>> round(gib(training_bytes("exact", 14_419)), 1)   # 13.6 GB was seen in the first steps at 14,419 points
+    17.4
     """
     data = 8.0 * n * (d + 1) * 4
     if variant == "exact":

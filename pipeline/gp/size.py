@@ -119,7 +119,7 @@ def _time_step(variant, X, y, p, seed, n, path=None):
         settings = gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT)
     times = []
     with settings:
-        for _ in range(3):   # the first step pays one-off set-up
+        for _ in range(5):   # the first step pays one-off set-up; the least of the others resists a busy machine
             t0 = time.perf_counter()
             if opt is not None:
                 opt.zero_grad()

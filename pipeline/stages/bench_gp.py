@@ -1,7 +1,8 @@
 """Stage ``bench_gp``: the exact GP by dense Cholesky and by conjugate gradients, side by side.
 
 Both train on the exact variant's own training rows (``gp.exact``, its
-``max_points`` subset included), each in a fresh process so that its peak
+``max_points`` subset included; at most ``bench_gp.max_points`` of them, the same
+stratified thinning), each in a fresh process so that its peak
 memory is its own, from the same initialisation and seed; the only difference is
 ``max_cholesky_size`` (all rows vs 0).  Recorded per path: the estimate printed
 before training (:mod:`pipeline.gp.size`), the measured training time and peak
@@ -54,7 +55,9 @@ def main(params):
     frame = pd.read_parquet(config.DISCREPANCY)
     table = pd.read_parquet(config.RUNS)
     arx = load_arx(params)
-    X, y, _, _ = planned("exact", frame, p, params, "bench_gp", timed=False)
+    limit = config.section(params, "bench_gp", "max_points")
+    cap = min(limit, p["max_points"]) if p.get("max_points") and limit else (limit or p.get("max_points"))
+    X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, params, "bench_gp", timed=False)
     budget = size.budget_bytes(config.section(params, "resources", "memory_gb"))
     out = {"n_train": int(len(y)), "paths": {}}
     for path in PATHS:

@@ -88,9 +88,9 @@ def run_groups(runs, kfold_above=None, folds=10):
 
 def fit_one(job):
     """One group's fit of eq. (1) (a task of :func:`fit_groups`, run in this process or a worker)."""
-    tr, pooled, paper, dt, p, seed, pade_order = job
+    tr, pooled, paper, dt, p, seed, pade_order, n_starts = job
     # first start at the pooled fit, so a group's model is never worse than it on the group's runs
-    f = fit_tf(tr, dt=dt, bounds=p["bounds"], initial=pooled.to_dict(), n_starts=p["groups"]["n_starts"],
+    f = fit_tf(tr, dt=dt, bounds=p["bounds"], initial=pooled.to_dict(), n_starts=n_starts,
                seed=seed, pade_order=pade_order, max_nfev=p["max_nfev"])
     return {"tf": f.tf.to_dict(), "at_bound": at_bounds(f.tf, p["bounds"]), "rmse": f.rmse,
             "rmse_paper": rms(np.concatenate(output_error(paper, tr, dt, pade_order))),
@@ -101,7 +101,8 @@ def fit_groups(runs, pooled, paper, dt, p, seed, pade_order, workers=1, backend=
     """Fit eq. (1) to each group of :func:`run_groups`; ``{kind: {name: fit}}``.
 
     ``p`` is the ``identify`` params section (bounds, ``max_nfev``, ``groups.n_starts``,
-    ``groups.kfold_above``, ``groups.folds``).  The fits are independent tasks on
+    ``groups.kfold_above``, ``groups.folds``, ``groups.kfold_starts``: the starts of a k-fold
+    leave-out fit, which holds most of the data).  The fits are independent tasks on
     ``workers`` processes (:func:`pipeline.parallel.map_unordered`); each is
     seeded by ``seed`` alone, so the result does not depend on workers or order.
     Leave-out fits are filed under every driver they leave out, with ``held_out``.
@@ -110,7 +111,11 @@ def fit_groups(runs, pooled, paper, dt, p, seed, pade_order, workers=1, backend=
     g = p["groups"]
     groups, held = run_groups(runs, g.get("kfold_above"), g.get("folds", 10))
     todo = [(kind, name, ids) for kind, named in groups.items() for name, ids in named.items()]
-    jobs = [([per_run[r] for r in ids], pooled, paper, dt, p, seed, pade_order) for _, _, ids in todo]
+    kfold = any(len(h) > 1 for h in held.values())
+    # a k-fold leave-out fit holds most of the data, whose optimum is next to the pooled fit it starts from
+    starts = {kind: g.get("kfold_starts", 1) if kfold and kind == "leave_one_driver_out" else g["n_starts"]
+              for kind in groups}
+    jobs = [([per_run[r] for r in ids], pooled, paper, dt, p, seed, pade_order, starts[kind]) for kind, _, ids in todo]
     fits = [None] * len(jobs)
     with progress(total=len(jobs), desc="identify per driver", unit="fit") as bar:
         for n, fit in map_unordered(fit_one, jobs, workers, backend):
@@ -121,7 +126,7 @@ def fit_groups(runs, pooled, paper, dt, p, seed, pade_order, workers=1, backend=
         out[kind][name] = {"tf": fit["tf"], "at_bound": fit["at_bound"], "runs": ids,
                            **{k: v for k, v in fit.items() if k not in ("tf", "at_bound")}}
     lodo = out["leave_one_driver_out"]
-    if any(len(h) > 1 for h in held.values()):
+    if kfold:
         out["leave_one_driver_out"] = {d: {**lodo["+".join(h)], "held_out": h} for d, h in held.items()}
     return out
 

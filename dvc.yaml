@@ -229,6 +229,7 @@ stages:
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
       - pipeline/metrics.py
+      - pipeline/peak.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_gp.py

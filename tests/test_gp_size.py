@@ -19,8 +19,9 @@ from pipeline.gp.export import to_portable
 from pipeline.gp.train import fit, hyperparameters
 
 MEASURE = textwrap.dedent("""
-    import json, resource, sys
+    import json, sys
     import numpy as np
+    from pipeline.peak import peak_rss_bytes
     from pipeline.gp.train import fit
     n, path = int(sys.argv[1]), sys.argv[2]
     rng = np.random.default_rng(0)
@@ -28,9 +29,9 @@ MEASURE = textwrap.dedent("""
     y = np.sin(X[:, 0] / 3) + 0.1 * rng.standard_normal(n)
     p = {"optimizer": "adam", "lr": 0.05, "iterations": 3, "tolerance": 0.0, "init": {},
          "max_cholesky_size": n if path == "cholesky" else 0}
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    before = peak_rss_bytes()   # VmHWM: ru_maxrss would carry pytest's own peak across exec
     fit("exact", X, y, p, seed=0)
-    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    after = peak_rss_bytes()
     print(json.dumps({"before": before, "after": after}))
 """)
 
@@ -58,10 +59,12 @@ def test_subset_keeps_every_runs_share_and_is_deterministic():
     assert np.array_equal(size.stratified_subset(runs, 5000), np.arange(1000))
 
 
-def test_largest_subset_within_a_budget_inverts_the_estimate():
-    budget = 3 * 2 ** 30
+@pytest.mark.parametrize("gib", [0.45, 0.9, 3.0, 20.0])
+def test_largest_subset_within_a_budget_inverts_the_estimate(gib):
+    budget = gib * 2 ** 30
     n = size.max_points_within(budget)
-    assert size.training_bytes("exact", n) <= budget < size.training_bytes("exact", n + 50)
+    assert size.training_bytes("exact", n) <= budget                    # it fits,
+    assert size.training_bytes("exact", int(1.02 * n) + 1) > budget     # and is within 2 % of the largest that does
 
 
 def wavy(n, seed):

@@ -11,7 +11,6 @@ memory, the hyperparameters, and the ARX+GP hold-out RMSE on the test runs
 """
 
 import multiprocessing
-import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -25,6 +24,7 @@ from pipeline.gp import size
 from pipeline.gp.evaluate import score_run, summarise
 from pipeline.gp.export import to_portable
 from pipeline.gp.train import fit, hyperparameters
+from pipeline.peak import peak_rss_bytes
 from pipeline.training import planned
 
 PATHS = ("cholesky", "cg")
@@ -37,7 +37,7 @@ def train_one(job):
     gp = to_portable("exact", res.model, res.likelihood, X)
     return {"gp": gp, "hyperparameters": hyperparameters(res.model, res.likelihood), "train_seconds": res.seconds,
             "evaluations": res.iterations, "converged": res.converged,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+            "peak_rss_mb": peak_rss_bytes() / 2 ** 20}
 
 
 def holdout(frame, table, gp, arx):

@@ -1,4 +1,6 @@
 import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -7,6 +9,17 @@ import scipy.io
 
 REPO = Path(__file__).resolve().parents[1]
 G1_SHA256 = "630db2e3f957435eee62c32b7dab35e97feb4faa3eb5f36b26904814da8fae96"
+
+
+def copy_repository(work):
+    """Copy the repository's tracked and untracked (not ignored) files into ``work``, without the dataset manifest."""
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
+                           capture_output=True, text=True, check=True).stdout.split()
+    for f in files:
+        if (REPO / f).is_file() and not f.startswith("data_raw/manifest"):
+            (work / f).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(REPO / f, work / f)
+    return work
 
 
 def g1_path():

@@ -2,7 +2,6 @@
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO
+from conftest import copy_repository
 
 BIN = Path(sys.executable).parent
 
@@ -19,13 +18,7 @@ BIN = Path(sys.executable).parent
 @pytest.fixture
 def repo(tmp_path):
     """A working copy of the repository (tracked and untracked, not ignored, files)."""
-    work = tmp_path / "repo"
-    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
-                           capture_output=True, text=True, check=True).stdout.split()
-    for f in files:
-        if (REPO / f).is_file() and not f.startswith("data_raw/manifest"):
-            (work / f).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy(REPO / f, work / f)
+    work = copy_repository(tmp_path / "repo")
     params = yaml.safe_load((work / "params.yaml").read_text())
     params["data"]["dataset"] = "default"
     params["identify"]["n_starts"] = 2

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO
+from conftest import REPO, copy_repository
 
 from pipeline.gp.portable import PortableGP
 
@@ -35,15 +35,6 @@ def sh(cwd, *cmd, env=None):
     out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stdout + out.stderr
     return out.stdout
-
-
-def copy_repo(work):
-    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], cwd=REPO,
-                           capture_output=True, text=True, check=True).stdout.split()
-    for f in files:
-        if (REPO / f).is_file() and not f.startswith("data_raw/manifest"):
-            (work / f).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy(REPO / f, work / f)
 
 
 def small_params(params):
@@ -69,7 +60,7 @@ def study(tmp_path_factory):
         repo = Path(given).resolve()
         return repo, os.environ.get("MLFLOW_TRACKING_URI") or f"sqlite:///{repo / 'mlflow.db'}"
     work = tmp_path_factory.mktemp("ui") / "repo"
-    copy_repo(work)
+    copy_repository(work)
     params = small_params(yaml.safe_load((work / "params.yaml").read_text()))
     (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     uri = f"sqlite:///{work / 'mlflow.db'}"

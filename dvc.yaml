@@ -562,6 +562,8 @@ stages:
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
+      - pipeline/parallel.py
+      - pipeline/peak.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/plant_models.py
@@ -580,6 +582,9 @@ stages:
       - hv_model.arx_source
       - montecarlo.mismatch_gp
       - montecarlo.plant_gp
+      - montecarlo.workers
+      - montecarlo.backend
+      - montecarlo.scheduler
       - mpc.plant_gp
       - mpc.controller_gp
     outs:

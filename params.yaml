@@ -120,6 +120,7 @@ gp:
     lr: 0.03
     epochs: 60
     batch_size: 256
+    max_steps: 6000       # mini-batch steps in total at most: fewer whole epochs on large data (null = no cap)
     device: cpu           # torch device of training: cpu | cuda | cuda:N (a CUDA build of torch)
     init: {lengthscale: 5.0, noise_fraction: 0.1}
 

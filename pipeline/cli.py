@@ -137,6 +137,10 @@ def build_parser():
     u.add_argument("--host", default="127.0.0.1")
     u.add_argument("--port", type=int, default=5000)
     u.add_argument("--print-urls", action="store_true", help="only print the links (for a UI already running)")
+    b = sub.add_parser("bench-repro", help="run what `dvc repro` would run, stage by stage, and record each "
+                                           "stage's wall time and peak memory")
+    b.add_argument("--output", default=None, metavar="PATH",
+                   help="JSON record (default reports/benchmarks/repro_<dataset>.json)")
     return p
 
 
@@ -175,6 +179,12 @@ def run(args):
             print(f"`dvc repro` will rerun the stages that read the data; {stages}: run `dvc status` to see them")
         else:
             print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing"))
+        return 0
+    if args.command == "bench-repro":
+        bench = importlib.import_module("pipeline.benchrepro")
+        out = args.output or f"reports/benchmarks/repro_{config.dataset(params)['name']}.json"
+        bench.main(params, out)
+        print(f"wrote {out}")
         return 0
     if args.command == "make-default-data":
         make_default_data = importlib.import_module("pipeline.stages.make_default_data")

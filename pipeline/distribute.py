@@ -93,10 +93,14 @@ class TaskResult:
 
 
 def _gp(model, grid=True):
+    """The model's GP as a worker keeps it: the grid alone when there is one (no ``N x N`` factor), else the GP."""
     key = (model.gp_dir, model.grid if grid else None)
     if key not in _GPS:
-        gp = PortableGP.load(model.gp_dir)
-        _GPS[key] = GriddedGP.load(gp, model.grid) if grid and model.grid else gp
+        if grid and model.grid:
+            exact = PortableGP.load(model.gp_dir) if GriddedGP.needs_gp(model.grid) else None
+            _GPS[key] = GriddedGP.load(model.grid, gp=exact)
+        else:
+            _GPS[key] = PortableGP.load(model.gp_dir)
     return _GPS[key]
 
 
@@ -280,17 +284,23 @@ class Collected:
 def worker_bytes(tasks):
     """Peak bytes of one worker that runs ``tasks``: a process plus every GP it loads and keeps.
 
-    A worker caches each GP it meets (plant and controller, one per fold), and an
-    exact plant GP keeps its ``N x N`` factor even when tabulated on a grid (the
-    exact prediction outside the grid), so that is what bounds a Monte Carlo on
-    large data; the grid itself and the rollouts' state are small.
+    A worker caches each GP it meets (plant and controller, one per fold).  A
+    plant on a grid keeps the table only (twice its file: the values and the
+    spline coefficients); an exact plant GP without one keeps its ``N x N``
+    factor; the rollouts' state is small.
     """
-    dirs = {m.gp_dir for t in tasks for m in (t.plant_model, t.controller_model) if m is not None and m.gp_dir}
-    total = size.PROCESS_BYTES
-    for d in dirs:
-        meta = json.loads((Path(d) / "portable.json").read_text())
-        total += size.exported_bytes(meta["variant"], meta.get("n_support", 0), m=meta.get("n_support", 0))
-    return total, len(dirs)
+    held = {}
+    for t in tasks:
+        for m, grid in ((t.plant_model, True), (t.controller_model, False)):
+            if m is None or not m.gp_dir:
+                continue
+            if grid and m.grid and not GriddedGP.needs_gp(m.grid):
+                held[("grid", m.grid)] = 2 * Path(m.grid).stat().st_size
+            else:
+                meta = json.loads((Path(m.gp_dir) / "portable.json").read_text())
+                held[("gp", m.gp_dir)] = size.exported_bytes(meta["variant"], meta.get("n_support", 0),
+                                                             m=meta.get("n_support", 0))
+    return size.PROCESS_BYTES + sum(held.values()), len(held)
 
 
 def check_memory(tasks, workers, budget):
@@ -301,8 +311,9 @@ def check_memory(tasks, workers, budget):
     line = (f"{sum(len(t.indices) for t in tasks):,} rollouts on {procs} worker(s); {n_gps} GPs per worker, "
             f"about {size.gib(per):.2f} GiB each, {size.gib(need):.2f} GiB of a {size.gib(budget):.1f} GiB budget")
     if need > budget:
-        raise PipelineError(f"Monte Carlo: {line}; lower montecarlo.workers or gp.exact.max_points (the exact "
-                            "plant GP's factor is N x N per worker), or raise resources.memory_gb")
+        raise PipelineError(f"Monte Carlo: {line}; lower montecarlo.workers, tabulate the plants "
+                            "(montecarlo.plant_gp.form: grid; an exact plant GP's factor is N x N per worker; a coarser "
+                            "spacing shrinks the tables) or raise resources.memory_gb")
     log.info("Monte Carlo: %s", line)
     return need
 

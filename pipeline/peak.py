@@ -17,3 +17,19 @@ def peak_rss_bytes():
     import resource
 
     return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
+
+
+def trim():
+    """Give freed heap memory back to the system (``malloc_trim``; glibc), after a large task in a worker.
+
+    A pool worker that has trained a GP keeps its freed arenas resident otherwise, which loky reads
+    as a leak and answers by restarting the worker (another torch import).
+    """
+    import ctypes
+    import gc
+
+    gc.collect()
+    try:
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pipeline.gp.grid import tabulate
+from pipeline.gp.grid import GriddedGP, tabulate
 from pipeline.gp.kernels import se_gp
 from pipeline.gp.portable import PortableGP
 from pipeline.hv.tf import HumanTF
@@ -188,3 +188,37 @@ def test_grid_reports_its_interpolation_error_and_is_exact_off_the_grid():
     # bicubic interpolation: halving the spacing divides the error by about 2^4
     fine = tabulate(exact, spacing=0.25, margin=2.0)[1]
     assert fine.mean_max_abs < err.mean_max_abs / 6
+
+
+def test_bounded_plant_grid_alone_stays_within_its_stated_error(tmp_path):
+    """The grid of the default margin is the whole plant: saved and loaded without the exact GP, it
+    predicts every state (on and off the grid) within the errors tabulate states, and its size does not
+    grow with the GP's training set."""
+    exact = make_exact_gp()
+    grid, err = tabulate(exact, spacing=0.5)                 # margin 8 lengthscales: off the grid = the prior
+    grid.save(tmp_path / "grid.npz")
+    alone = GriddedGP.load(tmp_path / "grid.npz")
+    assert alone.gp is None and not GriddedGP.needs_gp(tmp_path / "grid.npz")
+    pad = 8 * exact.lengthscale.max()
+    probes = np.random.default_rng(5).uniform(-pad - 20, 30 + pad + 20, (4000, 2))
+    mg, vg = alone.predict(probes)
+    me, ve = exact.predict(probes)
+    inside = alone._inside(probes)
+    assert inside.sum() > 100 and (~inside).sum() > 100
+    assert np.abs(mg - me)[inside].max() <= 2 * err.mean_max_abs + 1e-12
+    assert np.abs(vg - ve)[inside].max() <= 2 * err.var_max_abs + 1e-12
+    assert 0 < err.offgrid_mean_bound < 1e-12 and 0 < err.offgrid_var_bound < 1e-12
+    assert np.abs(mg - me)[~inside].max() <= err.offgrid_mean_bound
+    assert np.abs(vg - ve)[~inside].max() <= err.offgrid_var_bound + 1e-15
+    # four times the support points on the same domain: the exact GP's factor grows 16x, the table not at all
+    g = np.linspace(0.0, 30.0, 14)
+    Z = np.array([(a, b) for a in g for b in g])
+    d = (Z[:, None, :] - Z[None, :, :]) / exact.lengthscale
+    L = np.linalg.cholesky(exact.outputscale * np.exp(-0.5 * (d**2).sum(-1)) + exact.noise * np.eye(len(Z)))
+    bigger = PortableGP("exact", Z=Z, w=np.full(len(Z), 0.01), mean_constant=0.2, outputscale=exact.outputscale,
+                        lengthscale=exact.lengthscale, noise=exact.noise, L=L)
+    assert L.nbytes == 16 * exact.L.nbytes
+    assert tabulate(bigger, spacing=0.5)[1].table_bytes == err.table_bytes == alone.nbytes
+    with pytest.raises(ValueError, match="needs the exact GP"):
+        tabulate(exact, spacing=0.5, margin=2.0)[0].save(tmp_path / "narrow.npz") or GriddedGP.load(
+            tmp_path / "narrow.npz")

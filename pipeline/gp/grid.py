@@ -7,9 +7,11 @@ is two velocities, so the mean and the latent variance are tabulated once on a
 regular grid covering the support points plus ``margin`` lengthscales (beyond
 which the GP is its prior to ``exp(-margin^2 / 2)``) and interpolated by
 bicubic splines (:class:`scipy.interpolate.RectBivariateSpline`, interpolating).
-States outside the grid are predicted exactly.  :func:`tabulate` measures the
+States off the grid get the prior (to the bound :func:`tabulate` states), so the
+table is all a Monte-Carlo worker keeps of a plant: memory and cost per step do
+not grow with the GP's training set.  :func:`tabulate` measures the
 interpolation error against the exact GP at probe states and returns it with
-the table; the Monte-Carlo metrics report it.
+the table; ``plant_models`` writes it to ``models/plants/summary.json``.
 """
 
 from dataclasses import dataclass
@@ -23,38 +25,70 @@ PRIOR_BEYOND = 8.0   # lengthscales from the nearest support point beyond which 
 
 @dataclass(frozen=True)
 class GridError:
-    """Largest errors of the interpolated mean (m/s) and latent variance (m^2/s^2) at the probe states."""
+    """Largest errors of the interpolated mean (m/s) and latent variance (m^2/s^2) at the probe states.
+
+    ``offgrid_mean_bound`` and ``offgrid_var_bound`` bound the error of the prior
+    off the grid (``sigma_f^2 e^{-margin^2/2} sum|w|`` and
+    ``m sigma_f^4 e^{-margin^2} / sigma^2``; 0 when the exact GP predicts there);
+    ``table_bytes`` is what the grid holds in memory.
+    """
 
     spacing: float
     points: int
     mean_max_abs: float
     var_max_abs: float
     probes: int
+    offgrid_mean_bound: float = 0.0
+    offgrid_var_bound: float = 0.0
+    table_bytes: int = 0
 
     def to_dict(self):
         return dict(self.__dict__)
 
 
 class GriddedGP:
-    """The mean and latent variance of ``gp`` interpolated on the grid ``(gx, gy)``; exact off the grid.
+    """The mean and latent variance of a GP interpolated on the grid ``(gx, gy)``; its prior off the grid.
+
+    A grid made by :func:`tabulate` covers the GP's support points widened by
+    ``margin`` lengthscales, so a state off the grid is farther than ``margin``
+    lengthscales from every support point: with ``margin >= PRIOR_BEYOND`` the GP
+    there is its prior (mean ``mean_constant``, variance ``prior_var``) to
+    ``exp(-margin^2 / 2)`` of the kernel (:attr:`GridError.offgrid_mean_bound`), and
+    the table alone predicts everywhere: the plant holds no ``N x N`` factor and a
+    step costs the same at any N.  With a narrower grid pass ``gp``: off the grid it
+    is then predicted exactly.
 
     Parameters
     ----------
-    gp : PortableGP
-        The GP (its ``noise`` and its exact prediction off the grid).
     gx, gy : ndarray
         Grid lines of the two inputs (increasing).
     mean, var : ndarray (len(gx), len(gy))
         The GP's mean and latent variance at the grid points.
+    mean_constant, prior_var, noise : float
+        The GP's prior mean and latent prior variance (outputscale + jitter), and its noise variance.
+    margin : float
+        Lengthscales of grid beyond the support points.
+    gp : PortableGP, optional
+        Exact prediction off the grid (needed when ``margin < PRIOR_BEYOND``).
     """
 
-    def __init__(self, gp, gx, gy, mean, var):
-        self.gp, self.gx, self.gy = gp, np.asarray(gx, dtype=float), np.asarray(gy, dtype=float)
+    def __init__(self, gx, gy, mean, var, mean_constant, prior_var, noise, margin, gp=None):
+        self.gx, self.gy = np.asarray(gx, dtype=float), np.asarray(gy, dtype=float)
         self.table = (np.asarray(mean, dtype=float), np.asarray(var, dtype=float))
         self._mean = RectBivariateSpline(self.gx, self.gy, self.table[0], kx=3, ky=3, s=0)
         self._var = RectBivariateSpline(self.gx, self.gy, self.table[1], kx=3, ky=3, s=0)
-        self.noise = gp.noise
-        self.mean_constant = gp.mean_constant
+        self.mean_constant, self.prior_var, self.noise = float(mean_constant), float(prior_var), float(noise)
+        self.margin = float(margin)
+        if gp is None and self.margin < PRIOR_BEYOND:
+            raise ValueError(f"a grid of margin {self.margin:g} < {PRIOR_BEYOND:g} lengthscales needs the exact GP "
+                             "off the grid (pass gp)")
+        self.gp = gp
+
+    @property
+    def nbytes(self):
+        """Bytes the table and its two splines hold (what a Monte-Carlo worker keeps per plant)."""
+        coefs = sum(sp.get_coeffs().nbytes + sum(k.nbytes for k in sp.get_knots()) for sp in (self._mean, self._var))
+        return int(sum(t.nbytes for t in self.table) + coefs + self.gx.nbytes + self.gy.nbytes)
 
     def _inside(self, a):
         return ((a[:, 0] >= self.gx[0]) & (a[:, 0] <= self.gx[-1]) & (a[:, 1] >= self.gy[0]) & (a[:, 1] <= self.gy[-1]))
@@ -66,7 +100,10 @@ class GriddedGP:
         var = np.maximum(self._var.ev(a[:, 0], a[:, 1]), 0.0)
         out = ~self._inside(a)
         if out.any():
-            mean[out], var[out] = self.gp.predict(a[out])
+            if self.gp is not None:
+                mean[out], var[out] = self.gp.predict(a[out])
+            else:
+                mean[out], var[out] = self.mean_constant, self.prior_var
         if include_noise:
             var = var + self.noise
         return mean, var
@@ -75,14 +112,23 @@ class GriddedGP:
         return self.predict(a)[0]
 
     def save(self, path):
-        """Write the grid and its table (``.npz``); :meth:`load` needs the same ``gp``."""
+        """Write the grid, its table and the GP's prior (``.npz``); :meth:`load` reads it back."""
         with open(path, "wb") as f:
-            np.savez(f, gx=self.gx, gy=self.gy, mean=self.table[0], var=self.table[1])
+            np.savez(f, gx=self.gx, gy=self.gy, mean=self.table[0], var=self.table[1],
+                     prior=np.array([self.mean_constant, self.prior_var, self.noise, self.margin]))
 
     @classmethod
-    def load(cls, gp, path):
+    def load(cls, path, gp=None):
+        """The grid saved at ``path``; ``gp`` (exact prediction off the grid) only for a narrow grid."""
         with np.load(path) as z:
-            return cls(gp, z["gx"], z["gy"], z["mean"], z["var"])
+            c, v, noise, margin = z["prior"]
+            return cls(z["gx"], z["gy"], z["mean"], z["var"], c, v, noise, margin, gp=gp)
+
+    @staticmethod
+    def needs_gp(path):
+        """Whether the grid at ``path`` is narrower than ``PRIOR_BEYOND`` (off the grid, the exact GP)."""
+        with np.load(path) as z:
+            return bool(z["prior"][3] < PRIOR_BEYOND)
 
 
 def probe_states(gp, n_random=2000, jitter=0.3, margin=3.0, seed=0):
@@ -118,10 +164,14 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
     for i in range(0, len(near), chunk):
         rows = near[i:i + chunk]
         mean[rows], var[rows] = gp.predict(G[rows])
-    grid = GriddedGP(gp, gx, gy, mean.reshape(len(gx), len(gy)), var.reshape(len(gx), len(gy)))
+    grid = GriddedGP(gx, gy, mean.reshape(len(gx), len(gy)), var.reshape(len(gx), len(gy)), gp.mean_constant,
+                     gp.outputscale + gp.jitter, gp.noise, margin, gp=gp if margin < PRIOR_BEYOND else None)
     P = probe_states(gp, jitter=0.3 * float(np.min(gp.lengthscale))) if probes is None else probes
     m_ex, v_ex = gp.predict(P)
     m_gr, v_gr = grid.predict(P)
+    far = 0.0 if grid.gp is not None else float(np.exp(-0.5 * margin**2))
     err = GridError(spacing=float(spacing), points=int(len(G)), mean_max_abs=float(np.abs(m_gr - m_ex).max()),
-                    var_max_abs=float(np.abs(v_gr - v_ex).max()), probes=int(len(P)))
+                    var_max_abs=float(np.abs(v_gr - v_ex).max()), probes=int(len(P)),
+                    offgrid_mean_bound=float(gp.outputscale * far * np.abs(gp.w).sum()),
+                    offgrid_var_bound=float(len(Z) * gp.outputscale**2 * far**2 / gp.noise), table_bytes=grid.nbytes)
     return grid, err

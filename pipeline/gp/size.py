@@ -83,6 +83,24 @@ def _duration(seconds):
     return f"{seconds / 3600:.1f} h"
 
 
+def svgp_epochs(n, p):
+    """Epochs the svgp variant runs on ``n`` rows: ``epochs``, fewer when that would exceed ``max_steps``.
+
+    ``max_steps`` (optional; ``None`` = no cap) bounds the mini-batch steps in total, so
+    that a large dataset costs a bounded time (whole epochs, at least one).
+
+    Examples
+    --------
+    >>> svgp_epochs(2155, {"epochs": 60, "batch_size": 256, "max_steps": 6000})
+    60
+    >>> svgp_epochs(97200, {"epochs": 60, "batch_size": 256, "max_steps": 6000})
+    15
+    """
+    batches = -(-n // min(p["batch_size"], n))
+    cap = p.get("max_steps")
+    return p["epochs"] if cap is None else max(1, min(p["epochs"], int(cap) // batches))
+
+
 def _time_step(variant, X, y, p, seed, n, path=None):
     """Wall seconds of one optimiser step of ``variant`` on ``n`` rows spread over ``X`` (SVGP: one mini-batch).
 
@@ -174,7 +192,7 @@ def estimate(variant, X, y, p, seed=0, n_available=None, probe=(500, 1000, 2000)
         peak, steps, per = training_bytes("sparse", n, d, m=m), p["iterations"], 1
     elif variant == "svgp":
         path, m = f"mini-batches of {min(p['batch_size'], n)}", min(p["num_inducing"], n)
-        peak, steps, per = training_bytes("svgp", n, d, m=m, batch=p["batch_size"]), p["epochs"], 1
+        peak, steps, per = training_bytes("svgp", n, d, m=m, batch=p["batch_size"]), svgp_epochs(n, p), 1
     else:
         raise ValueError(f"unknown GP variant {variant!r}")
     if not timed:

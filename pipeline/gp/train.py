@@ -9,6 +9,7 @@ import torch
 from scipy.cluster.vq import kmeans2
 
 from pipeline.gp.models import build, kernel_of
+from pipeline.gp.size import svgp_epochs
 
 #: gpytorch switches to iterative (CG/Lanczos) solves above 800 points by
 #: default; sparse, svgp and every export use dense Cholesky up to this size, which
@@ -111,7 +112,7 @@ def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
     gen = torch.Generator().manual_seed(seed)
     batch = min(p["batch_size"], len(y))
     losses = []
-    for _ in range(p["epochs"]):
+    for _ in range(svgp_epochs(len(y), p)):
         perm = torch.randperm(len(y), generator=gen)
         total = 0.0
         for start in range(0, len(y), batch):
@@ -173,7 +174,7 @@ def fit(variant, X, y, p, seed, progress=None):
     _initialise(model, likelihood, y, p.get("init", {}))
     model.train()
     likelihood.train()
-    total = p["epochs"] if variant == "svgp" else p["iterations"]
+    total = svgp_epochs(len(y), p) if variant == "svgp" else p["iterations"]
     bar = progress(total=total, desc=f"train {variant}", unit="it") if progress else _NullBar()
     t0 = time.perf_counter()
     if variant == "svgp":

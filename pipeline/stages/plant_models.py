@@ -27,7 +27,10 @@ Each model directory holds ``arx.json`` (eq. 3 coefficients) and the GP's
 ``gp_data.subsample``-th sample of the group's runs (all splits).  With
 ``montecarlo.plant_gp.form: grid`` every plant's GP is also tabulated
 (``grid.npz``, :mod:`pipeline.gp.grid`) and the interpolation error measured
-at probe states goes into ``summary.json`` (``grids``).
+at probe states goes into ``summary.json`` (``grids``).  The models are trained
+as independent tasks on ``montecarlo.workers`` processes (:mod:`pipeline.parallel`),
+the largest first, each on one torch thread (so the numbers do not depend on the
+number of workers); they are written in a fixed order whatever finishes first.
 """
 
 import json
@@ -38,11 +41,14 @@ import pandas as pd
 from pipeline import config
 from pipeline.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
 from pipeline.atomic import Staged
+from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
+from pipeline.parallel import map_unordered
+from pipeline.peak import trim
 from pipeline.progress import progress
 from pipeline.training import planned
 
@@ -64,6 +70,45 @@ def train_model(frame, variant, params, where):
     return to_portable(variant, res.model, res.likelihood, X), est
 
 
+def train_job(job):
+    """One model of the stage, as an independent task: ``job = (name, runs, source, variant, all_splits, params)``.
+
+    Returns the trained GP, its size estimate and, for a plant with ``montecarlo.plant_gp.form: grid``,
+    its table and the table's error; for a fold's controller, the AR(1) fit of its residuals on the
+    runs it was trained on.
+    """
+    import torch
+
+    name, part, source, variant, all_splits, params = job
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)   # one thread per task wherever it runs: the same numbers with any montecarlo.workers
+    try:
+        frame = discrepancies(part, load_arx(source=source), params, all_splits)
+        gp, est = train_model(frame, variant, params, f"plant_models {name}")
+        out = {"gp": gp, "estimate": est}
+        form = plant_gp_form(params)
+        if name.endswith("/controller"):
+            out["ar1"] = ar1(list(standardised_residuals(frame, gp).values()))
+        elif form["form"] == "grid":
+            out["grid"] = tabulate(gp, spacing=form["spacing"], margin=form["margin"])
+        return out
+    finally:
+        torch.set_num_threads(threads)
+        trim()
+
+
+def check_parallel(sizes, workers, params):
+    """Refuse (before training) when the ``workers`` largest models together exceed ``resources.memory_gb``."""
+    from pipeline.gp import size
+
+    peaks = sorted((e.peak_bytes for e in sizes.values()), reverse=True)[:max(int(workers), 1)]
+    budget = size.budget_bytes(config.section(params, "resources", "memory_gb"))
+    if sum(peaks) > budget:
+        raise PipelineError(f"plant_models: the {len(peaks)} largest GPs trained at once need about "
+                            f"{size.gib(sum(peaks)):.1f} GiB, the budget is {size.gib(budget):.1f} GiB; lower "
+                            "montecarlo.workers or gp.exact.max_points, or raise resources.memory_gb")
+
+
 def main(params):
     mc = config.section(params, "montecarlo")
     variants = mc["mismatch_gp"]
@@ -82,7 +127,6 @@ def main(params):
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     residuals = {"lodo": {}}
     form = plant_gp_form(params)
-    grids = []   # (name, gp, directory) of every plant GP to tabulate
     # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
     # not kept (with many drivers they would hold the data once per fold)
     sizes = {name: planned(variant, discrepancies(part, load_arx(source=source), params, all_splits),
@@ -90,23 +134,35 @@ def main(params):
                            level=None)[3]
              for name, part, source, variant, all_splits in jobs}
     largest = max(sizes, key=lambda k: sizes[k].peak_bytes)
-    log.info("plant_models: %d GPs; the largest, %s: %s", len(sizes), largest, sizes[largest].line())
+    workers = int(mc.get("workers", 1))
+    check_parallel(sizes, workers, params)
+    log.info("plant_models: %d GPs on %d worker(s); the largest, %s: %s", len(sizes), workers, largest,
+             sizes[largest].line())
+    # the largest first, so that the long ones do not end the stage alone on one worker
+    order = sorted(range(len(jobs)), key=lambda k: -sizes[jobs[k][0]].n)
+    tasks = [(*jobs[k], params) for k in order]
     with Staged() as out:
-        for name, part, source, variant, all_splits in progress(jobs, desc="plant models", unit="model"):
+        done = {}
+        for n, result in progress(map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
+                                                mc.get("scheduler")),
+                                  total=len(tasks), desc="plant models", unit="model"):
+            done[tasks[n][0]] = result
+        for name, part, source, variant, all_splits in jobs:   # written in the jobs' order, whatever finished first
+            result = done[name]
+            gp, est = result["gp"], result["estimate"]
             entry = arx_entry(arx_data, source)
-            frame = discrepancies(part, load_arx(source=source), params, all_splits)
-            gp, est = train_model(frame, variant, params, f"plant_models {name}")
-            n = est.n
             directory = PLANTS / name
             out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
-            summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": n,
+            summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
                                        "n_available": est.n_available,
                                        "runs": sorted(part.run_id.unique()), "noise": gp.noise}
-            if not name.endswith("/controller"):
-                grids.append((name, gp))
-            else:   # the fold's controller learns its residual model from the drivers it was trained on
-                fold_ar1 = ar1(list(standardised_residuals(frame, gp).values()))
+            if "grid" in result:
+                grid, err = result["grid"]
+                grid.save(out.path(directory / "grid.npz"))
+                summary["grids"][name] = err.to_dict()
+            if name.endswith("/controller"):   # the fold's controller learnt its residual model from its drivers
+                fold_ar1 = result["ar1"]
                 for other in held[name.split("/")[1]][1:]:   # the fold's other drivers get the same controller
                     twin = PLANTS / f"lodo/{other}/controller"
                     out.json(twin / "arx.json", {"source": f"without:{other}", "c": entry["c"], "b": entry["b"],
@@ -121,12 +177,11 @@ def main(params):
         entry = arx_entry(arx_data, source)
         out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
                                               "gp_dir": str(config.GP_MODELS / plant_gp)})
-        grids.append(("own", own_gp))
         if form["form"] == "grid":
-            for name, gp in progress(grids, desc="plant GP grids", unit="grid"):
-                grid, err = tabulate(gp, spacing=form["spacing"], margin=form["margin"])
-                grid.save(out.path(PLANTS / name / "grid.npz"))
-                summary["grids"][name] = err.to_dict()
+            grid, err = tabulate(own_gp, spacing=form["spacing"], margin=form["margin"])
+            grid.save(out.path(PLANTS / "own" / "grid.npz"))
+            summary["grids"]["own"] = err.to_dict()
+        summary["grids"] = dict(sorted(summary["grids"].items()))
         disc = pd.read_parquet(config.DISCREPANCY)
         rho = ar1(list(standardised_residuals(disc, own_gp).values()))["rho"]
         summary["correlation"] = {"estimated": rho, "of": f"models/gp/{plant_gp}",

@@ -100,7 +100,7 @@ gp:
     # num_trace_samples probe vectors, fixed for the run). max_preconditioner_size stays 0: with
     # fixed probes this gpytorch's pivoted-Cholesky preconditioner biases the log determinant
     # (measured on the default data: -657 instead of -4.5 at one point; README, large datasets).
-    max_points: 5000
+    max_points: 3000
     max_cholesky_size: 6000   # dense up to here, CG above (bench_gp measures both on the same rows)
     cg_tolerance: 0.001
     max_preconditioner_size: 0
@@ -262,7 +262,12 @@ montecarlo:
     lodo: {model: leave_one_driver_out, correlation: 0.0}
     lodo_correlated: {model: leave_one_driver_out, correlation: estimated}
     fitted_tf: {model: fitted_tf, correlation: 0.0}
-  mismatch_gp: {plant: exact, controller: sparse}   # GP variants trained by plant_models
+  mismatch_gp:              # GP variants trained by plant_models
+    plant: exact
+    controller: sparse
+    # k-fold controllers (above identify.groups.kfold_above drivers) start at models/gp/<controller>'s
+    # hyperparameters and take this many optimiser steps (a fold holds 90 % of its data)
+    kfold_iterations: 100
   confidence: 0.95
   bootstrap_resamples: 2000
   sweep:                    # the safety-efficiency trade-off of GP-MPC over p_def

@@ -16,9 +16,9 @@ def test_plant_and_controller_tasks_on_workers_equal_the_serial_ones():
     params["gp"]["sparse"] = dict(params["gp"]["sparse"], iterations=40, num_inducing=20)
     params["montecarlo"]["plant_gp"] = dict(params["montecarlo"]["plant_gp"], spacing=0.5)
     runs = five_drivers().assign(split="train")
-    jobs = [("lodo/D0/plant", runs[runs.driver == "D0"], "paper", "exact", True, params),
-            ("lodo/D1/plant", runs[runs.driver == "D1"], "paper", "exact", True, params),
-            ("lodo/D0/controller", runs[runs.driver != "D0"], "paper", "sparse", True, params)]
+    jobs = [("lodo/D0/plant", runs[runs.driver == "D0"], "paper", "exact", True, params, None),
+            ("lodo/D1/plant", runs[runs.driver == "D1"], "paper", "exact", True, params, None),
+            ("lodo/D0/controller", runs[runs.driver != "D0"], "paper", "sparse", True, params, None)]
     serial = dict(map_unordered(train_job, jobs, 1))
     parallel = dict(map_unordered(train_job, jobs, 2))
     for n, (name, *_rest) in enumerate(jobs):

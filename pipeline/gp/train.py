@@ -71,7 +71,7 @@ def _initialise(model, likelihood, y, init):
     var = float(np.var(y)) if len(y) > 1 else 1.0
     kern.outputscale = init.get("outputscale", var)
     kern.base_kernel.lengthscale = init.get("lengthscale", 5.0)
-    likelihood.noise = max(init.get("noise_fraction", 0.1) * var, 1e-3)
+    likelihood.noise = init["noise"] if "noise" in init else max(init.get("noise_fraction", 0.1) * var, 1e-3)
     model.mean_module.constant.data.fill_(float(np.mean(y)))
 
 

@@ -12,6 +12,10 @@
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
+With more than ``identify.groups.kfold_above`` drivers the controllers are one per
+k-fold; each starts at the hyperparameters of the study's ``models/gp/<controller>``
+(trained on the train runs by ``train_gp``) and takes ``mismatch_gp.kfold_iterations``
+optimiser steps.
 ``residuals.json``
     the controllers' model of the HV's deviation: the AR(1) fit of their GP's
     standardised one-step residuals (``pooled`` and per driver, with intervals), and
@@ -62,16 +66,26 @@ def discrepancies(runs, arx, params, all_splits):
                              offset=config.section(params, "gp_data", "offset"))
 
 
-def train_model(frame, variant, params, where):
-    """A GP of ``variant`` trained on the discrepancies ``frame`` (sized and checked first); ``(gp, estimate)``."""
-    X, y, _, est = planned(variant, frame, config.section(params, "gp", variant), params, where, timed=False,
-                           level=logging.DEBUG)
-    res = fit(variant, X, y, config.section(params, "gp", variant), seed=params["seed"])
+def train_model(frame, variant, params, where, warm=None):
+    """A GP of ``variant`` trained on the discrepancies ``frame`` (sized and checked first); ``(gp, estimate)``.
+
+    ``warm`` (a PortableGP and a number of steps) starts the optimiser at that GP's
+    hyperparameters instead of ``gp.<variant>.init`` and runs that many steps.
+    """
+    p = config.section(params, "gp", variant)
+    X, y, _, est = planned(variant, frame, p, params, where, timed=False, level=logging.DEBUG)
+    if warm is not None:
+        start, steps = warm
+        p = dict(p, iterations=int(steps), init={"outputscale": start.outputscale, "noise": start.noise,
+                                                  "lengthscale": float(start.lengthscale[0]) if not p.get("ard")
+                                                  else list(start.lengthscale)})
+    res = fit(variant, X, y, p, seed=params["seed"])
     return to_portable(variant, res.model, res.likelihood, X), est
 
 
 def train_job(job):
-    """One model of the stage, as an independent task: ``job = (name, runs, source, variant, all_splits, params)``.
+    """One model of the stage, as an independent task: ``job = (name, runs, source, variant, all_splits, params,
+    warm)`` (``warm``: see :func:`train_model`).
 
     Returns the trained GP, its size estimate and, for a plant with ``montecarlo.plant_gp.form: grid``,
     its table and the table's error; for a fold's controller, the AR(1) fit of its residuals on the
@@ -79,12 +93,12 @@ def train_job(job):
     """
     import torch
 
-    name, part, source, variant, all_splits, params = job
+    name, part, source, variant, all_splits, params, warm = job
     threads = torch.get_num_threads()
     torch.set_num_threads(1)   # one thread per task wherever it runs: the same numbers with any montecarlo.workers
     try:
         frame = discrepancies(part, load_arx(source=source), params, all_splits)
-        gp, est = train_model(frame, variant, params, f"plant_models {name}")
+        gp, est = train_model(frame, variant, params, f"plant_models {name}", warm=warm)
         out = {"gp": gp, "estimate": est}
         form = plant_gp_form(params)
         if name.endswith("/controller"):
@@ -140,7 +154,14 @@ def main(params):
              sizes[largest].line())
     # the largest first, so that the long ones do not end the stage alone on one worker
     order = sorted(range(len(jobs)), key=lambda k: -sizes[jobs[k][0]].n)
-    tasks = [(*jobs[k], params) for k in order]
+    # k-fold controllers (many drivers) hold 90 % of the data of the study's controller GP: they start at
+    # its hyperparameters and take mismatch_gp.kfold_iterations steps
+    steps = variants.get("kfold_iterations")
+    warm = None
+    if steps and any(len(h) > 1 for h in held.values()):
+        warm = (load_gp(variants["controller"]), int(steps))
+    tasks = [(*jobs[k], params, warm if jobs[k][0].endswith("/controller") and len(held[jobs[k][0].split("/")[1]]) > 1
+              else None) for k in order]
     with Staged() as out:
         done = {}
         for n, result in progress(map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),

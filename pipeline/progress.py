@@ -24,6 +24,10 @@ class LogLines(tqdm):
         kwargs.update(mininterval=LOG_INTERVAL, maxinterval=LOG_INTERVAL, miniters=1, leave=False, disable=False)
         super().__init__(*args, file=_Discard(), **kwargs)
 
+    def set_postfix(self, ordered_dict=None, refresh=True, **kwargs):
+        """Record the postfix for the next line without writing one (a fit sets it every step)."""
+        super().set_postfix(ordered_dict, refresh=False, **kwargs)
+
     def display(self, msg=None, pos=None):
         if self.n and not self.disable:
             log.info("%s", self.line())

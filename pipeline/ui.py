@@ -19,8 +19,7 @@ from pathlib import Path
 
 from pipeline import tracking
 from pipeline.errors import PipelineError
-
-GP_VARIANTS = ("exact", "sparse", "svgp")
+from pipeline.gp.size import VARIANTS as GP_VARIANTS
 
 
 def runs_url(base, experiment_id, view=None):

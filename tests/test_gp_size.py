@@ -146,9 +146,14 @@ def test_a_gp_that_cannot_fit_is_refused_at_once_and_nothing_is_touched(workspac
     assert lines[0].startswith("error: train_gp@exact: exact on ")
     assert "resources.memory_gb" in lines[0]
     assert "GiB" in lines[0] and "the budget is 0.1 GiB" in lines[0] 
-    assert seconds < 5.0 + 3.0   # the refusal itself (no timing probes); the rest is starting Python and torch
     assert earlier.read_text() == '{"earlier": true}'
     assert not (work / "reports" / "metrics" / "gp" / "exact.json").exists()
+    # refused before torch, gpytorch or mlflow are imported (what makes it take about a second)
+    probe = ("import sys; from pipeline import cli; rc = cli.main(['-q', 'train_gp', '--variant', 'exact']); "
+             "print(rc, sorted(m for m in ('torch', 'gpytorch', 'mlflow') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", probe], cwd=work, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONPATH": str(REPO)})
+    assert out.stdout.split("\n")[0] == "1 []", out.stdout + out.stderr
 
 
 def test_exact_gp_on_a_subset_says_so_in_its_metrics(workspace, monkeypatch):

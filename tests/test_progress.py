@@ -12,8 +12,9 @@ def test_in_a_log_a_long_step_writes_a_line_at_most_once_an_interval(caplog, mon
     monkeypatch.setattr(progress, "_is_terminal", lambda: False)
     with caplog.at_level("INFO", logger="pipeline.progress"):
         bar = progress.progress(total=10, desc="train exact", unit="it")
-        for _ in range(10):
+        for i in range(10):
             time.sleep(0.06)
+            bar.set_postfix(loss=f"{i:.4f}")   # what a fit does every step: no line of its own
             bar.update(1)
         bar.close()
     lines = [r.getMessage() for r in caplog.records if r.name == "pipeline.progress"]

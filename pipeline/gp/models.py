@@ -6,7 +6,7 @@ isotropic one) and is rebuilt from :func:`build` plus its ``state_dict``.
 
 import gpytorch
 
-VARIANTS = ("exact", "sparse", "svgp")
+from pipeline.gp.size import VARIANTS  # noqa: F401  (re-exported)
 
 
 def se_kernel(ard, n_inputs=2):

@@ -83,6 +83,10 @@ def _duration(seconds):
     return f"{seconds / 3600:.1f} h"
 
 
+#: The GP variants (defined here, torch-free, so that sizing and refusing need no torch import).
+VARIANTS = ("exact", "sparse", "svgp")
+
+
 def svgp_epochs(n, p):
     """Epochs the svgp variant runs on ``n`` rows: ``epochs``, fewer when that would exceed ``max_steps``.
 

@@ -8,14 +8,14 @@
     leave one driver out: the plant is that driver's own TF (``identify``'s
     per-driver fit) with a GP trained on that driver's runs only; the controller
     gets the TF fitted to every other driver and a GP
-    (``montecarlo.mismatch_gp.controller``) trained on their runs.
+    (``montecarlo.mismatch_gp.controller``) trained on their runs.  With more than
+    ``identify.groups.kfold_above`` drivers there is one controller per k-fold; it
+    starts at the hyperparameters of the study's ``models/gp/<controller>`` (trained
+    on the train runs by ``train_gp``) and takes ``mismatch_gp.kfold_iterations``
+    optimiser steps.
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
-With more than ``identify.groups.kfold_above`` drivers the controllers are one per
-k-fold; each starts at the hyperparameters of the study's ``models/gp/<controller>``
-(trained on the train runs by ``train_gp``) and takes ``mismatch_gp.kfold_iterations``
-optimiser steps.
 ``residuals.json``
     the controllers' model of the HV's deviation: the AR(1) fit of their GP's
     standardised one-step residuals (``pooled`` and per driver, with intervals), and

@@ -15,19 +15,35 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import torch
 
-from pipeline import config, plots, tracking
+from pipeline import config, tracking
 from pipeline.artifacts import load_arx
 from pipeline.atomic import Staged, file_digest
 from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import INPUTS, TARGET
 from pipeline.gp.evaluate import one_step, score_run, summarise
-from pipeline.gp.export import to_portable
-from pipeline.gp.models import VARIANTS
-from pipeline.gp.train import device_of, fit, hyperparameters
+from pipeline.gp.size import VARIANTS
 from pipeline.progress import progress
 from pipeline.training import planned
+
+# torch, gpytorch, matplotlib and mlflow are imported once the size check has passed: a configuration
+# that cannot fit is refused without paying for them
+
+
+def state_dict_bytes(module):
+    """``module.state_dict()`` as ``torch.save`` bytes, the same for the same weights.
+
+    Saved through a buffer: saved to a path, the archive is named after the file, and the
+    temporary name of an atomic write made every ``state_dict.pt`` differ (so that DVC reran
+    everything downstream of an unchanged model).
+    """
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(module.state_dict(), buf)
+    return buf.getvalue()
 
 
 def latency(gp, a, repeats):
@@ -100,13 +116,17 @@ def main(params, variant):
         raise PipelineError(f"unknown GP variant {variant!r}; use one of {', '.join(VARIANTS)}")
     p = config.section(params, "gp", variant)
     seed = params["seed"]
+    frame = pd.read_parquet(config.DISCREPANCY)
+    table = pd.read_parquet(config.RUNS)
+    X, y, index, est = planned(variant, frame, p, params, f"train_gp@{variant}")
+    from pipeline import plots
+    from pipeline.gp.export import to_portable
+    from pipeline.gp.train import device_of, fit, hyperparameters
+
     try:
         device_of(p)
     except ValueError as e:
         raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
-    frame = pd.read_parquet(config.DISCREPANCY)
-    table = pd.read_parquet(config.RUNS)
-    X, y, index, est = planned(variant, frame, p, params, f"train_gp@{variant}")
     arx = load_arx(params)
     res = fit(variant, X, y, p, seed=seed, progress=progress)
     gp = to_portable(variant, res.model, res.likelihood, X)
@@ -124,8 +144,8 @@ def main(params, variant):
     fig_dir = config.FIGURES / "gp" / variant
     metrics_path = config.GP_METRICS_DIR / f"{variant}.json"
     with Staged() as out:
-        torch.save(res.model.state_dict(), out.path(out_dir / "state_dict.pt"))
-        torch.save(res.likelihood.state_dict(), out.path(out_dir / "likelihood_state_dict.pt"))
+        out.path(out_dir / "state_dict.pt").write_bytes(state_dict_bytes(res.model))
+        out.path(out_dir / "likelihood_state_dict.pt").write_bytes(state_dict_bytes(res.likelihood))
         with open(out.path(out_dir / "rebuild.npz"), "wb") as f:
             inducing = gp.Z if variant != "exact" else np.empty((0, X.shape[1]))
             np.savez(f, train_x=X, train_y=y, inducing=inducing)

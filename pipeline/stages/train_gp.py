@@ -17,7 +17,6 @@ import numpy as np
 import pandas as pd
 
 from pipeline import config, tracking
-from pipeline.artifacts import load_arx
 from pipeline.atomic import Staged, file_digest
 from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import INPUTS, TARGET
@@ -26,8 +25,8 @@ from pipeline.gp.size import VARIANTS
 from pipeline.progress import progress
 from pipeline.training import planned
 
-# torch, gpytorch, matplotlib and mlflow are imported once the size check has passed: a configuration
-# that cannot fit is refused without paying for them
+# torch, gpytorch, python-control, matplotlib and mlflow are imported once the size check has passed
+# (and the runs table read): a configuration that cannot fit is refused without paying for them
 
 
 def state_dict_bytes(module):
@@ -117,9 +116,10 @@ def main(params, variant):
     p = config.section(params, "gp", variant)
     seed = params["seed"]
     frame = pd.read_parquet(config.DISCREPANCY)
-    table = pd.read_parquet(config.RUNS)
     X, y, index, est = planned(variant, frame, p, params, f"train_gp@{variant}")
+    table = pd.read_parquet(config.RUNS)
     from pipeline import plots
+    from pipeline.artifacts import load_arx
     from pipeline.gp.export import to_portable
     from pipeline.gp.train import device_of, fit, hyperparameters
 

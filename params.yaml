@@ -248,6 +248,8 @@ montecarlo:
   plant_gp:                 # how the plant HV's GP is evaluated at every step
     form: grid              # grid: mean and variance tabulated and interpolated (error in models/plants/summary.json) | exact
     spacing: 0.1            # m/s between grid lines
+    tolerance: 0.01         # m/s: a plant whose mean interpolation error exceeds it gets half the spacing (at most `halvings` times)
+    halvings: 2
     margin: 8.0             # lengthscales of grid beyond the GP's support points (exact prediction outside)
   scenarios: [constant, braking]
   controllers: [nominal, gp, gp_ar1, csm]

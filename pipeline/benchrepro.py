@@ -103,11 +103,16 @@ def _commit():
     return res.stdout.strip() or None
 
 
-def main(params, output, dvc="dvc", interval=0.25):
-    """Measure every stage ``dvc repro`` would run; returns the record written to ``output``."""
+def main(params, output, dvc="dvc", interval=0.25, stages=None):
+    """Measure every stage (or those named in ``stages``, in dvc order); returns the record written to ``output``."""
     from pipeline import config
 
     names = stage_order(dvc)
+    if stages:
+        unknown = sorted(set(stages) - set(names))
+        if unknown:
+            raise PipelineError(f"bench-repro: no stage {', '.join(unknown)} in dvc.yaml")
+        names = [n for n in names if n in set(stages)]
     record = {"dataset": config.dataset(params)["name"], "commit": _commit(), "machine": {
         "cpus": os.cpu_count(), "python": platform.python_version(), "node": platform.node()},
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "stages": []}

@@ -141,6 +141,8 @@ def build_parser():
                                            "stage's wall time and peak memory")
     b.add_argument("--output", default=None, metavar="PATH",
                    help="JSON record (default reports/benchmarks/repro_<dataset>.json)")
+    b.add_argument("--stage", action="append", dest="stages", metavar="NAME",
+                   help="measure only this stage (repeatable; its inputs must exist), e.g. --stage plant_models")
     return p
 
 
@@ -183,7 +185,7 @@ def run(args):
     if args.command == "bench-repro":
         bench = importlib.import_module("pipeline.benchrepro")
         out = args.output or f"reports/benchmarks/repro_{config.dataset(params)['name']}.json"
-        bench.main(params, out)
+        bench.main(params, out, stages=args.stages)
         print(f"wrote {out}")
         return 0
     if args.command == "make-default-data":

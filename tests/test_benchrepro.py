@@ -49,3 +49,7 @@ def test_stages_are_timed_and_their_memory_measured_in_dvc_order(repo):
     assert (repo / "b.txt").read_text() == "a"
     assert "| first |" in benchrepro.table(record)
     assert benchrepro.stage_order() == ["first", "second", "broken"]
+    only = benchrepro.main(params, repo / "second.json", interval=0.05, stages=["second"])
+    assert [s["stage"] for s in only["stages"]] == ["second"] and only["stages"][0]["returncode"] == 0
+    with pytest.raises(PipelineError, match="no stage third"):
+        benchrepro.main(params, repo / "x.json", stages=["third"])

@@ -222,3 +222,17 @@ def test_bounded_plant_grid_alone_stays_within_its_stated_error(tmp_path):
     with pytest.raises(ValueError, match="needs the exact GP"):
         tabulate(exact, spacing=0.5, margin=2.0)[0].save(tmp_path / "narrow.npz") or GriddedGP.load(
             tmp_path / "narrow.npz")
+
+
+def test_grid_spacing_is_halved_until_the_interpolation_error_is_within_tolerance():
+    from pipeline.gp.grid import tabulate_within
+
+    exact = make_exact_gp()
+    coarse = tabulate(exact, spacing=1.0)[1]
+    half = tabulate(exact, spacing=0.5)[1]
+    assert half.mean_max_abs < coarse.mean_max_abs
+    tol = (coarse.mean_max_abs + half.mean_max_abs) / 2            # met at 0.5, not at 1.0
+    grid, err = tabulate_within(exact, spacing=1.0, tolerance=tol)
+    assert err.spacing == 0.5 and err.mean_max_abs == half.mean_max_abs and err.mean_max_abs <= tol
+    assert tabulate_within(exact, spacing=1.0, tolerance=None)[1].spacing == 1.0
+    assert tabulate_within(exact, spacing=1.0, tolerance=0.0, halvings=1)[1].spacing == 0.5   # at most `halvings`

@@ -175,3 +175,34 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
                     offgrid_mean_bound=float(gp.outputscale * far * np.abs(gp.w).sum()),
                     offgrid_var_bound=float(len(Z) * gp.outputscale**2 * far**2 / gp.noise), table_bytes=grid.nbytes)
     return grid, err
+
+
+def tabulate_within(gp, spacing=0.1, margin=8.0, tolerance=None, halvings=2, probes=None):
+    """:func:`tabulate` at ``spacing``, halved (at most ``halvings`` times) until the mean error is within ``tolerance``.
+
+    A GP with a short lengthscale needs a finer grid than its neighbours (bicubic
+    interpolation error falls as ``(spacing / lengthscale)^4``); ``tolerance`` (m/s,
+    the largest error of the mean at the probe states) picks the spacing per GP.
+    ``None`` keeps ``spacing``.  The returned :class:`GridError` holds the spacing used.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pipeline.gp.portable import PortableGP
+    >>> Z = np.array([[10.0, 10.0], [12.0, 11.0]])
+    >>> K = np.exp(-0.5 * ((Z[:, None] - Z[None]) ** 2).sum(-1)) + 0.1 * np.eye(2)
+    >>> gp = PortableGP("exact", Z=Z, w=np.array([1.0, -1.0]), mean_constant=0.0, outputscale=1.0,
+    ...                 lengthscale=np.ones(2), noise=0.1, L=np.linalg.cholesky(K))
+    >>> coarse = tabulate(gp, spacing=0.4)[1]
+    >>> fine = tabulate_within(gp, spacing=0.4, tolerance=coarse.mean_max_abs / 2)[1]
+    >>> fine.spacing, fine.mean_max_abs < coarse.mean_max_abs / 2
+    (0.2, True)
+    """
+    grid, err = tabulate(gp, spacing=spacing, margin=margin, probes=probes)
+    for _ in range(int(halvings) if tolerance is not None else 0):
+        if err.mean_max_abs <= tolerance:
+            break
+        spacing = spacing / 2.0
+        grid, err = tabulate(gp, spacing=spacing, margin=margin, probes=probes)
+    return grid, err
+

@@ -30,8 +30,9 @@ Each model directory holds ``arx.json`` (eq. 3 coefficients) and the GP's
 ``portable.npz``/``portable.json``.  GP training data are every
 ``gp_data.subsample``-th sample of the group's runs (all splits).  With
 ``montecarlo.plant_gp.form: grid`` every plant's GP is also tabulated
-(``grid.npz``, :mod:`pipeline.gp.grid`) and the interpolation error measured
-at probe states goes into ``summary.json`` (``grids``).  The models are trained
+(``grid.npz``, :mod:`pipeline.gp.grid`; the spacing halved for a GP whose
+interpolation error would exceed ``montecarlo.plant_gp.tolerance``) and the error
+measured at probe states goes into ``summary.json`` (``grids``).  The models are trained
 as independent tasks on ``montecarlo.workers`` processes (:mod:`pipeline.parallel`),
 the largest first, each on one torch thread (so the numbers do not depend on the
 number of workers); they are written in a fixed order whatever finishes first.
@@ -48,7 +49,7 @@ from pipeline.atomic import Staged
 from pipeline.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
 from pipeline.gp.export import to_portable
-from pipeline.gp.grid import tabulate
+from pipeline.gp.grid import tabulate_within
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
 from pipeline.parallel import map_unordered
@@ -104,7 +105,8 @@ def train_job(job):
         if name.endswith("/controller"):
             out["ar1"] = ar1(list(standardised_residuals(frame, gp).values()))
         elif form["form"] == "grid":
-            out["grid"] = tabulate(gp, spacing=form["spacing"], margin=form["margin"])
+            out["grid"] = tabulate_within(gp, spacing=form["spacing"], margin=form["margin"],
+                                          tolerance=form.get("tolerance"), halvings=form.get("halvings", 2))
         return out
     finally:
         torch.set_num_threads(threads)
@@ -199,7 +201,8 @@ def main(params):
         out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
                                               "gp_dir": str(config.GP_MODELS / plant_gp)})
         if form["form"] == "grid":
-            grid, err = tabulate(own_gp, spacing=form["spacing"], margin=form["margin"])
+            grid, err = tabulate_within(own_gp, spacing=form["spacing"], margin=form["margin"],
+                                        tolerance=form.get("tolerance"), halvings=form.get("halvings", 2))
             grid.save(out.path(PLANTS / "own" / "grid.npz"))
             summary["grids"]["own"] = err.to_dict()
         summary["grids"] = dict(sorted(summary["grids"].items()))

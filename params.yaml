@@ -126,8 +126,8 @@ gp:
 
 bench_gp:
   # rows of the dense-vs-CG comparison: the exact variant's training rows, thinned (stratified by run)
-  # to at most this many, so that the comparison stays minutes on a large dataset
-  max_points: 3000
+  # to at most this many, so that the comparison stays minutes on a large dataset (G1: all 2,155)
+  max_points: 2500
 
 mpc:
   # Paper Sec. 4.1; T is sample_time.

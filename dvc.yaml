@@ -668,6 +668,7 @@ stages:
       - montecarlo.scenarios
       - montecarlo.controllers
       - montecarlo.include_noise
+      - montecarlo.hv_speed_limit
       - montecarlo.plants
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
@@ -760,6 +761,7 @@ stages:
       - montecarlo.chunk
       - montecarlo.plant_gp
       - montecarlo.include_noise
+      - montecarlo.hv_speed_limit
       - montecarlo.plants
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
@@ -852,6 +854,7 @@ stages:
       - montecarlo.plant_gp
       - montecarlo.plants
       - montecarlo.include_noise
+      - montecarlo.hv_speed_limit
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
       - mpc.variants
@@ -933,6 +936,7 @@ stages:
       - montecarlo.plant_gp
       - montecarlo.plants
       - montecarlo.include_noise
+      - montecarlo.hv_speed_limit
       - montecarlo.controllers
       - montecarlo.confidence
       - montecarlo.bootstrap_resamples
@@ -1015,6 +1019,7 @@ stages:
       - montecarlo.plant_gp
       - montecarlo.plants
       - montecarlo.include_noise
+      - montecarlo.hv_speed_limit
       - mpc.variants
       - montecarlo.controllers
     metrics:

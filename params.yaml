@@ -250,11 +250,12 @@ montecarlo:
     spacing: 0.1            # m/s between grid lines
     tolerance: 0.01         # m/s: a plant whose mean interpolation error exceeds it gets half the spacing (at most `halvings` times)
     halvings: 2
-    margin: 8.0             # lengthscales of grid beyond the GP's support points (exact prediction outside)
+    margin: 8.0             # lengthscales of grid beyond the GP's support points (the GP's prior outside; exact if < 8)
   scenarios: [constant, braking]
   controllers: [nominal, gp, gp_ar1, csm]
   calibration: true         # count how the GP-MPCs' predicted HV positions met the realised ones
   include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
+  hv_speed_limit: 35.0      # m/s: the road's limit the plant HV obeys (as the AVs, mpc.v); null = none (README: Monte Carlo)
   plants:
     # model: own (the controller's ARX + the mpc.plant_gp GP) | leave_one_driver_out |
     #        fitted_tf (pooled fitted TF + its own GP, controller keeps hv_model.arx_source)
@@ -283,6 +284,7 @@ montecarlo:
     like_for_like: {profile: like_for_like, scenario: braking, plant: own}   # nominal and GP-MPC sharing one cost
     tightening: {plant: own}  # GP-MPC with the published standard-deviation tightening, every scenario
     prediction_start: {plants: [own, own_correlated], controllers: [nominal, gp]}   # measured start vs own ARX filter
+    speed_limit: {plants: [own_correlated, lodo_correlated], controllers: [nominal, gp, gp_ar1], limit: null}  # vs hv_speed_limit
   bench:                    # bench_montecarlo: throughput; bench_scale: one large configuration, streamed
     rollouts: 100
     repeats: 3

@@ -128,11 +128,12 @@ def chunked(indices, chunk):
 
 
 def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None, profile=None, label=None,
-               calibrate=False, **overrides):
+               calibrate=False, hv_speed_limit=study.KEEP, **overrides):
     """The :class:`Task` chunks of ``count`` rollouts of one configuration (the ``mpc`` and ``montecarlo`` params).
 
     ``profile`` (default ``mpc.profile``) and ``overrides`` set the controller (:func:`pipeline.study.mpc_settings`)
     and the plant's conventions; ``label`` names the configuration in the results (default: the controller).
+    The plant's HV obeys ``montecarlo.hv_speed_limit`` unless ``hv_speed_limit`` says otherwise (``None``: no limit).
     Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).
     """
     mc = config.section(params, "montecarlo")
@@ -142,7 +143,8 @@ def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chun
     plant = mc["plants"][plant_name]
     if p_def is not None:
         overrides["p_def"] = float(p_def)
-    options = study.plant_options(params, profile)
+    options = dataclasses.replace(study.plant_options(params, profile),
+                                  v_max=study.hv_speed_limit(params, hv_speed_limit))
     folds = study.plant_folds(params, plant)
     segments = tuple(tuple(x) for x in study.scenario_segments(params, scenario))
     tasks = []

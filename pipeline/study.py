@@ -100,6 +100,9 @@ def controller_variant(params, name, fold=None):
     return kind, v
 
 
+KEEP = object()   # "use the params' value" where None has a meaning of its own
+
+
 def plant_options(params, profile=None):
     """:class:`PlantOptions` of the profile (``mpc.profile`` or ``profile``): eq. (13) unless it says otherwise."""
     name, prof = profile_of(params, profile)
@@ -107,6 +110,21 @@ def plant_options(params, profile=None):
         return PlantOptions(**(prof.get("plant", {}) or {}))
     except (TypeError, ValueError) as exc:
         raise PipelineError(f"params.yaml: mpc.profiles.{name}.plant: {exc}") from None
+
+
+def hv_speed_limit(params, limit=KEEP):
+    """The Monte-Carlo plants' HV speed limit in m/s (``montecarlo.hv_speed_limit``, or ``limit``; ``None``: inf)."""
+    raw = config.section(params, "montecarlo", "hv_speed_limit") if limit is KEEP else limit
+    if raw is None:
+        return float("inf")
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not value > 0.0:
+        raise PipelineError(f"params.yaml: montecarlo.hv_speed_limit = {raw!r}; needs a speed in m/s > 0, "
+                            "or null for none")
+    return value
 
 
 def scenario_segments(params, scenario):

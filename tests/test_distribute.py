@@ -126,3 +126,19 @@ def test_calibration_sums_do_not_depend_on_the_order_results_arrive(models, tmp_
     assert sums[0].shape[0] >= 3 and sums[0][0].sum() > 0
     for s in sums[1:]:
         assert np.array_equal(s, sums[0])   # bit for bit: summed in task order whatever the arrival order
+
+
+@pytest.mark.parametrize("value, expected", [(35.0, 35.0), (30, 30.0), (None, np.inf)])
+def test_hv_speed_limit_of_the_params(value, expected):
+    from pipeline import study
+    assert study.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}}) == expected
+    assert study.hv_speed_limit({"montecarlo": {"hv_speed_limit": 35.0}}, value) == expected   # an override wins
+
+
+@pytest.mark.parametrize("value", [0.0, -3.0, "fast", [35.0]])
+def test_bad_hv_speed_limit_is_a_one_line_params_error(value):
+    from pipeline import study
+    from pipeline.errors import PipelineError
+    with pytest.raises(PipelineError, match=r"^params.yaml: montecarlo.hv_speed_limit = .*; needs a speed") as e:
+        study.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}})
+    assert "\n" not in str(e.value)

@@ -9,6 +9,7 @@ from pipeline.gp.portable import PortableGP
 from pipeline.hv.tf import HumanTF
 from pipeline.mpc.closed_loop import (
     Plant,
+    PlantOptions,
     initial_positions,
     make_controller,
     run,
@@ -160,6 +161,28 @@ def test_lockstep_rollouts_equal_one_at_a_time_bit_for_bit(kind):
         for key in ("acc", "p_av", "ph", "vh", "slack_sum", "iterations"):
             np.testing.assert_array_equal(alone[key][0], batch[key][i], err_msg=f"{kind} rollout {i} {key}")
     assert not np.array_equal(batch["ph"][0], batch["ph"][1])
+
+
+def test_speed_limit_clamps_the_actual_hv_velocity_and_nothing_else():
+    """An HV bounded at v_max drives min(v_max, the unbounded HV's velocity), step by step, on the same draws."""
+    gp, T, v_max = make_exact_gp(), 0.1, 24.0
+    plants = [Plant(ARX, gp, T, [40.0, 20.0], 0.0, rngs=rngs(range(3), seed=5), correlation=0.98,
+                    options=PlantOptions(v_max=limit)) for limit in (np.inf, v_max)]
+    free, bounded = plants
+    acc = np.column_stack([np.full(3, 1.5), np.full(3, 1.5)])
+    p_h, clamped = bounded.p_h.copy(), 0
+    for k in range(300):                          # the AVs accelerate to 45 m/s: the HV follows beyond v_max
+        v_free = free.vh_actual
+        np.testing.assert_array_equal(bounded.vh_actual, np.minimum(v_free, v_max))
+        np.testing.assert_array_equal(bounded.vh_hist, free.vh_hist)       # the ARX never sees the clamp
+        np.testing.assert_allclose(bounded.p_h, p_h, rtol=0, atol=1e-9)
+        p_h = p_h + T * np.minimum(v_free, v_max)
+        clamped += int((v_free > v_max).sum())
+        for plant in plants:
+            plant.step(acc)
+    assert clamped > 100 and free.vh_actual.max() > v_max + 5.0
+    with pytest.raises(ValueError, match="v_max"):
+        PlantOptions(v_max=0.0)
 
 
 def test_batched_plant_gp_equals_the_per_state_gp():

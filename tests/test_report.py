@@ -28,7 +28,8 @@ def test_report_has_every_section_and_the_paper_numbers(work):
                     "## Safety under uncertain and mismatched drivers",
                     "### Does the chance constraint hold for correlated and unseen drivers?", "**Calibration**",
                     "## What the controller measures: where the HV prediction starts",
-                    "## The published closed loop and what the paper's tables compared", "**Tightening units**"):
+                    "## The published closed loop and what the paper's tables compared", "**Tightening units**",
+                    "**What the HV's speed limit changes**"):
         assert heading in text
     gp = json.loads((tmp / "reports/metrics/gp.json").read_text())
     assert f"{gp['exact']['rmse_arx_gp_mean']:.3f}" in text

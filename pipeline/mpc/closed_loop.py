@@ -24,7 +24,11 @@ that are independent (``correlation = 0``) or a stationary AR(1) sequence
 ``z_k = rho z_{k-1} + sqrt(1 - rho^2) e_k`` (temporally correlated human
 deviations).  Each rollout's ``e_k`` are the consecutive standard normals of
 its own generator, whatever the batch.  Without generators, or with zero
-variance, the plant is the deterministic eq. (13).
+variance, the plant is the deterministic eq. (13).  The Monte-Carlo plants also
+bound the HV's actual velocity by the road's speed limit
+(``PlantOptions.v_max``, ``montecarlo.hv_speed_limit``): a deviation that
+persists for seconds would otherwise let the simulated human drive faster than
+any driver in the data and than the AVs may, which no controller can keep ahead of.
 
 :class:`PlantOptions` select conventions other than eq. (13) as printed, e.g.
 those of the published simulation script (``pipeline/mpc/closed_loop.py``
@@ -62,6 +66,9 @@ class PlantOptions:
         The HV velocity in the GP's input: the ARX state (eq. 13) or the actual velocity.
     position_update : {"previous", "new"}
         ``p^H_{k+1} = p^H_k + T v~_k`` (eq. 13b, as the AVs) or ``+ T v~_{k+1}`` (the published script).
+    v_max : float
+        The road's speed limit that the HV obeys: ``v~_k`` is clamped to ``[0, v_max]`` (eq. 13a clamps
+        at zero only; default ``inf``).  The ARX states are not clamped (they never see ``v~``).
 
     The controller is always given what a sensor measures: the AV states, the HV position and the
     HV's actual velocities (how it uses them is ``Settings.prediction_start``).
@@ -70,8 +77,11 @@ class PlantOptions:
     av_delay: int = 0
     gp_input: str = "arx"
     position_update: str = "previous"
+    v_max: float = np.inf
 
     def __post_init__(self):
+        if not float(self.v_max) > 0.0:
+            raise ValueError(f"plant option v_max = {self.v_max!r}; needs a speed limit > 0 (inf: none)")
         for name, allowed in (("av_delay", (0, 1)), ("gp_input", ("arx", "measured")),
                               ("position_update", ("previous", "new"))):
             if getattr(self, name) not in allowed:
@@ -108,7 +118,7 @@ class Plant:
     vl_hist : ndarray (B, 4)
         Last-AV velocities ``v^{N_a}_{k-1}, ..., v^{N_a}_{k-4}``.
     vh_actual : ndarray (B,)
-        ``v~_k = max(0, v^H_k + mu(v^H_{k-1}, v^{N_a}_{k-1}) [+ draw])`` (13a).
+        ``v~_k = max(0, v^H_k + mu(v^H_{k-1}, v^{N_a}_{k-1}) [+ draw])`` (13a), at most ``options.v_max``.
     var : ndarray (B,)
         The GP latent variance behind ``v~_k``.
     """
@@ -156,7 +166,8 @@ class Plant:
                 rho = self.correlation
                 self.z = e if self.z is None else rho * self.z + np.sqrt(1.0 - rho * rho) * e
                 corr = corr + np.sqrt(var + (self.gp.noise if self.include_noise else 0.0)) * self.z
-        self.vh_actual = np.maximum(0.0, self.vh_hist[:, 0] + corr)
+        v = np.maximum(0.0, self.vh_hist[:, 0] + corr)
+        self.vh_actual = v if self.options.v_max == np.inf else np.minimum(v, self.options.v_max)
         self.var = var
 
     def measure(self, v_ref):

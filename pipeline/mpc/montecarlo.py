@@ -117,7 +117,9 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0, v_max=None):
         The chance constraint's target probability, compared with the delivered ones.
     v_max : float, optional
         The AVs' speed limit: collisions in which the HV drove faster are counted
-        (``collisions_hv_beyond_v_max``; no AV could have kept ahead).
+        (``collisions_hv_beyond_v_max``; no AV could have kept ahead), and the rollouts whose HV
+        reached it (``rollouts_hv_at_v_max``) with their share of all steps below Delta
+        (``violation_share_hv_at_v_max``; 0 when no step is below).
 
     Returns
     -------
@@ -152,6 +154,10 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0, v_max=None):
     if "hv_speed_max" in col and v_max is not None:
         hit = col["collision"] > 0
         out["collisions_hv_beyond_v_max"] = int((hit & (col["hv_speed_max"] > v_max)).sum())
+        at = col["hv_speed_max"] >= v_max * (1.0 - 1e-12)
+        short = 1.0 - col["frac_steps_gap_ok"]
+        out["rollouts_hv_at_v_max"] = int(at.sum())
+        out["violation_share_hv_at_v_max"] = float(short[at].sum() / short.sum()) if short.sum() > 0 else 0.0
     if "ipopt_fallbacks" in col:
         out["ipopt_fallbacks"] = int(col["ipopt_fallbacks"].sum())
         out["qp_iterations_mean"] = float(col["qp_iterations_mean"].mean())

@@ -143,6 +143,7 @@ def main(params):
                    "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
                    "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(params),
                    "correlation": {p: plant_correlation(d) for p, d in mc["plants"].items()},
+                   "hv_speed_limit": mc["hv_speed_limit"], "v_max": v_max,
                    "delta": config.section(params, "mpc", "delta"), "p_def": p_def,
                    "solver": config.section(params, "mpc", "solver", "name"), "controllers": list(mc["controllers"]),
                    "calibration": {"band": float(norm.ppf(p_def)), "per": calibration_table(c.calibration)},
@@ -207,7 +208,8 @@ def main_sweep(params):
         c = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), steps_of(params), mc["workers"], mc["backend"],
                         budget=budget(params),
                         desc="p_def sweep", scheduler=mc.get("scheduler"))
-        curves = {name: {f"{p_def:g}": summarise_group(g, mc, params["seed"])
+        v_max = config.section(params, "mpc", "v")[1]
+        curves = {name: {f"{p_def:g}": summarise_group(g, mc, params["seed"], v_max)
                          for p_def, g in c.frame[c.frame.controller == name].groupby("p_def", sort=True)}
                   for name in names}
         metrics = {"scenario": scenario, "plant": plant, "rollouts": sw["rollouts"], "gp": curves.get("gp", {}),
@@ -237,7 +239,9 @@ def main_profiles(params):
     the GP-MPC with the standard-deviation tightening on one plant in every scenario, beside the variance
     form: its margin and P(step).  ``montecarlo.compare.prediction_start``: nominal and GP-MPC predicting
     from the measured HV velocities instead of their own ARX filter, on the listed plants in every scenario,
-    with the accuracy of their predicted HV positions over the horizon.
+    with the accuracy of their predicted HV positions over the horizon.  ``montecarlo.compare.speed_limit``: the
+    listed controllers and plants with another HV speed limit (``limit``, null: none) beside
+    ``montecarlo.hv_speed_limit`` (today's run): what bounding the simulated human changes.
     """
     mc = config.section(params, "montecarlo")
     cmp_ = mc["compare"]
@@ -251,10 +255,15 @@ def main_profiles(params):
     tasks += [t for scenario in mc["scenarios"] for plant in ps["plants"] for c in ps["controllers"]
               for t in make_tasks(params, scenario, plant, c, n, label=f"{c}@measured", calibrate=True,
                                   prediction_start="measured")]
+    sl = cmp_["speed_limit"]
+    other = "unbounded" if sl["limit"] is None else f"limit={sl['limit']:g}"
+    tasks += [t for scenario in mc["scenarios"] for plant in sl["plants"] for c in sl["controllers"]
+              for t in make_tasks(params, scenario, plant, c, n, label=f"{c}@{other}", hv_speed_limit=sl["limit"])]
     with Staged() as out:
         c = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), steps_of(params), mc["workers"],
                         mc["backend"], desc="profiles", scheduler=mc.get("scheduler"))
-        res, cal = summaries(c.frame, mc, params["seed"]), calibration_table(c.calibration)
+        v_max = config.section(params, "mpc", "v")[1]
+        res, cal = summaries(c.frame, mc, params["seed"], v_max), calibration_table(c.calibration)
         today = {k: base["results"][lf["scenario"]][lf["plant"]][k] for k in ("nominal", "gp")}
         shared = {k: res[lf["scenario"]][lf["plant"]][f"{k}@{lf['profile']}"] for k in ("nominal", "gp")}
 
@@ -275,6 +284,12 @@ def main_profiles(params):
                    "tightening": {"plant": tg["plant"], "p_def": config.section(params, "mpc", "p_def"),
                                   "scenarios": {s: {"variance": base["results"][s][tg["plant"]]["gp"],
                                                     "std": res[s][tg["plant"]]["gp@std"]} for s in mc["scenarios"]}},
-                   "prediction_start": {"plants": ps["plants"], "controllers": ps["controllers"], "results": start}}
+                   "prediction_start": {"plants": ps["plants"], "controllers": ps["controllers"], "results": start},
+                   "speed_limit": {"plants": sl["plants"], "controllers": sl["controllers"],
+                                   "limit": mc["hv_speed_limit"], "other": sl["limit"],
+                                   "results": {s: {p: {k: {"limit": base["results"][s][p][k],
+                                                           "other": res[s][p][f"{k}@{other}"]}
+                                                       for k in sl["controllers"]} for p in sl["plants"]}
+                                               for s in mc["scenarios"]}}}
         out.json(config.MONTECARLO_PROFILES_METRICS, metrics)
     return metrics

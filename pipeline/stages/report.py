@@ -360,7 +360,7 @@ def ci(m, nd=2, pct=False):
     return f"{fmt(k * m['value'], nd)} [{fmt(k * m['ci_low'], nd)}, {fmt(k * m['ci_high'], nd)}]{unit}"
 
 
-def section_montecarlo(mc, sweep, bench, scale, params):
+def section_montecarlo(mc, sweep, bench, scale, params, mcp):
     p = config.section(params, "montecarlo")
     res = mc.get("results")
     p_def, delta = mc.get("p_def"), mc.get("delta")
@@ -372,7 +372,8 @@ def section_montecarlo(mc, sweep, bench, scale, params):
              f"({'latent + noise' if p['include_noise'] else 'latent'} variance) each step; plants: "
              + "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)})"
                          for name, d in p["plants"].items())
-             + ". All controllers face the same draws. Intervals are "
+             + ". All controllers face the same draws. " + speed_limit_text(mc.get("hv_speed_limit"), mc.get("v_max"))
+             + " Intervals are "
              f"{int(100 * p['confidence'])} %: {mc.get('ci_method')}. Gap statistics leave out the first "
              f"{config.section(params, 'mpc', 'exclude_start')} s. *P(step)*: share of steps with HV-AV gap >= "
              f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
@@ -396,7 +397,10 @@ def section_montecarlo(mc, sweep, bench, scale, params):
                                f"{ci(g['collision_rate'], 1, pct=True)}"
                                + (f" ({beyond} of {g['collision_rate']['count']} with the HV faster than the AVs' "
                                   "speed limit, which no AV can keep ahead of)" if g["collision_rate"]["count"] and beyond
-                                  is not None else "") + f"; AV1 distance {ci(g['distance_av1'], 1)} m.")
+                                  is not None else "") + f"; AV1 distance {ci(g['distance_av1'], 1)} m"
+                               + (f"; the HV reached the AVs' speed limit in {g['rollouts_hv_at_v_max']} rollouts, which "
+                                  f"hold {fmt(100 * g['violation_share_hv_at_v_max'], 0)} % of the steps below Delta"
+                                  if g.get("rollouts_hv_at_v_max") else "") + ".")
         parts += [f"### {scenario}", "",
                   table(["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
                          "min gap median m", "AV1 distance m", "slack (sum)"], rows), "",
@@ -418,6 +422,7 @@ def section_montecarlo(mc, sweep, bench, scale, params):
               "as an AR(1) process whose coefficient it estimates from its own training data (for the leave-one-"
               "driver-out folds from the other drivers only), conditions on the deviation it has just measured and "
               "includes the observation noise (`pipeline/mpc/chance.py`). Per plant:", "", *answers, "",
+              *speed_limit_comparison(mcp.get("speed_limit"), mcp.get("rollouts")),
               "**Calibration** of the predicted HV position over the horizon: the share of realised positions beyond "
               f"the bound mean + {fmt(cal['band'], 3)} sd the chance constraint allowed for (should be "
               f"{fmt(1 - p_def, 2)}), the coverage of the two-sided band (should be {fmt(2 * p_def - 1, 2)}) and the "
@@ -456,11 +461,38 @@ def section_montecarlo(mc, sweep, bench, scale, params):
     return "\n".join(parts)
 
 
+def speed_limit_text(limit, v_max):
+    if limit is None:
+        return "The plant HV has no speed limit (`montecarlo.hv_speed_limit: null`)."
+    return (f"The plant HV obeys the road's speed limit of {fmt(limit, 0)} m/s (`montecarlo.hv_speed_limit`; the AVs' "
+            f"limit is {fmt(v_max, 0)} m/s): its actual velocity is clamped to [0, {fmt(limit, 0)}] m/s.")
+
+
+def speed_limit_comparison(sl, rollouts):
+    """The table of ``montecarlo_profiles``' ``speed_limit``: the same controllers with another HV speed limit."""
+    name = {None: "none"}
+    rows = []
+    for sc, pls in sl["results"].items():
+        for pl, cs in pls.items():
+            for c, d in cs.items():
+                for key, limit in (("limit", sl["limit"]), ("other", sl["other"])):
+                    m = d[key]
+                    rows.append([sc, pl, c, name.get(limit, f"{fmt(limit, 0)} m/s"), ci(m["p_step_gap_ok"], 3),
+                                 ci(m["collision_rate"], 1, pct=True), str(m.get("collisions_hv_beyond_v_max", "n/a")),
+                                 ci(m["min_gap_p5"]), ci(m["distance_av1"], 1)])
+    return [f"**What the HV's speed limit changes** ({rollouts} rollouts per row; the same draws): a deviation that "
+            "persists for seconds (the correlated plants) lets an unbounded simulated human drive faster than any "
+            "driver in the data and than the AVs may; the AVs flee to their limit and the HV still closes in.", "",
+            table(["scenario", "plant", "controller", "HV speed limit", "P(step)", "collision rate",
+                   "collisions with HV beyond the AVs' limit", "min gap p5 m", "AV1 distance m"], rows), ""]
+
+
 def plant_gp_text(g):
     if g.get("form") != "grid":
         return "The plant GP is evaluated exactly at every step."
     return (f"The plant GP's mean and variance are tabulated on a {g['spacing']} m/s grid and interpolated "
-            f"(bicubic; exact off the grid): largest error at the probe states {g['mean_max_abs']:.1e} m/s in the "
+            "(bicubic; off the grid, `montecarlo.plant_gp.margin` lengthscales beyond the data, the GP's prior, "
+            f"or the exact GP for a margin below 8): largest error at the probe states {g['mean_max_abs']:.1e} m/s in the "
             f"mean and {g['var_max_abs']:.1e} m^2/s^2 in the variance over the plant models.")
 
 
@@ -481,7 +513,7 @@ def main(params):
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_gp(gp, variants, bench_gp), "", section_mpc(mpc, bench), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
-        section_montecarlo(mc, sweep, bench_mc, scale, params), "",
+        section_montecarlo(mc, sweep, bench_mc, scale, params, mcp), "",
     ]
     write_text(REPORT, "\n".join(parts))
     return REPORT

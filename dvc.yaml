@@ -179,6 +179,7 @@ stages:
         - pipeline/hv/tf.py
         - pipeline/metrics.py
         - pipeline/mlflow_gp.py
+        - pipeline/peak.py
         - pipeline/plots.py
         - pipeline/progress.py
         - pipeline/stages/__init__.py
@@ -622,6 +623,7 @@ stages:
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
       - pipeline/parallel.py
+      - pipeline/peak.py
       - pipeline/plots.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
@@ -716,6 +718,7 @@ stages:
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
       - pipeline/parallel.py
+      - pipeline/peak.py
       - pipeline/plots.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
@@ -808,6 +811,7 @@ stages:
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
       - pipeline/parallel.py
+      - pipeline/peak.py
       - pipeline/plots.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
@@ -896,6 +900,7 @@ stages:
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
       - pipeline/parallel.py
+      - pipeline/peak.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py
@@ -977,6 +982,7 @@ stages:
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
       - pipeline/parallel.py
+      - pipeline/peak.py
       - pipeline/progress.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py

@@ -8,12 +8,16 @@ these formulas without importing the training code.
 
 import os
 
+from pipeline.peak import proc_kib
+
 #: ``N x N`` float64 matrices alive at the peak of exact-GP training with dense Cholesky: measured
 #: 11.1 over a whole L-BFGS training and export on 5,000 rows of the large set (6.7-8.5 in single
-#: evaluations at N = 3000-6000), 14.7-21 at N = 1000-2000 (:data:`SMALL_N` and below, where it is
-#: small in bytes and the allocator's share is larger); the estimate takes the top of each range.
+#: evaluations at N = 3000-6000), at N = 1000 / 1500 / 2000 26.4-29.4 / 18.9-24.3 / 15.7-21.0 and at
+#: 2500 10.3 (six runs each, three optimiser steps; :data:`SMALL_N` and below, where it is small in bytes
+#: and the allocator's share is larger and varies from run to run); the estimate takes the top of each
+#: range from N = 1500 (at N = 1000, 240 MB, it may be short by 15 %).
 DENSE_COPIES = 11.0
-DENSE_COPIES_SMALL = 21.0
+DENSE_COPIES_SMALL = 25.0
 SMALL_N = 2500
 #: the same with gpytorch's conjugate gradients and Lanczos (no factor; measured 6.1-6.3 at N >= 4000).
 CG_COPIES = 6.5
@@ -32,13 +36,9 @@ def gib(n_bytes):
 
 def available_bytes():
     """Memory this machine can give now: ``MemAvailable`` of ``/proc/meminfo`` (physical memory elsewhere)."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) * 1024
-    except OSError:
-        pass
+    kib = proc_kib("/proc/meminfo", "MemAvailable")
+    if kib is not None:
+        return kib * 1024
     return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 

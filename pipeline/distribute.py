@@ -92,15 +92,24 @@ class TaskResult:
     calibration: np.ndarray = None   # (3, N) counts (pipeline.mpc.closed_loop.calibration) with Task.calibrate
 
 
+def _keeps(model, grid=True):
+    """What a worker keeps of ``model``'s GP: ``(grid path or None, whether it loads the GP itself)``.
+
+    The grid alone when there is one wide enough to predict the prior off it (no ``N x N`` factor);
+    a narrow grid and the GP for off the grid; the GP alone without a grid (or for a controller).
+    """
+    if grid and model.grid:
+        return model.grid, GriddedGP.needs_gp(model.grid)
+    return None, True
+
+
 def _gp(model, grid=True):
-    """The model's GP as a worker keeps it: the grid alone when there is one (no ``N x N`` factor), else the GP."""
+    """The model's GP as a worker keeps it (:func:`_keeps`), loaded once per process."""
     key = (model.gp_dir, model.grid if grid else None)
     if key not in _GPS:
-        if grid and model.grid:
-            exact = PortableGP.load(model.gp_dir) if GriddedGP.needs_gp(model.grid) else None
-            _GPS[key] = GriddedGP.load(model.grid, gp=exact)
-        else:
-            _GPS[key] = PortableGP.load(model.gp_dir)
+        table, with_gp = _keeps(model, grid)
+        exact = PortableGP.load(model.gp_dir) if with_gp else None
+        _GPS[key] = GriddedGP.load(table, gp=exact) if table else exact
     return _GPS[key]
 
 
@@ -286,19 +295,21 @@ class Collected:
 def worker_bytes(tasks):
     """Peak bytes of one worker that runs ``tasks``: a process plus every GP it loads and keeps.
 
-    A worker caches each GP it meets (plant and controller, one per fold).  A
-    plant on a grid keeps the table only (twice its file: the values and the
-    spline coefficients); an exact plant GP without one keeps its ``N x N``
-    factor; the rollouts' state is small.
+    A worker caches each GP it meets (plant and controller, one per fold), as
+    :func:`_keeps` says: a plant on a grid keeps the table (twice its file: the
+    values and the spline coefficients), an exact GP its ``N x N`` factor; the
+    rollouts' state is small.
     """
-    held = {}
+    held, seen = {}, set()
     for t in tasks:
         for m, grid in ((t.plant_model, True), (t.controller_model, False)):
-            if m is None or not m.gp_dir:
+            if m is None or not m.gp_dir or (m.gp_dir, m.grid if grid else None) in seen:
                 continue
-            if grid and m.grid and not GriddedGP.needs_gp(m.grid):
-                held[("grid", m.grid)] = 2 * Path(m.grid).stat().st_size
-            else:
+            seen.add((m.gp_dir, m.grid if grid else None))     # many tasks share a model: read its files once
+            table, with_gp = _keeps(m, grid)
+            if table:
+                held[("grid", table)] = 2 * Path(table).stat().st_size
+            if with_gp:
                 meta = json.loads((Path(m.gp_dir) / "portable.json").read_text())
                 held[("gp", m.gp_dir)] = size.exported_bytes(meta["variant"], meta.get("n_support", 0),
                                                              m=meta.get("n_support", 0))

@@ -14,7 +14,7 @@ from pipeline.gp.discrepancy import training_arrays
 log = logging.getLogger(__name__)
 
 
-def planned(variant, frame, p, params, where, timed=True, level=logging.INFO):
+def planned(variant, frame, p, params, where, timed=True, level=logging.INFO, knob=None):
     """The training rows of ``variant`` in ``frame`` (exact: ``max_points`` subset) and their size estimate.
 
     Parameters
@@ -32,6 +32,8 @@ def planned(variant, frame, p, params, where, timed=True, level=logging.INFO):
         Time two small evaluations to estimate the training time (under a second or two).
     level : int or None
         Logging level of the size line (``None``: not logged).
+    knob : str, optional
+        The params key that set ``p["max_points"]``, named in the subset line (default ``gp.<variant>.max_points``).
 
     Returns
     -------
@@ -58,6 +60,6 @@ def planned(variant, frame, p, params, where, timed=True, level=logging.INFO):
     if level is not None:
         log.log(level, "%s: %s", where, est.line(budget))
     if est.n < est.n_available and level is not None:
-        log.log(level, "%s: trains on a stratified subset of %d of %d points (gp.%s.max_points)", where, est.n,
-                 est.n_available, variant)
+        log.log(level, "%s: trains on a stratified subset of %d of %d points (%s)", where, est.n,
+                 est.n_available, knob or f"gp.{variant}.max_points")
     return X[index], y[index], index, est

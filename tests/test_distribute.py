@@ -142,3 +142,26 @@ def test_bad_hv_speed_limit_is_a_one_line_params_error(value):
     with pytest.raises(PipelineError, match=r"^params.yaml: montecarlo.hv_speed_limit = .*; needs a speed") as e:
         study.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}})
     assert "\n" not in str(e.value)
+
+
+def test_worker_memory_counts_each_model_once_and_a_narrow_grid_with_its_gp(models, tmp_path):
+    """Eight tasks over one controller and one plant: the two GPs and the plant's table, each counted once."""
+    import json
+    from pathlib import Path
+
+    from pipeline.gp import memory as size
+    cm, pm = models
+    tasks = tasks_of(models, count=8, chunk=1)
+    per, n_held = distribute.worker_bytes(tasks)
+
+    def exported(model):
+        meta = json.loads((Path(model.gp_dir) / "portable.json").read_text())
+        return size.exported_bytes(meta["variant"], meta["n_support"], m=meta["n_support"])
+    grid_file = Path(pm.grid).stat().st_size          # margin 2 < 8: the worker keeps the table and the exact GP
+    assert n_held == 3
+    assert per == size.PROCESS_BYTES + 2 * grid_file + exported(pm) + exported(cm)
+    wide = tmp_path / "wide.npz"
+    tabulate(make_exact_gp(), spacing=0.5, margin=8.0)[0].save(wide)
+    per_wide, n_wide = distribute.worker_bytes([dataclasses.replace(t, plant_model=dataclasses.replace(
+        pm, grid=str(wide))) for t in tasks])
+    assert n_wide == 2 and per_wide == size.PROCESS_BYTES + 2 * wide.stat().st_size + exported(cm)

@@ -5,7 +5,7 @@ import pytest
 
 from pipeline import config
 from pipeline.parallel import map_unordered
-from pipeline.stages.plant_models import train_job
+from pipeline.stages.plant_models import Job, train_job
 from tests.test_identify import five_drivers
 
 
@@ -16,12 +16,12 @@ def test_plant_and_controller_tasks_on_workers_equal_the_serial_ones():
     params["gp"]["sparse"] = dict(params["gp"]["sparse"], iterations=40, num_inducing=20)
     params["montecarlo"]["plant_gp"] = dict(params["montecarlo"]["plant_gp"], spacing=0.5)
     runs = five_drivers().assign(split="train")
-    jobs = [("lodo/D0/plant", runs[runs.driver == "D0"], "paper", "exact", True, params, None),
-            ("lodo/D1/plant", runs[runs.driver == "D1"], "paper", "exact", True, params, None),
-            ("lodo/D0/controller", runs[runs.driver != "D0"], "paper", "sparse", True, params, None)]
+    jobs = [Job("lodo/D0/plant", runs[runs.driver == "D0"], "paper", "exact", True, params),
+            Job("lodo/D1/plant", runs[runs.driver == "D1"], "paper", "exact", True, params),
+            Job("lodo/D0/controller", runs[runs.driver != "D0"], "paper", "sparse", True, params)]
     serial = dict(map_unordered(train_job, jobs, 1))
     parallel = dict(map_unordered(train_job, jobs, 2))
-    for n, (name, *_rest) in enumerate(jobs):
+    for n, name in enumerate(j.name for j in jobs):
         a, b = serial[n], parallel[n]
         for key in ("Z", "w", "lengthscale", "L", "A"):
             x, y = getattr(a["gp"], key), getattr(b["gp"], key)

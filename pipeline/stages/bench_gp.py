@@ -57,7 +57,8 @@ def main(params):
     arx = load_arx(params)
     limit = config.section(params, "bench_gp", "max_points")
     cap = min(limit, p["max_points"]) if p.get("max_points") and limit else (limit or p.get("max_points"))
-    X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, params, "bench_gp", timed=False)
+    knob = "bench_gp.max_points" if limit and cap == limit else "gp.exact.max_points"
+    X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, params, "bench_gp", timed=False, knob=knob)
     budget = size.budget_bytes(config.section(params, "resources", "memory_gb"))
     out = {"n_train": int(len(y)), "paths": {}}
     for path in PATHS:

@@ -40,6 +40,7 @@ number of workers); they are written in a fixed order whatever finishes first.
 
 import json
 import logging
+from dataclasses import dataclass, replace
 
 import pandas as pd
 
@@ -84,9 +85,38 @@ def train_model(frame, variant, params, where, warm=None):
     return to_portable(variant, res.model, res.likelihood, X), est
 
 
+@dataclass(frozen=True)
+class Job:
+    """One model of the stage: what :func:`train_job` trains, as an independent task.
+
+    Attributes
+    ----------
+    name : str
+        The model's directory under ``models/plants`` (``fitted_tf``, ``lodo/<d>/plant``, ``lodo/<d>/controller``).
+    runs : DataFrame
+        The runs it is trained on.
+    source : str
+        Its ARX (``paper``, ``fitted``, ``driver:<d>``, ``without:<d>``; :func:`pipeline.artifacts.load_arx`).
+    variant : str
+        The GP variant (``montecarlo.mismatch_gp``).
+    all_splits : bool
+        Every split of ``runs`` as training data.
+    params : dict, optional
+    warm : tuple, optional
+        ``(PortableGP, steps)``: start there and take that many steps (:func:`train_model`).
+    """
+
+    name: str
+    runs: pd.DataFrame
+    source: str
+    variant: str
+    all_splits: bool
+    params: dict = None
+    warm: tuple = None
+
+
 def train_job(job):
-    """One model of the stage, as an independent task: ``job = (name, runs, source, variant, all_splits, params,
-    warm)`` (``warm``: see :func:`train_model`).
+    """Train one :class:`Job`.
 
     Returns the trained GP, its size estimate and, for a plant with ``montecarlo.plant_gp.form: grid``,
     its table and the table's error; for a fold's controller, the AR(1) fit of its residuals on the
@@ -94,12 +124,12 @@ def train_job(job):
     """
     import torch
 
-    name, part, source, variant, all_splits, params, warm = job
+    name, params = job.name, job.params
     threads = torch.get_num_threads()
     torch.set_num_threads(1)   # one thread per task wherever it runs: the same numbers with any montecarlo.workers
     try:
-        frame = discrepancies(part, load_arx(source=source), params, all_splits)
-        gp, est = train_model(frame, variant, params, f"plant_models {name}", warm=warm)
+        frame = discrepancies(job.runs, load_arx(source=job.source), params, job.all_splits)
+        gp, est = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
         out = {"gp": gp, "estimate": est}
         form = plant_gp_form(params)
         if name.endswith("/controller"):
@@ -131,46 +161,47 @@ def main(params):
     runs = pd.read_parquet(config.RUNS)
     arx_data = json.loads(config.ARX_JSON.read_text())
     drivers = sorted(runs.driver.unique())
-    jobs = [("fitted_tf", runs, "fitted", variants["plant"], False)]
+    jobs = [Job("fitted_tf", runs, "fitted", variants["plant"], False)]
     held = {}   # the controller facing driver d never saw the drivers held out with d (d alone, or d's k-fold)
     if len(drivers) > 1:
         for d in drivers:
             held[d] = arx_data["leave_one_driver_out"][d].get("held_out", [d])
-            jobs.append((f"lodo/{d}/plant", runs[runs.driver == d], f"driver:{d}", variants["plant"], True))
+            jobs.append(Job(f"lodo/{d}/plant", runs[runs.driver == d], f"driver:{d}", variants["plant"], True))
             if held[d][0] == d:   # one controller per fold, trained once and filed under each of its drivers
-                jobs.append((f"lodo/{d}/controller", runs[~runs.driver.isin(held[d])], f"without:{d}",
-                             variants["controller"], True))
+                jobs.append(Job(f"lodo/{d}/controller", runs[~runs.driver.isin(held[d])], f"without:{d}",
+                                variants["controller"], True))
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     residuals = {"lodo": {}}
     form = plant_gp_form(params)
     # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
     # not kept (with many drivers they would hold the data once per fold)
-    sizes = {name: planned(variant, discrepancies(part, load_arx(source=source), params, all_splits),
-                           config.section(params, "gp", variant), params, f"plant_models {name}", timed=False,
-                           level=None)[3]
-             for name, part, source, variant, all_splits in jobs}
+    sizes = {j.name: planned(j.variant, discrepancies(j.runs, load_arx(source=j.source), params, j.all_splits),
+                             config.section(params, "gp", j.variant), params, f"plant_models {j.name}", timed=False,
+                             level=None)[3]
+             for j in jobs}
     largest = max(sizes, key=lambda k: sizes[k].peak_bytes)
     workers = int(mc.get("workers", 1))
     check_parallel(sizes, workers, params)
     log.info("plant_models: %d GPs on %d worker(s); the largest, %s: %s", len(sizes), workers, largest,
              sizes[largest].line())
     # the largest first, so that the long ones do not end the stage alone on one worker
-    order = sorted(range(len(jobs)), key=lambda k: -sizes[jobs[k][0]].n)
+    order = sorted(range(len(jobs)), key=lambda k: -sizes[jobs[k].name].n)
     # k-fold controllers (many drivers) hold 90 % of the data of the study's controller GP: they start at
     # its hyperparameters and take mismatch_gp.kfold_iterations steps
     steps = variants.get("kfold_iterations")
     warm = None
     if steps and any(len(h) > 1 for h in held.values()):
         warm = (load_gp(variants["controller"]), int(steps))
-    tasks = [(*jobs[k], params, warm if jobs[k][0].endswith("/controller") and len(held[jobs[k][0].split("/")[1]]) > 1
-              else None) for k in order]
+    tasks = [replace(jobs[k], params=params, warm=warm if jobs[k].name.endswith("/controller")
+                     and len(held[jobs[k].name.split("/")[1]]) > 1 else None) for k in order]
     with Staged() as out:
         done = {}
         for n, result in progress(map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
                                                 mc.get("scheduler")),
                                   total=len(tasks), desc="plant models", unit="model"):
-            done[tasks[n][0]] = result
-        for name, part, source, variant, all_splits in jobs:   # written in the jobs' order, whatever finished first
+            done[tasks[n].name] = result
+        for job in jobs:   # written in the jobs' order, whatever finished first
+            name, source, variant = job.name, job.source, job.variant
             result = done[name]
             gp, est = result["gp"], result["estimate"]
             entry = arx_entry(arx_data, source)
@@ -179,7 +210,7 @@ def main(params):
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
                                        "n_available": est.n_available,
-                                       "runs": sorted(part.run_id.unique()), "noise": gp.noise}
+                                       "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise}
             if "grid" in result:
                 grid, err = result["grid"]
                 grid.save(out.path(directory / "grid.npz"))

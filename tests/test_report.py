@@ -29,7 +29,7 @@ def test_report_has_every_section_and_the_paper_numbers(work):
                     "### Does the chance constraint hold for correlated and unseen drivers?", "**Calibration**",
                     "## What the controller measures: where the HV prediction starts",
                     "## The published closed loop and what the paper's tables compared", "**Tightening units**",
-                    "**What the HV's speed limit changes**"):
+                    "**What the HV's speed limit changes**", "Does P(step) track p_def?"):
         assert heading in text
     gp = json.loads((tmp / "reports/metrics/gp.json").read_text())
     assert f"{gp['exact']['rmse_arx_gp_mean']:.3f}" in text
@@ -37,6 +37,12 @@ def test_report_has_every_section_and_the_paper_numbers(work):
     mc = json.loads((tmp / "reports/metrics/montecarlo.json").read_text())
     g = mc["results"]["braking"]["own"]["gp"]["p_step_gap_ok"]
     assert f"{g['value']:.3f} [{g['ci_low']:.3f}, {g['ci_high']:.3f}]" in text
+    sweep = json.loads((tmp / "reports/metrics/montecarlo_sweep.json").read_text())
+    for name, pts in sweep["curves"].items():    # every sweep point whose interval misses p_def is named as such
+        line = next(x for x in text.splitlines() if x.startswith(f"- `{name}`: P(step) at or above p_def"))
+        for k, v in pts.items():
+            q = v["p_step_gap_ok"]
+            assert (f"{k} ({q['value']:.3f} [" in line.split("below at")[-1]) == (q["ci_high"] < float(k)), (name, k)
 
 
 @pytest.mark.parametrize("path,key", [("reports/metrics/gp.json", ("exact", "nlpd_mean")),

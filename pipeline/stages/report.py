@@ -437,11 +437,24 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
     srows += [[c, ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1),
                ci(v["collision_rate"], 1, pct=True)] for c, v in sweep.get("others").items()]
     ws = bench.get("workers")
+    tracks = []
+    for name, pts in sweep.get("curves").items():
+        ok = [k for k, v in pts.items() if v["p_step_gap_ok"]["ci_high"] >= float(k)]
+        short = [(k, v) for k, v in pts.items() if v["p_step_gap_ok"]["ci_high"] < float(k)]
+        line = f"- `{name}`: P(step) at or above p_def (within its interval) at p_def {', '.join(ok) or 'none'}"
+        if short:
+            line += "; below at " + "; ".join(
+                f"{k} ({ci(v['p_step_gap_ok'], 3)}"
+                + (f"; the HV reached the AVs' speed limit in {v['rollouts_hv_at_v_max']} rollouts, which hold "
+                   f"{fmt(100 * v['violation_share_hv_at_v_max'], 0)} % of the steps below Delta"
+                   if v.get("rollouts_hv_at_v_max") else "") + ")" for k, v in short)
+        tracks.append(line + ".")
     parts += ["### Safety-efficiency trade-off over p_def", "",
               f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
               "point (nominal and CSM: the main run's rollouts). Left panel: does the delivered P(step) track p_def; "
               "right: what it costs in distance.", "",
               table(["controller", "P(step)", "min gap p5 m", "AV1 distance m", "collision rate"], srows), "",
+              "Does P(step) track p_def?", "", *tracks, "",
               figure(config.FIGURES / "montecarlo_sweep" / "tradeoff.png", "trade-off"), "",
               "### Monte-Carlo throughput", "",
               f"`bench-montecarlo`: {bench.get('rollouts')} rollouts ({bench.get('scenario')}, plant "

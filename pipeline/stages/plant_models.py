@@ -68,6 +68,12 @@ def discrepancies(runs, arx, params, all_splits):
                              offset=config.section(params, "gp_data", "offset"))
 
 
+def tabulated(gp, form):
+    """``(grid, error)`` of a plant GP under ``montecarlo.plant_gp`` (``form``; :func:`pipeline.gp.grid.tabulate_within`)."""
+    return tabulate_within(gp, spacing=form["spacing"], margin=form["margin"], tolerance=form.get("tolerance"),
+                           halvings=form.get("halvings", 2))
+
+
 def train_model(frame, variant, params, where, warm=None):
     """A GP of ``variant`` trained on the discrepancies ``frame`` (sized and checked first); ``(gp, estimate)``.
 
@@ -135,8 +141,7 @@ def train_job(job):
         if name.endswith("/controller"):
             out["ar1"] = ar1(list(standardised_residuals(frame, gp).values()))
         elif form["form"] == "grid":
-            out["grid"] = tabulate_within(gp, spacing=form["spacing"], margin=form["margin"],
-                                          tolerance=form.get("tolerance"), halvings=form.get("halvings", 2))
+            out["grid"] = tabulated(gp, form)
         return out
     finally:
         torch.set_num_threads(threads)
@@ -232,8 +237,7 @@ def main(params):
         out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
                                               "gp_dir": str(config.GP_MODELS / plant_gp)})
         if form["form"] == "grid":
-            grid, err = tabulate_within(own_gp, spacing=form["spacing"], margin=form["margin"],
-                                        tolerance=form.get("tolerance"), halvings=form.get("halvings", 2))
+            grid, err = tabulated(own_gp, form)
             grid.save(out.path(PLANTS / "own" / "grid.npz"))
             summary["grids"]["own"] = err.to_dict()
         summary["grids"] = dict(sorted(summary["grids"].items()))

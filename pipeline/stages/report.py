@@ -398,9 +398,7 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
                                + (f" ({beyond} of {g['collision_rate']['count']} with the HV faster than the AVs' "
                                   "speed limit, which no AV can keep ahead of)" if g["collision_rate"]["count"] and beyond
                                   is not None else "") + f"; AV1 distance {ci(g['distance_av1'], 1)} m"
-                               + (f"; the HV reached the AVs' speed limit in {g['rollouts_hv_at_v_max']} rollouts, which "
-                                  f"hold {fmt(100 * g['violation_share_hv_at_v_max'], 0)} % of the steps below Delta"
-                                  if g.get("rollouts_hv_at_v_max") else "") + ".")
+                               + at_limit_text(g) + ".")
         parts += [f"### {scenario}", "",
                   table(["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
                          "min gap median m", "AV1 distance m", "slack (sum)"], rows), "",
@@ -444,10 +442,7 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
         line = f"- `{name}`: P(step) at or above p_def (within its interval) at p_def {', '.join(ok) or 'none'}"
         if short:
             line += "; below at " + "; ".join(
-                f"{k} ({ci(v['p_step_gap_ok'], 3)}"
-                + (f"; the HV reached the AVs' speed limit in {v['rollouts_hv_at_v_max']} rollouts, which hold "
-                   f"{fmt(100 * v['violation_share_hv_at_v_max'], 0)} % of the steps below Delta"
-                   if v.get("rollouts_hv_at_v_max") else "") + ")" for k, v in short)
+                f"{k} ({ci(v['p_step_gap_ok'], 3)}{at_limit_text(v)})" for k, v in short)
         tracks.append(line + ".")
     parts += ["### Safety-efficiency trade-off over p_def", "",
               f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
@@ -472,6 +467,14 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
               f"{fmt(scale.get('peak_rss_main_mb'), 0)} MB in the main process, "
               + ", ".join(f"{fmt(m, 0)}" for m in scale.get("peak_rss_workers_mb")) + " MB in the workers."]
     return "\n".join(parts)
+
+
+def at_limit_text(m):
+    """``; `` and how many rollouts of summary ``m`` had the HV at the AVs' limit, with their share of the short steps."""
+    if not m.get("rollouts_hv_at_v_max"):
+        return ""
+    return (f"; the HV reached the AVs' speed limit in {m['rollouts_hv_at_v_max']} rollouts, which hold "
+            f"{fmt(100 * m['violation_share_hv_at_v_max'], 0)} % of the steps below Delta")
 
 
 def speed_limit_text(limit, v_max):

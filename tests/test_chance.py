@@ -52,6 +52,26 @@ def test_conditional_moments_against_a_simulated_ar1():
     assert v1[0] == 0.0 and s1[0] == 0.0
 
 
+@pytest.mark.parametrize("rho, N", [(0.5, 10), (0.9, 10), (0.984, 10), (0.984, 3)])
+def test_tail_closure_is_the_conditional_mean_of_the_positions_after_the_horizon(rho, N):
+    # E[sum_{j >= N} T s z_j | z_0] for a unit AR(1): the explicit (long) sum of T s z_0 rho^j
+    T, s, z0 = 0.1, 0.9, np.array([1.7, -0.4])
+    explicit = T * s * z0 * sum(rho**j for j in range(N, 20_000))
+    np.testing.assert_allclose(chance.tail_closure(s, T, rho, N, z0), explicit, rtol=1e-10)
+
+
+def test_residual_tail_moves_only_the_last_stages_margin():
+    var_d, z = np.full((2, 10), 0.7), np.array([2.0, -1.0])
+    base = Settings(residual_rho=0.98, residual_measured=True, deviation_noise=True)
+    tail = Settings(residual_rho=0.98, residual_measured=True, deviation_noise=True, residual_tail=True)
+    (m0, s0), (m1, s1) = chance.margins(var_d, 0.2, base, z), chance.margins(var_d, 0.2, tail, z)
+    np.testing.assert_array_equal(s0, s1)          # the prediction's mean is the same
+    np.testing.assert_array_equal(m0[:, :-1], m1[:, :-1])
+    np.testing.assert_allclose(m1[:, -1] - m0[:, -1], 0.1 * np.sqrt(0.9) * z * 0.98**10 / 0.02, rtol=1e-12)
+    with pytest.raises(ValueError, match="residual_tail"):
+        Settings(residual_rho=0.98, residual_tail=True)
+
+
 @pytest.mark.parametrize("rho", [0.5, 0.9, 0.98])
 def test_residual_model_recovers_rho_within_its_interval(rho):
     rng = np.random.default_rng(int(rho * 100))
@@ -77,7 +97,8 @@ def test_independent_settings_leave_the_gp_mpc_bit_for_bit():
 
 @pytest.mark.parametrize("kw", [dict(residual_rho=0.9, residual_measured=True, deviation_noise=True),
                                 dict(residual_rho=0.5), dict(prediction_start="measured"),
-                                dict(prediction_start="measured", residual_rho=0.9, residual_measured=True)])
+                                dict(prediction_start="measured", residual_rho=0.9, residual_measured=True),
+                                dict(residual_rho=0.95, residual_measured=True, deviation_noise=True, residual_tail=True)])
 def test_qp_equals_ipopt_for_the_correlated_chance_constraint(kw):
     gp = make_gp()
     s = Settings(**kw)

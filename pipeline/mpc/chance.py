@@ -17,6 +17,14 @@ and, given the deviation ``z_k`` measured at this step (``residual_measured``), 
 mean moves by ``T sum_{j=j0}^{i} s_j rho^j z_k``.  With ``rho = 0``, no
 conditioning, no noise and ``j0 = 0`` this is eq. (15d).
 
+Beyond the horizon the measured deviation's expectation keeps decaying, so the HV is
+still expected to close ``T s_{N-1} z_k sum_{j>=N} rho^j = T s_{N-1} z_k rho^N / (1 - rho)``
+of the gap after the last stage (``residual_tail``; :func:`tail_closure`, the
+deviation's sd held at the last stage's).  It matters where the AVs cannot outrun a
+persistently faster HV once they reach their speed limit: the last stage's gap then
+holds that closure too (a terminal condition on the mean; the tail's variance grows
+without bound for ``rho -> 1`` and is left out).
+
 :func:`position_moments` is the reference implementation (numpy, any batch); the
 QP engine and the CasADi controller both take their margins from it.
 """
@@ -78,13 +86,33 @@ def position_moments(s, T, rho, conditional=False, z_now=None, first=0):
     return np.maximum(var, 0.0), shift
 
 
+def tail_closure(s_last, T, rho, N, z_now):
+    """Expected HV position gained after stage ``N - 1`` from the deviation ``z_now`` measured now (m).
+
+    ``T s_last z_now sum_{j>=N} rho^j``, the deviation's standard deviation held at ``s_last``.
+
+    Examples
+    --------
+    >>> round(float(tail_closure(1.0, 0.1, 0.5, 2, 2.0)), 6)   # 0.1 * 2 * (0.25 + 0.125 + ...)
+    0.1
+    """
+    return T * np.asarray(s_last, dtype=float) * rho**N / (1.0 - rho) * np.asarray(z_now, dtype=float)
+
+
 def margins(var_d, noise, settings, z_now=None, z_p=None):
-    """Margin (21h) and mean shift per stage for the settings' chance constraint: ``(margin, shift)`` (..., N)."""
+    """Margin (21h) and mean shift per stage for the settings' chance constraint: ``(margin, shift)`` (..., N).
+
+    With ``residual_tail`` the last stage's margin also holds :func:`tail_closure` (the shift stays the
+    prediction's, so that the calibration compares predicted and realised positions)."""
     from scipy.stats import norm
 
     s = settings
     first = 1 if s.prediction_start == "measured" else 0
-    var, shift = position_moments(stage_sd(var_d, noise, s.deviation_noise), s.T, s.residual_rho, s.residual_measured,
-                                  z_now, first)
+    sd = stage_sd(var_d, noise, s.deviation_noise)
+    var, shift = position_moments(sd, s.T, s.residual_rho, s.residual_measured, z_now, first)
     z_p = float(norm.ppf(s.p_def)) if z_p is None else z_p
-    return s.delta + s.delta_ext + z_p * np.sqrt(var + 1e-12), shift
+    margin = s.delta + s.delta_ext + z_p * np.sqrt(var + 1e-12)
+    if s.residual_tail:
+        margin = np.broadcast_to(margin, np.broadcast_shapes(margin.shape, shift.shape)).copy()
+        margin[..., -1] += tail_closure(sd[..., -1], s.T, s.residual_rho, sd.shape[-1], z_now)
+    return margin, shift

@@ -54,6 +54,8 @@ class Settings:
     residual_rho: float = 0.0      # AR(1) coefficient of the HV's standardised deviation (0: independent, eq. 15d)
     residual_measured: bool = False    # condition the horizon on the deviation measured at this step
     deviation_noise: bool = False      # the deviation's variance includes the GP's observation noise
+    residual_tail: bool = False        # the last stage's gap also holds the closure the measured deviation is
+                                       # still expected to cause after the horizon (pipeline/mpc/chance.py)
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -71,6 +73,8 @@ class Settings:
         if self.correlated and (self.variance != "plan" or self.tightening != "variance"):
             raise ValueError("the correlated chance constraint (residual_rho, residual_measured, deviation_noise) "
                              "needs variance 'plan' and tightening 'variance'")
+        if self.residual_tail and not self.residual_measured:
+            raise ValueError("settings.residual_tail needs residual_measured: the tail is the measured deviation's")
         if self.tightening not in ("variance", "std"):
             raise ValueError(f"settings.tightening must be 'variance' or 'std', got {self.tightening!r}")
         if self.vel_change < 0 or self.acc_change < 0:

@@ -164,13 +164,16 @@ def test_summary_counts_and_compares_with_p_def():
 
 
 def test_summary_counts_the_rollouts_whose_hv_reached_the_speed_limit():
-    """Rollouts at the limit and their share of the steps below Delta, counted by hand."""
+    """Rollouts at the limit and their share of the steps below Delta, counted by hand; and those whose AVs did."""
     speeds = [35.0, 30.0, 35.0, 20.0, 36.0]
+    av = [35.0, 34.99, 35.0 - 1e-9, 25.0, 35.0]
     frac = [0.8, 0.9, 1.0, 0.95, 0.7]
     rows = [{"collision": i == 4, "run_gap_ok": f == 1.0, "frac_steps_gap_ok": f, "min_gap": 10.0,
              "distance_av1": 400.0, "distance_hv": 380.0, "slack_total": 0.0, "steps_with_slack": 0,
-             "solver_failures": 0, "hv_speed_max": v} for i, (v, f) in enumerate(zip(speeds, frac))]
+             "solver_failures": 0, "hv_speed_max": v, "av_speed_max": a}
+            for i, (v, a, f) in enumerate(zip(speeds, av, frac))]
     m = summarise(rows, p_def=0.95, resamples=50, v_max=35.0)
+    assert m["rollouts_av_at_v_max"] == 3
     assert m["rollouts_hv_at_v_max"] == 3 and m["collisions_hv_beyond_v_max"] == 1
     assert m["violation_share_hv_at_v_max"] == pytest.approx((0.2 + 0.0 + 0.3) / (0.2 + 0.1 + 0.05 + 0.3))
     assert "rollouts_hv_at_v_max" not in summarise(rows, p_def=0.95, resamples=50)

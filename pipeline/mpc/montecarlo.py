@@ -22,7 +22,7 @@ from pipeline.mpc.closed_loop import Plant, PlantOptions, calibration, gaps, ini
 #: per-rollout summary columns of :func:`rollouts`
 SUMMARY = ("min_gap", "min_gap_av_av", "collision", "frac_steps_gap_ok", "run_gap_ok", "distance_av1", "distance_hv",
            "slack_total", "steps_with_slack", "solver_failures", "ipopt_fallbacks", "qp_iterations_mean", "margin_mean",
-           "hv_speed_max")
+           "hv_speed_max", "av_speed_max")
 
 
 def rollout_rng(seed, scenario, plant, index):
@@ -70,7 +70,8 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         ``exclude_start`` with gap >= Delta), ``run_gap_ok`` (all of them), ``distance_av1`` /
         ``distance_hv`` (m), ``slack_total``, ``steps_with_slack``, ``solver_failures``,
         ``ipopt_fallbacks``, ``qp_iterations_mean``, ``margin_mean`` (the first stage's HV margin
-        (21h) after ``exclude_start``, averaged over the steps), ``hv_speed_max`` (the HV's top speed).
+        (21h) after ``exclude_start``, averaged over the steps), ``hv_speed_max`` (the HV's top speed), ``av_speed_max`` (the
+        fastest AV's top speed).
     gap : ndarray (B, steps)
         HV to last AV gap at every step.
     counts : ndarray (3, N), with ``calibrate`` only
@@ -99,7 +100,7 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         "slack_total": per_rollout(rec["slack_sum"], np.sum), "steps_with_slack": (rec["slack_max"] > 1e-6).sum(axis=1),
         "solver_failures": (~rec["success"].astype(bool)).sum(axis=1), "ipopt_fallbacks": rec["fallback"].sum(axis=1),
         "qp_iterations_mean": rec["iterations"].mean(axis=1), "margin_mean": per_rollout(rec["margin"][:, late], np.mean),
-        "hv_speed_max": rec["vh"].max(axis=1),
+        "hv_speed_max": rec["vh"].max(axis=1), "av_speed_max": rec["v_av"].max(axis=(1, 2)),
     }
     if calibrate:
         return summary, gap, calibration(rec, float(norm.ppf(s.p_def)), int(np.argmax(late)))
@@ -119,7 +120,8 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0, v_max=None):
         The AVs' speed limit: collisions in which the HV drove faster are counted
         (``collisions_hv_beyond_v_max``; no AV could have kept ahead), and the rollouts whose HV
         reached it (``rollouts_hv_at_v_max``) with their share of all steps below Delta
-        (``violation_share_hv_at_v_max``; 0 when no step is below).
+        (``violation_share_hv_at_v_max``; 0 when no step is below); and the rollouts whose AVs ran up to
+        it (``rollouts_av_at_v_max``: the speed a controller may use to keep a faster HV behind).
 
     Returns
     -------
@@ -158,6 +160,8 @@ def summarise(rows, p_def, confidence=0.95, resamples=2000, seed=0, v_max=None):
         short = 1.0 - col["frac_steps_gap_ok"]
         out["rollouts_hv_at_v_max"] = int(at.sum())
         out["violation_share_hv_at_v_max"] = float(short[at].sum() / short.sum()) if short.sum() > 0 else 0.0
+    if "av_speed_max" in col and v_max is not None:
+        out["rollouts_av_at_v_max"] = int((col["av_speed_max"] >= v_max * (1.0 - 1e-6)).sum())
     if "ipopt_fallbacks" in col:
         out["ipopt_fallbacks"] = int(col["ipopt_fallbacks"].sum())
         out["qp_iterations_mean"] = float(col["qp_iterations_mean"].mean())

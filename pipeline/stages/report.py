@@ -386,7 +386,7 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
                 m = mc.get("results", scenario, plant, c)
                 rows.append([plant, c, ci(m["collision_rate"], 1, pct=True), ci(m["p_step_gap_ok"], 3),
                              ci(m["p_run_gap_ok"], 2), ci(m["min_gap_p5"]), ci(m["min_gap_median"]),
-                             ci(m["distance_av1"], 1), ci(m["slack_total"], 1)])
+                             ci(m["distance_av1"], 1), at_v_max(m), ci(m["slack_total"], 1)])
             for gname in [c for c in p["controllers"] if c.startswith("gp")]:
                 g = res[scenario][plant][gname]
                 q = g["p_step_gap_ok"]
@@ -401,7 +401,7 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
                                + at_limit_text(g) + ".")
         parts += [f"### {scenario}", "",
                   table(["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
-                         "min gap median m", "AV1 distance m", "slack (sum)"], rows), "",
+                         "min gap median m", "AV1 distance m", "AVs at v_max", "slack (sum)"], rows), "",
                   figure(config.FIGURES / "montecarlo" / f"min_gap_{scenario}.png", f"minimum gap, {scenario}"), "",
                   *[figure(config.FIGURES / "montecarlo" / f"gap_fan_{scenario}_{plant}.png", f"gap fan {scenario} {plant}")
                     for plant in p["plants"]], ""]
@@ -419,7 +419,11 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
               "(each step's deviation fresh, the GP's latent variance); `gp_ar1` (`mpc.variants`) models the deviation "
               "as an AR(1) process whose coefficient it estimates from its own training data (for the leave-one-"
               "driver-out folds from the other drivers only), conditions on the deviation it has just measured and "
-              "includes the observation noise (`pipeline/mpc/chance.py`). Per plant:", "", *answers, "",
+              "includes the observation noise (`pipeline/mpc/chance.py`); `gp_ar1_tail` is `gp_ar1` whose last "
+              "predicted stage also holds the gap the measured deviation is still expected to close after the horizon "
+              "(`residual_tail`), so the AVs start earlier to keep ahead of a persistently faster human: the column "
+              "*AVs at v_max* counts the rollouts in which the AVs ran up to their speed limit doing so. Per plant:",
+              "", *answers, "",
               *speed_limit_comparison(mcp.get("speed_limit"), mcp.get("rollouts")),
               "**Calibration** of the predicted HV position over the horizon: the share of realised positions beyond "
               f"the bound mean + {fmt(cal['band'], 3)} sd the chance constraint allowed for (should be "
@@ -431,8 +435,8 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
     srows = []
     for name, pts in sweep.get("curves").items():
         srows += [[f"{name}, p_def {k}", ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1),
-                   ci(v["collision_rate"], 1, pct=True)] for k, v in pts.items()]
-    srows += [[c, ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1),
+                   at_v_max(v), ci(v["collision_rate"], 1, pct=True)] for k, v in pts.items()]
+    srows += [[c, ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1), at_v_max(v),
                ci(v["collision_rate"], 1, pct=True)] for c, v in sweep.get("others").items()]
     ws = bench.get("workers")
     tracks = []
@@ -448,7 +452,8 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
               f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
               "point (nominal and CSM: the main run's rollouts). Left panel: does the delivered P(step) track p_def; "
               "right: what it costs in distance.", "",
-              table(["controller", "P(step)", "min gap p5 m", "AV1 distance m", "collision rate"], srows), "",
+              table(["controller", "P(step)", "min gap p5 m", "AV1 distance m", "AVs at v_max", "collision rate"],
+                    srows), "",
               "Does P(step) track p_def?", "", *tracks, "",
               figure(config.FIGURES / "montecarlo_sweep" / "tradeoff.png", "trade-off"), "",
               "### Monte-Carlo throughput", "",
@@ -475,6 +480,12 @@ def at_limit_text(m):
         return ""
     return (f"; the HV reached the AVs' speed limit in {m['rollouts_hv_at_v_max']} rollouts, which hold "
             f"{fmt(100 * m['violation_share_hv_at_v_max'], 0)} % of the steps below Delta")
+
+
+def at_v_max(m):
+    """``k / n``: the rollouts of summary ``m`` whose AVs ran up to their speed limit (blank for older results)."""
+    k = m.get("rollouts_av_at_v_max")
+    return "" if k is None else f"{k} / {m['rollouts']}"
 
 
 def speed_limit_text(limit, v_max):

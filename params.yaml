@@ -191,6 +191,12 @@ mpc:
       residual_rho: estimated
       residual_measured: true   # condition on the deviation measured now; its expectation decays as rho^i
       deviation_noise: true     # the deviation's variance includes the GP's observation noise
+    gp_ar1_tail:            # gp_ar1 whose last stage also holds the gap the measured deviation is expected to
+      kind: gp              # close after the horizon (residual_tail; README: Monte Carlo): what it buys, what it costs
+      residual_rho: estimated
+      residual_measured: true
+      deviation_noise: true
+      residual_tail: true
   run_scenarios: [constant, braking]   # the matrix of the mpc stage: add a name here and under scenarios
   scenarios:                           # piecewise-constant lead reference: [[t_start s, speed m/s], ...]
     constant: [[0.0, 20.0]]
@@ -252,7 +258,7 @@ montecarlo:
     halvings: 2
     margin: 8.0             # lengthscales of grid beyond the GP's support points (the GP's prior outside; exact if < 8)
   scenarios: [constant, braking]
-  controllers: [nominal, gp, gp_ar1, csm]
+  controllers: [nominal, gp, gp_ar1, gp_ar1_tail, csm]
   calibration: true         # count how the GP-MPCs' predicted HV positions met the realised ones
   include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
   hv_speed_limit: 35.0      # m/s: the road's limit the plant HV obeys (as the AVs, mpc.v); null = none (README: Monte Carlo)
@@ -275,7 +281,7 @@ montecarlo:
   bootstrap_resamples: 2000
   sweep:                    # the safety-efficiency trade-off of GP-MPC over p_def
     p_def: [0.5, 0.8, 0.9, 0.95, 0.99]
-    controllers: [gp, gp_ar1]
+    controllers: [gp, gp_ar1, gp_ar1_tail]
     scenario: braking
     plant: own_correlated
     rollouts: 100

@@ -447,6 +447,11 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
         if short:
             line += "; below at " + "; ".join(
                 f"{k} ({ci(v['p_step_gap_ok'], 3)}{at_limit_text(v)})" for k, v in short)
+        ks = list(pts)
+        line += (f"; P(step) {fmt(pts[ks[0]]['p_step_gap_ok']['value'], 3)} to "
+                 f"{fmt(pts[ks[-1]]['p_step_gap_ok']['value'], 3)} and min-gap p5 "
+                 f"{fmt(pts[ks[0]]['min_gap_p5']['value'])} to {fmt(pts[ks[-1]]['min_gap_p5']['value'])} m "
+                 f"from p_def {ks[0]} to {ks[-1]}")
         tracks.append(line + ".")
     parts += ["### Safety-efficiency trade-off over p_def", "",
               f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "

@@ -103,9 +103,14 @@ def _keeps(model, grid=True):
     return None, True
 
 
+def _key(model, grid=True):
+    """What identifies a GP a worker keeps: its directory and, for a plant, its grid."""
+    return model.gp_dir, model.grid if grid else None
+
+
 def _gp(model, grid=True):
     """The model's GP as a worker keeps it (:func:`_keeps`), loaded once per process."""
-    key = (model.gp_dir, model.grid if grid else None)
+    key = _key(model, grid)
     if key not in _GPS:
         table, with_gp = _keeps(model, grid)
         exact = PortableGP.load(model.gp_dir) if with_gp else None
@@ -303,9 +308,9 @@ def worker_bytes(tasks):
     held, seen = {}, set()
     for t in tasks:
         for m, grid in ((t.plant_model, True), (t.controller_model, False)):
-            if m is None or not m.gp_dir or (m.gp_dir, m.grid if grid else None) in seen:
+            if m is None or not m.gp_dir or _key(m, grid) in seen:
                 continue
-            seen.add((m.gp_dir, m.grid if grid else None))     # many tasks share a model: read its files once
+            seen.add(_key(m, grid))     # many tasks share a model: read its files once
             table, with_gp = _keeps(m, grid)
             if table:
                 held[("grid", table)] = 2 * Path(table).stat().st_size

@@ -99,6 +99,18 @@ def tail_closure(s_last, T, rho, N, z_now):
     return T * np.asarray(s_last, dtype=float) * rho**N / (1.0 - rho) * np.asarray(z_now, dtype=float)
 
 
+def moments(var_d, noise, settings, z_now=None):
+    """:func:`position_moments` as the settings ask for it, from the latent variances ``var_d``: ``(var, shift, s)``.
+
+    ``s`` are the per-stage deviation standard deviations (:func:`stage_sd`); the first uncertain stage is 1
+    when the prediction starts from the measured velocity."""
+    s = settings
+    sd = stage_sd(var_d, noise, s.deviation_noise)
+    var, shift = position_moments(sd, s.T, s.residual_rho, s.residual_measured, z_now,
+                                  1 if s.prediction_start == "measured" else 0)
+    return var, shift, sd
+
+
 def margins(var_d, noise, settings, z_now=None, z_p=None):
     """Margin (21h) and mean shift per stage for the settings' chance constraint: ``(margin, shift)`` (..., N).
 
@@ -107,9 +119,7 @@ def margins(var_d, noise, settings, z_now=None, z_p=None):
     from scipy.stats import norm
 
     s = settings
-    first = 1 if s.prediction_start == "measured" else 0
-    sd = stage_sd(var_d, noise, s.deviation_noise)
-    var, shift = position_moments(sd, s.T, s.residual_rho, s.residual_measured, z_now, first)
+    var, shift, sd = moments(var_d, noise, s, z_now)
     z_p = float(norm.ppf(s.p_def)) if z_p is None else z_p
     margin = s.delta + s.delta_ext + z_p * np.sqrt(var + 1e-12)
     if s.residual_tail:

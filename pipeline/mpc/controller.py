@@ -350,10 +350,7 @@ class Controller:
             if self.kind != "gp":
                 sds.append(np.zeros(s.N))
             elif ch is not None:          # the variance does not depend on the measured deviation
-                var, _ = chance.position_moments(chance.stage_sd(var_plan, self.gp.noise, s.deviation_noise), s.T,
-                                                 s.residual_rho, s.residual_measured, 0.0,
-                                                 1 if s.prediction_start == "measured" else 0)
-                sds.append(np.sqrt(var))
+                sds.append(np.sqrt(chance.moments(var_plan, self.gp.noise, s, 0.0)[0]))
             else:
                 gw = np.ones(s.N)
                 gw[0] = 0.0 if s.prediction_start == "measured" else 1.0

@@ -397,9 +397,7 @@ class QPController:
             mu = mu + g @ self._Tbefore
             if self.chance is not None:
                 mu = mu + self.chance[1]
-                sd = np.sqrt(chance.position_moments(chance.stage_sd(var_d, self.gp.noise, s.deviation_noise), s.T,
-                                                     s.residual_rho, s.residual_measured, self.chance[2],
-                                                     1 if s.prediction_start == "measured" else 0)[0])
+                sd = np.sqrt(chance.moments(var_d, self.gp.noise, s, self.chance[2])[0])
             else:
                 sd = np.sqrt(s.T**2 * ((var_d * self._gw) @ P.before))
         return mu, sd

@@ -441,8 +441,8 @@ def section_montecarlo(mc, sweep, bench, scale, params, mcp):
     ws = bench.get("workers")
     tracks = []
     for name, pts in sweep.get("curves").items():
-        ok = [k for k, v in pts.items() if v["p_step_gap_ok"]["ci_high"] >= float(k)]
-        short = [(k, v) for k, v in pts.items() if v["p_step_gap_ok"]["ci_high"] < float(k)]
+        ok = [k for k, v in pts.items() if v["p_step_gap_ok"]["meets_p_def"]]    # ci_high >= that point's p_def
+        short = [(k, v) for k, v in pts.items() if not v["p_step_gap_ok"]["meets_p_def"]]
         line = f"- `{name}`: P(step) at or above p_def (within its interval) at p_def {', '.join(ok) or 'none'}"
         if short:
             line += "; below at " + "; ".join(

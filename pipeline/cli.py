@@ -1,4 +1,4 @@
-"""Command line: ``python -m pipeline <command>`` (one command per DVC stage, plus tools).
+"""Command line: ``python -m pipeline <command>`` (one command per DVC stage, one module each, plus tools).
 
 Every problem with the input is reported on one line (``PATH: RUN: problem``)
 with exit code 1 and no traceback; ``--verbose`` adds the traceback.
@@ -10,8 +10,9 @@ import logging
 import sys
 import time
 
-from pipeline import config, progress
-from pipeline.errors import PipelineError
+from pipeline.common import config
+from pipeline.common import progress
+from pipeline.common.errors import PipelineError
 
 log = logging.getLogger("pipeline")
 
@@ -30,13 +31,14 @@ STAGES = {
     "bench_mpc": "pipeline.stages.bench_mpc",
     "plant_models": "pipeline.stages.plant_models",
     "montecarlo": "pipeline.stages.montecarlo",
-    "montecarlo_sweep": "pipeline.stages.montecarlo:main_sweep",
+    "montecarlo_sweep": "pipeline.stages.montecarlo_sweep",
     "bench_montecarlo": "pipeline.stages.bench_montecarlo",
-    "bench_scale": "pipeline.stages.bench_montecarlo:main_scale",
+    "bench_scale": "pipeline.stages.bench_scale",
     "replay": "pipeline.stages.replay",
     "mpc_profiles": "pipeline.stages.mpc_profiles",
-    "montecarlo_profiles": "pipeline.stages.montecarlo:main_profiles",
+    "montecarlo_profiles": "pipeline.stages.montecarlo_profiles",
     "report": "pipeline.stages.report",
+    "bench_report": "pipeline.stages.bench_report",
 }
 
 HELP = {
@@ -66,6 +68,7 @@ HELP = {
     "montecarlo_profiles": "Monte Carlo of the like-for-like costs and of the published tightening units -> "
                            "reports/metrics/montecarlo_profiles.json",
     "report": "reports/report.md from the metrics and figures, beside the paper's numbers",
+    "bench_report": "reports/benchmarks.md: every wall time and benchmark figure, from the benchmark metrics",
 }
 
 
@@ -143,6 +146,8 @@ def build_parser():
                    help="JSON record (default reports/benchmarks/repro_<dataset>.json)")
     b.add_argument("--stage", action="append", dest="stages", metavar="NAME",
                    help="measure only this stage (repeatable; its inputs must exist), e.g. --stage plant_models")
+    d = sub.add_parser("dvc-deps", help="write each stage's code deps in dvc.yaml from its import closure")
+    d.add_argument("--check", action="store_true", help="write nothing; fail when dvc.yaml's code deps are stale")
     return p
 
 
@@ -152,26 +157,29 @@ def run(args):
             params = config.load_params()
         except PipelineError:
             params = None
-        return importlib.import_module("pipeline.stages.validate").main(
+        return importlib.import_module("pipeline.commands.validate").main(
             args.paths, params, driver=args.driver, scenario=args.scenario, columns=parse_mapping(args.columns),
             units=args.units)
     if args.command == "fetch-paper-data":
-        fetch = importlib.import_module("pipeline.stages.fetch")
+        fetch = importlib.import_module("pipeline.commands.fetch")
 
         target, origin = fetch.main(args.source)
         print(f"{target}: verified sha256 {fetch.SHA256[:12]}... from {origin}; params.yaml now selects data.dataset = g1")
         return 0
     if args.command == "fetch-reference":
-        fetch = importlib.import_module("pipeline.stages.fetch")
+        fetch = importlib.import_module("pipeline.commands.fetch")
         target, origin = fetch.main_reference(args.source)
         print(f"{target}: verified sha256 {fetch.REFERENCE_SHA256[:12]}... from {origin}; `dvc repro replay` uses it")
         return 0
+    if args.command == "dvc-deps":
+        importlib.import_module("pipeline.devtools.dvc_deps").main(check=args.check)
+        return 0
     params = config.load_params()
     if args.command == "ui":
-        return importlib.import_module("pipeline.ui").main(config.section(params, "gp", "experiment"), host=args.host,
+        return importlib.import_module("pipeline.tracking.ui").main(config.section(params, "gp", "experiment"), host=args.host,
                                                            port=args.port, print_only=args.print_urls)
     if args.command == "add-dataset":
-        add_dataset = importlib.import_module("pipeline.stages.add_dataset")
+        add_dataset = importlib.import_module("pipeline.commands.add_dataset")
 
         target, runs, stages = add_dataset.main(params, args.path, args.driver, scenario=args.scenario, split=args.split,
                                                 columns=parse_mapping(args.columns), units=args.units)
@@ -183,13 +191,13 @@ def run(args):
             print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing"))
         return 0
     if args.command == "bench-repro":
-        bench = importlib.import_module("pipeline.benchrepro")
+        bench = importlib.import_module("pipeline.bench.repro")
         out = args.output or f"reports/benchmarks/repro_{config.dataset(params)['name']}.json"
         bench.main(params, out, stages=args.stages)
         print(f"wrote {out}")
         return 0
     if args.command == "make-default-data":
-        make_default_data = importlib.import_module("pipeline.stages.make_default_data")
+        make_default_data = importlib.import_module("pipeline.commands.make_default_data")
 
         print(f"wrote {make_default_data.main(params, large=args.large)}")
         return 0
@@ -200,8 +208,7 @@ def run(args):
         extra = {"scenario": args.scenario, "controller": args.controller}
     if name == "bench_scale":
         extra = {"rollouts": args.rollouts}
-    module, _, func = STAGES[name].partition(":")
-    getattr(importlib.import_module(module), func or "main")(params, **extra)
+    importlib.import_module(STAGES[name]).main(params, **extra)
     log.info("%s done in %.1f s", name, time.perf_counter() - t0)
     return 0
 

@@ -1,45 +1,12 @@
 """add-dataset: a new driver log goes through validation, data_raw/ and the pipeline."""
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import copy_repository
-
-BIN = Path(sys.executable).parent
-
-
-@pytest.fixture
-def repo(tmp_path):
-    """A working copy of the repository (tracked and untracked, not ignored, files)."""
-    work = copy_repository(tmp_path / "repo")
-    params = yaml.safe_load((work / "params.yaml").read_text())
-    params["data"]["dataset"] = "default"
-    params["identify"]["n_starts"] = 2
-    params["identify"]["groups"]["n_starts"] = 1   # per-driver fits start at the pooled one anyway
-    (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    sh(work, "git", "init", "-q")
-    return work
-
-
-def cli(cwd, *args):
-    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}", "PYTHONPATH": str(cwd)}
-    return subprocess.run([sys.executable, "-m", "pipeline", "--quiet", *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
-
-
-def sh(cwd, *cmd):
-    env = {**os.environ, "PATH": f"{BIN}:{os.environ['PATH']}"}
-    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
-    assert out.returncode == 0, out.stdout + out.stderr
-    return out.stdout
-
+from conftest import BIN, cli, sh
 
 def ft_csv(path):
     t = np.arange(0, 120, 0.1)

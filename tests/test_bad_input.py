@@ -1,9 +1,17 @@
-"""Bad input: one-line error naming file and run, non-zero exit, no traceback, outputs intact."""
+"""Bad input: one-line error naming file and run, non-zero exit, no traceback, outputs intact.
 
+The CLI runs in this process (``pipeline.cli.main``, what ``python -m pipeline`` calls), so the
+33 cases cost no interpreter start each; a few cases also run as a real ``python -m pipeline``
+process, where the exit code and the absence of a traceback are the operating system's.
+"""
+
+import contextlib
+import io
 import os
 import shutil
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -14,10 +22,37 @@ from conftest import REPO, g1_like_log, write_mat
 GOOD = "good.mat"
 
 
-def run_cli(cwd, *args):
+#: (command, case) pairs also run as a real process
+SUBPROCESS = {("validate", "empty"), ("validate", "wrong_columns"), ("ingest", "non_numeric")}
+
+
+def run_process(cwd, *args):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run([sys.executable, "-m", "pipeline", "--quiet", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=120)
+
+
+def run_cli(cwd, *args):
+    """``python -m pipeline --quiet ARGS`` in ``cwd``, in this process: exit code, stdout, stderr."""
+    from pipeline import cli
+    from pipeline.common import progress
+
+    out, err, enabled, here = io.StringIO(), io.StringIO(), progress.ENABLED, os.getcwd()
+    try:
+        os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = cli.main(["--quiet", *args])
+            except SystemExit as e:          # argparse
+                code = e.code
+            except Exception:                # a traceback would have reached the user
+                import traceback
+                traceback.print_exc()
+                code = 1
+    finally:
+        os.chdir(here)
+        progress.ENABLED = enabled
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def make_csv(path, frame):
@@ -103,6 +138,8 @@ def test_validate_rejects(workdir, case):
     sources, text, run = cases[case]
     proc = run_cli(tmp, "validate", *[s["path"] for s in sources])
     assert_one_line_error(proc, sources[-1]["path"], text, run)
+    if ("validate", case) in SUBPROCESS:
+        assert_one_line_error(run_process(tmp, "validate", *[s["path"] for s in sources]), sources[-1]["path"], text, run)
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -119,7 +156,7 @@ def test_ingest_rejects_and_keeps_outputs(workdir, case):
     before = {p: p.read_bytes() for p in [work / "data_processed/runs.parquet", work / "reports/data_quality.json"]}
     sources, text, run = cases[case]
     write_params(work, sources)
-    proc = run_cli(work, "ingest")
+    proc = run_process(work, "ingest") if ("ingest", case) in SUBPROCESS else run_cli(work, "ingest")
     assert_one_line_error(proc, sources[-1]["path"], text, run)
     for p, content in before.items():
         assert p.read_bytes() == content, f"{p} changed"

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from pipeline import benchrepro
-from pipeline.errors import PipelineError
+from pipeline.bench import repro as benchrepro
+from pipeline.common.errors import PipelineError
 
 DVC_YAML = """stages:
   broken:
@@ -32,6 +32,7 @@ def repo(tmp_path, monkeypatch):
     return tmp_path
 
 
+@pytest.mark.slow
 def test_stages_are_timed_and_their_memory_measured_in_dvc_order(repo):
     params = {"data": {"dataset": "toy", "datasets": {"toy": {"sources": []}}}}
     with pytest.raises(PipelineError, match="stage broken failed"):

@@ -6,12 +6,14 @@ from scipy.stats import norm
 
 from pipeline.gp.residuals import ar1
 from pipeline.mpc import chance
-from pipeline.mpc.closed_loop import Plant, calibration, initial_positions, make_controller, run, run_one
-from pipeline.mpc.controller import Controller
+from pipeline.mpc.engine import make_controller, run, run_one
+from pipeline.mpc.loop_metrics import calibration
+from pipeline.mpc.plant import Plant, initial_positions
+from pipeline.mpc.nlp import Controller
 from pipeline.mpc.observer import ARXObserver
 from pipeline.mpc.settings import Settings
-from tests.test_engine import ARX, CONTROL_TOL, make_exact_gp
-from tests.test_mpc import make_gp
+from conftest import ARX, CONTROL_TOL, make_exact_gp
+from conftest import make_gp
 
 
 def closed_form(n, rho):

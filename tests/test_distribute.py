@@ -6,13 +6,15 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pipeline import distribute
-from pipeline.distribute import PERCENTILES, Collector, execute, run_collect
+from pipeline.montecarlo import memory as mc_memory
+from pipeline.montecarlo import tasks as distribute
+from pipeline.montecarlo.backends import execute
+from pipeline.montecarlo.collector import Collector, PERCENTILES, run_collect
 from pipeline.gp.grid import tabulate
 from pipeline.mpc.settings import Settings
-from pipeline.study import HVModel
-from tests.test_engine import ARX, make_exact_gp
-from tests.test_mpc import make_gp
+from pipeline.montecarlo.plants import HVModel
+from conftest import ARX, make_exact_gp
+from conftest import make_gp
 
 BRAKING = ((0.0, 20.0), (2.0, 10.0))
 
@@ -130,17 +132,17 @@ def test_calibration_sums_do_not_depend_on_the_order_results_arrive(models, tmp_
 
 @pytest.mark.parametrize("value, expected", [(35.0, 35.0), (30, 30.0), (None, np.inf)])
 def test_hv_speed_limit_of_the_params(value, expected):
-    from pipeline import study
-    assert study.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}}) == expected
-    assert study.hv_speed_limit({"montecarlo": {"hv_speed_limit": 35.0}}, value) == expected   # an override wins
+    from pipeline.montecarlo import plants
+    assert plants.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}}) == expected
+    assert plants.hv_speed_limit({"montecarlo": {"hv_speed_limit": 35.0}}, value) == expected   # an override wins
 
 
 @pytest.mark.parametrize("value", [0.0, -3.0, "fast", [35.0]])
 def test_bad_hv_speed_limit_is_a_one_line_params_error(value):
-    from pipeline import study
-    from pipeline.errors import PipelineError
+    from pipeline.montecarlo import plants
+    from pipeline.common.errors import PipelineError
     with pytest.raises(PipelineError, match=r"^params.yaml: montecarlo.hv_speed_limit = .*; needs a speed") as e:
-        study.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}})
+        plants.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}})
     assert "\n" not in str(e.value)
 
 
@@ -149,19 +151,19 @@ def test_worker_memory_counts_each_model_once_and_a_narrow_grid_with_its_gp(mode
     import json
     from pathlib import Path
 
-    from pipeline.gp import memory as size
+    from pipeline.gp import memory
     cm, pm = models
     tasks = tasks_of(models, count=8, chunk=1)
-    per, n_held = distribute.worker_bytes(tasks)
+    per, n_held = mc_memory.worker_bytes(tasks)
 
     def exported(model):
         meta = json.loads((Path(model.gp_dir) / "portable.json").read_text())
-        return size.exported_bytes(meta["variant"], meta["n_support"], m=meta["n_support"])
+        return memory.exported_bytes(meta["variant"], meta["n_support"], m=meta["n_support"])
     grid_file = Path(pm.grid).stat().st_size          # margin 2 < 8: the worker keeps the table and the exact GP
     assert n_held == 3
-    assert per == size.PROCESS_BYTES + 2 * grid_file + exported(pm) + exported(cm)
+    assert per == memory.PROCESS_BYTES + 2 * grid_file + exported(pm) + exported(cm)
     wide = tmp_path / "wide.npz"
     tabulate(make_exact_gp(), spacing=0.5, margin=8.0)[0].save(wide)
-    per_wide, n_wide = distribute.worker_bytes([dataclasses.replace(t, plant_model=dataclasses.replace(
+    per_wide, n_wide = mc_memory.worker_bytes([dataclasses.replace(t, plant_model=dataclasses.replace(
         pm, grid=str(wide))) for t in tasks])
-    assert n_wide == 2 and per_wide == size.PROCESS_BYTES + 2 * wide.stat().st_size + exported(cm)
+    assert n_wide == 2 and per_wide == memory.PROCESS_BYTES + 2 * wide.stat().st_size + exported(cm)

@@ -1,4 +1,6 @@
-"""dvc.yaml says the truth about code: every stage lists (at least) the import closure of its module in pipeline/.
+"""dvc.yaml says the truth about code, and the package's imports stay a tree a reader can follow.
+
+Every stage lists the import closure of its module in pipeline/ (as the generator writes it).
 
 A stage runs ``python -m pipeline <command>``: ``pipeline/__main__.py``, the CLI and
 what they import, then the command's module (``pipeline.cli.STAGES``) and
@@ -71,16 +73,18 @@ def closure(module_names):
 
 def stage_module(cmd):
     """The module a ``python -m pipeline <command> ...`` stage command runs."""
-    command = cmd.split()[3].replace("-", "_")
-    return STAGES[command].partition(":")[0]
+    return STAGES[cmd.split()[3].replace("-", "_")]
+
+
+DVC_YAMLS = ("dvc.yaml", "pipeline/bench/dvc.yaml")   # the study and the benchmarks
 
 
 def stage_commands():
-    stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
     out = {}
-    for name, st in stages.items():
-        body = st.get("do", st)
-        out[name] = (body["cmd"], [d for d in body.get("deps", []) if str(d).startswith("pipeline")])
+    for f in DVC_YAMLS:
+        for name, st in yaml.safe_load((REPO / f).read_text())["stages"].items():
+            body = st.get("do", st)
+            out[f"{f}:{name}"] = (body["cmd"], [d for d in body.get("deps", []) if str(d).startswith("pipeline")])
     return out
 
 
@@ -103,8 +107,71 @@ def test_closure_follows_function_level_and_package_imports(tmp_path):
     # an independent check of the walker on this repository's own files: cli imports config at module level,
     # config imports errors; the stages module of ``mpc`` imports the MPC engine inside the package
     files = required("python -m pipeline mpc --scenario x --controller gp")
-    for f in ("pipeline/__init__.py", "pipeline/__main__.py", "pipeline/cli.py", "pipeline/config.py",
-              "pipeline/errors.py", "pipeline/stages/__init__.py", "pipeline/stages/mpc.py",
-              "pipeline/mpc/__init__.py", "pipeline/mpc/closed_loop.py", "pipeline/mpc/qp.py"):
+    for f in ("pipeline/__init__.py", "pipeline/__main__.py", "pipeline/cli.py", "pipeline/common/config.py",
+              "pipeline/common/errors.py", "pipeline/stages/__init__.py", "pipeline/stages/mpc.py",
+              "pipeline/mpc/__init__.py", "pipeline/mpc/engine.py", "pipeline/mpc/qp.py"):
         assert f in files, f
     assert "pipeline/stages/report.py" not in files
+
+
+def test_dvc_yaml_code_deps_are_what_the_generator_writes():
+    """dvc.yaml's pipeline/ deps are generated (``python -m pipeline dvc-deps``), by a second walker (modulefinder)."""
+    from pipeline.devtools.dvc_deps import render
+
+    for f in DVC_YAMLS:
+        text = (REPO / f).read_text()
+        assert render(text) == text, f"{f}: code deps are stale: run `python -m pipeline dvc-deps`"
+
+
+def test_generated_deps_equal_the_ast_closure():
+    """The generator's closure (modulefinder) and this test's (ast) agree file for file on every stage."""
+    from pipeline.devtools.dvc_deps import closure
+
+    for stage, (cmd, _) in stage_commands().items():
+        assert closure(stage_module(cmd)) == sorted(required(cmd)), stage
+
+
+def module_graph():
+    """``{module: {imported pipeline modules}}`` over every file of pipeline/ (function-level imports included)."""
+    graph = {}
+    for f in PKG.rglob("*.py"):
+        name = ".".join(f.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
+        graph[name] = {m for m in imported_modules(f) if module_file(m) is not None and m != name}
+    return {k: {m for m in v if m in graph} for k, v in graph.items()}
+
+
+def test_no_import_cycles():
+    graph = module_graph()
+    # packages import nothing here, so a package name on a path is only the parent of a module
+    state, cycles = {}, []
+
+    def visit(node, path):
+        state[node] = "open"
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                cycles.append(path[path.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt, path + [nxt])
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [node])
+    assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_no_stage_module_imports_another():
+    for name, deps in module_graph().items():
+        if name.startswith("pipeline.stages."):
+            others = sorted(d for d in deps if d.startswith("pipeline.stages.") and d != name)
+            assert not others, f"{name} imports {others}"
+
+
+def test_no_private_name_imported_across_modules():
+    found = []
+    for f in list(PKG.rglob("*.py")) + list((REPO / "tests").glob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("pipeline"):
+                found += [f"{f.relative_to(REPO)}: {node.module}.{a.name}" for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    assert not found, "private names imported: " + ", ".join(found)

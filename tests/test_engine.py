@@ -6,38 +6,15 @@ import pytest
 from pipeline.gp.grid import GriddedGP, tabulate
 from pipeline.gp.kernels import se_gp
 from pipeline.gp.portable import PortableGP
-from pipeline.hv.tf import HumanTF
-from pipeline.mpc.closed_loop import (
-    Plant,
-    PlantOptions,
-    initial_positions,
-    make_controller,
-    run,
-    run_one,
-)
-from pipeline.mpc.controller import Controller
-from pipeline.mpc.qp import Problem
+from pipeline.mpc.engine import make_controller, run, run_one
+from pipeline.mpc.plant import Plant, PlantOptions, initial_positions
+from pipeline.mpc.nlp import Controller
+from pipeline.mpc.condense import Problem
 from pipeline.mpc.settings import Settings
-from tests.test_mpc import make_gp
+from conftest import make_gp
+from conftest import ARX, CONTROL_TOL, make_exact_gp
 
-ARX = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
 SCENARIOS = {"constant": [[0.0, 20.0]], "braking": [[0.0, 20.0], [15.0, 10.0]]}
-#: largest |QP control - IPOPT control| accepted on the same state (IPOPT's own tolerance is 1e-8 on its scaled KKT
-#: conditions; the QP engine's KKT tolerance is qp_tol = 1e-9)
-CONTROL_TOL = 1e-5
-
-
-def make_exact_gp(seed=1):
-    """An exact-form GP (Cholesky factor of K + sigma^2 I) on 49 support points."""
-    rng = np.random.default_rng(seed)
-    g = np.linspace(0.0, 30.0, 7)
-    Z = np.array([(a, b) for a in g for b in g])
-    ls, s2, noise = np.array([4.0, 5.0]), 0.9, 0.2
-    d = (Z[:, None, :] - Z[None, :, :]) / ls
-    K = s2 * np.exp(-0.5 * (d**2).sum(-1))
-    L = np.linalg.cholesky(K + noise * np.eye(len(Z)))
-    return PortableGP("exact", Z=Z, w=0.1 * rng.standard_normal(len(Z)), mean_constant=0.2, outputscale=s2,
-                      lengthscale=ls, noise=noise, L=L)
 
 
 def recorded_loop(kind, scenario, gp, **kw):

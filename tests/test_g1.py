@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
+from pipeline import paper
 from pipeline.data.readers import read_mat
 from pipeline.data.tidy import load_runs
 from pipeline.hv.tf import HumanTF
-from pipeline.metrics import rmse
+from pipeline.common.scoring import rmse
 
 QUALITY = {"policy": "keep", "speed_min": 0.0, "speed_max": 70.0, "accel_max": 15.0}
 TRAIN = ["logdata1_YN", "logdata1_ZH", "logdata2_ZH", "logdata2_RZ", "logdata3_ZH", "logdata3_RZ"]
@@ -47,7 +48,7 @@ def test_anomaly_is_flagged(ingested):
 
 def test_paper_arx_open_loop_rmse_on_test_runs(ingested):
     table, _, _ = ingested
-    arx = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
+    arx = HumanTF(**paper.EQ11).discretise(paper.T)
     scores = [rmse(arx.simulate(g.v_leader.to_numpy()), g.v_follower.to_numpy())
               for _, g in table[table.split == "test"].groupby("run_id")]
     assert len(scores) == 3

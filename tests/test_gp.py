@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 import scipy.signal
 
+from pipeline import paper
 from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
 from pipeline.gp.export import load_gpytorch, to_portable, torch_predict
 from pipeline.gp.portable import PortableGP
@@ -65,7 +66,7 @@ def test_numpy_predict_equals_gpytorch(trained, data, variant, tmp_path):
 
 
 def test_discrepancy_targets_match_independent_recomputation():
-    arx = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
+    arx = HumanTF(**paper.EQ11).discretise(paper.T)
     n = 60
     t = np.arange(n) * 0.1
     u = np.interp(t, [0, 2, 6], [0, 8, 8])
@@ -113,3 +114,18 @@ def test_svgp_device_param(data):
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="sees no CUDA GPU"):
             device_of({"device": "cuda"})
+
+
+@pytest.mark.parametrize("form", ["exact", "sparse"])
+def test_rowwise_variance_is_each_row_alone_bit_for_bit(form):
+    """A lockstep batch's variances equal each state's own (the plant asks for ``rowwise``), and the batched
+    form agrees with them to rounding."""
+    from conftest import make_exact_gp, make_gp
+
+    gp = make_exact_gp() if form == "exact" else make_gp()
+    X = np.random.default_rng(5).uniform(0.0, 30.0, (7, 2))
+    mean, var = gp.predict(X, rowwise=True)
+    for i in range(len(X)):
+        m1, v1 = gp.predict(X[i:i + 1])
+        assert mean[i] == m1[0] and var[i] == v1[0]
+    np.testing.assert_allclose(gp.predict(X)[1], var, rtol=1e-12, atol=1e-14)

@@ -4,30 +4,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pipeline import paper
 from pipeline.data.average import average_table
-from pipeline.data.quality import resample
 from pipeline.hv.identify import fit_tf
-from pipeline.hv.simulator import G1_LIKE_PROFILES, DriverModel, simulate_run
+from pipeline.hv.simulator import DriverModel
 from pipeline.hv.tf import HumanTF
+from conftest import TRUTH, five_drivers, simulated_table
 
 # Far from eq. (11) (K = 1, Tz = 6.96, gamma = 0.65, Tw = 4.76, Td = 0.512).
-TRUTH = HumanTF(K=0.85, Tz=3.0, gamma=0.5, Tw=1.5, Td=1.0)
 BOUNDS = {"K": [0.5, 1.5], "Tz": [0.0, 15.0], "gamma": [0.2, 2.0], "Tw": [0.3, 10.0], "Td": [0.05, 2.0]}
-PAPER = {"K": 1.0, "Tz": 6.96, "gamma": 0.65, "Tw": 4.76, "Td": 0.512}
+PAPER = paper.EQ11
 
 
-def simulated_table(model, drivers=4, seed=7):
-    frames = []
-    ss = np.random.SeedSequence(seed)
-    for s, child in zip((1, 2), ss.spawn(2)):
-        for d, rng in enumerate(np.random.default_rng(child).spawn(drivers)):
-            log, _ = simulate_run(G1_LIKE_PROFILES[s], model, rng, duration=180.0)
-            raw = pd.DataFrame({"time": log[:, 0], "v_leader": log[:, 4], "v_follower": log[:, 7]})
-            grid, valid = resample(raw, np.ones(len(raw), bool), 0.1)
-            grid["valid"] = valid
-            grid["run_id"], grid["scenario"], grid["split"] = f"r{s}{d}", str(s), "train"
-            frames.append(grid)
-    return pd.concat(frames, ignore_index=True)
+
 
 
 @pytest.mark.slow
@@ -85,8 +74,9 @@ def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
     """``hv_model.arx_source: driver:NAME`` loads that driver's ARX; an unknown name is a one-line error."""
     import json
 
-    from pipeline import artifacts, config
-    from pipeline.errors import PipelineError
+    from pipeline.study import artifacts
+    from pipeline.common import config
+    from pipeline.common.errors import PipelineError
     from pipeline.stages import discretise
 
     a, b = HumanTF(**PAPER), TRUTH
@@ -95,7 +85,7 @@ def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
     monkeypatch.setattr(config, "TF_JSON", tmp_path / "tf.json")
     monkeypatch.setattr(config, "ARX_JSON", tmp_path / "arx.json")
     config.TF_JSON.write_text(json.dumps(tf_json))
-    discretise.main({"sample_time": 0.1, "discretise": {"pade_order": 2, "paper_tf": PAPER}})
+    discretise.main({"sample_time": 0.1, "discretise": {"pade_order": 2}})
     got = artifacts.load_arx(source="driver:DA")
     want = b.discretise(0.1, 2)
     np.testing.assert_allclose(got.c, want.c, rtol=1e-12)
@@ -146,18 +136,6 @@ def test_identify_stage_writes_the_flags_and_warns(tmp_path, monkeypatch, caplog
     lines = [r.getMessage() for r in caplog.records if "stopped on a bound" in r.getMessage()]
     assert lines and lines[0].startswith("identify: pooled fit stopped on a bound: Td = 0.200 on its upper bound")
     assert all("\n" not in line for line in lines)
-
-
-def five_drivers():
-    frames = []
-    for i in range(5):
-        model = DriverModel(tf=TRUTH, param_cv=0.1, td_sd=0.05, distraction_rate=0.0, disturbance_sd=0.05,
-                            noise_sd=0.02)
-        t = simulated_table(model, drivers=1, seed=30 + i)
-        t["run_id"] = f"D{i}_" + t["run_id"]
-        t["driver"], t["source"] = f"D{i}", f"D{i}.mat"
-        frames.append(t)
-    return pd.concat(frames, ignore_index=True)
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import pytest
 from conftest import g1_like_log, write_mat
 
 from pipeline.data.tidy import assign_split, load_runs
-from pipeline.errors import PipelineError
+from pipeline.common.errors import PipelineError
 
 Q = {"policy": "keep", "speed_min": 0.0, "speed_max": 70.0, "accel_max": 15.0}
 

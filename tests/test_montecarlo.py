@@ -7,16 +7,19 @@ import pytest
 from joblib import Parallel, delayed
 from scipy import stats as sps
 
-from pipeline import distribute, stats
+from pipeline import paper
+from pipeline.montecarlo import tasks as distribute
+from pipeline.montecarlo import stats
 from pipeline.gp.portable import PortableGP
 from pipeline.hv.tf import HumanTF
-from pipeline.mpc.closed_loop import Plant, initial_positions, make_controller, run_one
-from pipeline.mpc.montecarlo import rollout_rng, rollouts, summarise
+from pipeline.mpc.engine import make_controller, run_one
+from pipeline.mpc.plant import Plant, initial_positions
+from pipeline.montecarlo.rollouts import rollout_rng, rollouts, summarise
 from pipeline.mpc.settings import Settings
-from pipeline.study import HVModel
-from tests.test_mpc import make_gp
+from pipeline.montecarlo.plants import HVModel
+from conftest import make_gp
 
-ARX = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
+ARX = HumanTF(**paper.EQ11).discretise(paper.T)
 BRAKING = [[0, 20], [2, 10]]
 
 
@@ -28,7 +31,7 @@ class ZeroVariance:
     def __init__(self, gp):
         self.gp = gp
 
-    def predict(self, a, include_noise=False):
+    def predict(self, a, include_noise=False, rowwise=False):
         mean, var = self.gp.predict(a)
         return mean, np.zeros_like(var)
 

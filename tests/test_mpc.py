@@ -4,33 +4,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from pipeline.gp.portable import PortableGP
-from pipeline.hv.tf import HumanTF
-from pipeline.mpc.closed_loop import (
-    Plant,
-    initial_positions,
-    make_controller,
-    metrics,
-    run_one,
-)
-from pipeline.mpc.controller import Controller
+from pipeline.mpc.engine import make_controller, run_one
+from pipeline.mpc.loop_metrics import metrics
+from pipeline.mpc.plant import Plant, initial_positions
+from pipeline.mpc.nlp import Controller
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
 from pipeline.mpc.settings import Settings, tightening
+from conftest import ARX, make_gp
 
-ARX = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512).discretise(0.1)
-
-
-def make_gp(seed=0):
-    """A sparse-form GP with 25 support points; A = K_ZZ^{-1}/2 keeps the variance positive."""
-    rng = np.random.default_rng(seed)
-    g = np.linspace(0.0, 30.0, 5)
-    Z = np.array([(a, b) for a in g for b in g])
-    ls = np.array([6.0, 8.0])
-    s2 = 0.8
-    d = (Z[:, None, :] - Z[None, :, :]) / ls
-    K = s2 * np.exp(-0.5 * (d**2).sum(-1)) + 1e-8 * np.eye(len(Z))
-    return PortableGP("sparse", Z=Z, w=0.05 * rng.standard_normal(len(Z)), mean_constant=0.1, outputscale=s2,
-                      lengthscale=ls, noise=0.05, A=0.5 * np.linalg.inv(K))
 
 
 def test_casadi_gp_equals_numpy_predict():

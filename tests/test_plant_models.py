@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from pipeline import config
-from pipeline.parallel import map_unordered
+from pipeline.common import config
+from pipeline.common.pool import map_unordered
 from pipeline.stages.plant_models import Job, train_job
-from tests.test_identify import five_drivers
+from conftest import five_drivers
 
 
 @pytest.mark.slow

@@ -8,18 +8,20 @@ import numpy as np
 import pytest
 import scipy.io
 
-from pipeline import config, study
+from pipeline.common import config
+from pipeline.study import control as study
 from pipeline.hv.arx import ARX
-from pipeline.mpc.closed_loop import Plant, PlantOptions, initial_positions, make_controller, run_one
-from pipeline.mpc.controller import Controller
-from pipeline.mpc.qp import Problem
+from pipeline.mpc.engine import make_controller, run_one
+from pipeline.mpc.plant import Plant, PlantOptions, initial_positions
+from pipeline.mpc.nlp import Controller
+from pipeline.mpc.condense import Problem
 from pipeline.mpc.replay import agreement, recorded_measurements, replay
 from pipeline.mpc.scenario import reference_speed
 from pipeline.mpc.settings import Settings
-from pipeline.published import REFERENCE_SHA256
-from tests.test_engine import ARX as PAPER_ARX
-from tests.test_engine import CONTROL_TOL, make_exact_gp
-from tests.test_mpc import make_gp
+from pipeline.paper import REFERENCE_SHA256
+from conftest import ARX as PAPER_ARX
+from conftest import CONTROL_TOL, make_exact_gp
+from conftest import make_gp
 
 REPO = Path(__file__).resolve().parents[1]
 ARX4 = ARX(c=(-3.0227, 3.3543, -1.6329, 0.3014), b=(0.0063, -0.0303, 0.0495, -0.0254))   # eq. (11), 4 decimals

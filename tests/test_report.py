@@ -7,8 +7,8 @@ import pytest
 import yaml
 from conftest import REPO
 
-from pipeline.errors import PipelineError
-from pipeline.stages import report
+from pipeline.common.errors import PipelineError
+from pipeline.stages import bench_report, report
 
 
 @pytest.fixture
@@ -24,7 +24,7 @@ def test_report_has_every_section_and_the_paper_numbers(work):
     tmp, params = work
     text = report.main(params).read_text()
     for heading in ("## Data and data quality", "## Identified transfer function", "## ARX+GP hold-out accuracy",
-                    "## Closed loop against Tables 1-3", "## MPC benchmark", "## Per-driver models",
+                    "## Closed loop against Tables 1-3", "## Per-driver models",
                     "## Safety under uncertain and mismatched drivers",
                     "### Does the chance constraint hold for correlated and unseen drivers?", "**Calibration**",
                     "## What the controller measures: where the HV prediction starts",
@@ -43,18 +43,37 @@ def test_report_has_every_section_and_the_paper_numbers(work):
         for k, v in pts.items():
             q = v["p_step_gap_ok"]
             assert (f"{k} ({q['value']:.3f} [" in line.split("below at")[-1]) == (q["ci_high"] < float(k)), (name, k)
+    assert "## MPC benchmark" not in text and "## Monte-Carlo throughput" not in text   # in benchmarks.md
 
 
-@pytest.mark.parametrize("path,key", [("reports/metrics/gp.json", ("exact", "nlpd_mean")),
-                                      ("reports/metrics/mpc.json", ("table",)),
-                                      ("reports/metrics/bench_mpc.json", None),
-                                      ("reports/metrics/montecarlo.json", ("results", "braking", "own", "csm")),
-                                      ("reports/metrics/bench_montecarlo.json", ("workers",)),
-                                      ("reports/metrics/montecarlo_sweep.json", None),
-                                      ("reports/metrics/mpc_profiles.json", ("ladder",)),
-                                      ("reports/metrics/replay.json", None),
-                                      ("reports/metrics/bench_scale.json", ("peak_rss_main_mb",))])
-def test_report_fails_loudly_on_missing_metrics(work, path, key):
+def test_benchmark_report_tabulates_the_benchmark_metrics(work):
+    tmp, params = work
+    text = bench_report.main(params).read_text()
+    for heading in ("## The exact GP: dense Cholesky against conjugate gradients", "## MPC benchmark",
+                    "## Monte-Carlo throughput", "## Whole repro, stage by stage"):
+        assert heading in text
+    bench = json.loads((tmp / "reports/metrics/bench_mpc.json").read_text())
+    for name, d in bench["controllers"].items():      # each controller's row carries its own median
+        row = next(x for x in text.splitlines() if x.startswith(f"| {name} |"))
+        assert f"| {d['median_ms']:.3f} |" in row
+    scale = json.loads((tmp / "reports/metrics/bench_scale.json").read_text())
+    assert f"{scale['rollouts']} rollouts of one configuration" in text
+    large = json.loads((tmp / "reports/benchmarks/repro_large.json").read_text())
+    for s in large["stages"]:                         # the large set's record, stage by stage
+        assert f"| {s['stage']} | {s['seconds']:.1f} |" in text
+
+
+@pytest.mark.parametrize("stage,path,key", [
+    ("report", "reports/metrics/gp.json", ("exact", "nlpd_mean")),
+    ("report", "reports/metrics/mpc.json", ("table",)),
+    ("report", "reports/metrics/montecarlo.json", ("results", "braking", "own", "csm")),
+    ("report", "reports/metrics/montecarlo_sweep.json", None),
+    ("report", "reports/metrics/mpc_profiles.json", ("ladder",)),
+    ("report", "reports/metrics/replay.json", None),
+    ("bench_report", "reports/metrics/bench_mpc.json", None),
+    ("bench_report", "reports/metrics/bench_montecarlo.json", ("workers",)),
+    ("bench_report", "reports/metrics/bench_scale.json", ("peak_rss_main_mb",))])
+def test_report_fails_loudly_on_missing_metrics(work, stage, path, key):
     tmp, params = work
     target = tmp / path
     if key is None:
@@ -68,6 +87,7 @@ def test_report_fails_loudly_on_missing_metrics(work, path, key):
         del node[key[-1]]
         target.write_text(json.dumps(data))
         match = f"{path}: missing key {'.'.join(key)}"
+    module = {"report": report, "bench_report": bench_report}[stage]
     with pytest.raises(PipelineError, match=match):
-        report.main(params)
+        module.main(params)
     assert not (tmp / "reports/report.md").exists() or "Study report" in (tmp / "reports/report.md").read_text()

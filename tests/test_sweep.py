@@ -7,7 +7,7 @@ import time
 
 import pytest
 import yaml
-from test_add_dataset import BIN, repo  # noqa: F401  (the repository-copy fixture)
+from conftest import BIN
 
 DVC = str(BIN / "dvc")
 

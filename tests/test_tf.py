@@ -4,15 +4,12 @@ import numpy as np
 import pytest
 import scipy.signal
 
+from pipeline import paper
 from pipeline.hv.arx import ARX
 from pipeline.hv.tf import HumanTF
 
-EQ11 = HumanTF(K=1.0, Tz=6.96, gamma=0.65, Tw=4.76, Td=0.512)
-# Published in Sec. 2.4 of the paper.
-PAPER_ARX = {
-    "c1": -3.0227, "c2": 3.3543, "c3": -1.6329, "c4": 0.3014,
-    "b1": 0.0063, "b2": -0.0303, "b3": 0.0495, "b4": -0.0254,
-}
+EQ11 = HumanTF(**paper.EQ11)
+PAPER_ARX = paper.EQ11_ARX   # published in Sec. 2.4 of the paper
 
 
 @pytest.mark.parametrize("name,value", PAPER_ARX.items())

@@ -158,7 +158,7 @@ def test_run_cache_restore_creates_no_mlflow_run(tmp_path):
 
 
 def test_queued_experiment_workspace_logs_to_the_repository_store(tmp_path):
-    from pipeline.tracking import repo_root
+    from pipeline.tracking.store import repo_root
 
     repo = tmp_path / "project"
     queued = repo / ".dvc" / "tmp" / "exps" / "tmpab12cd"

@@ -2,7 +2,7 @@
 
 Structural problems (time not strictly increasing, a clock gap longer than
 ``max_gap``, too few samples, non-finite time, non-finite velocities under the
-``keep`` policy) raise :class:`~pipeline.errors.DataError`.
+``keep`` policy) raise :class:`~pipeline.common.errors.DataError`.
 
 Suspicious values are returned as flags ``{run, time, kind, column, value}``:
 
@@ -31,7 +31,7 @@ and ``v_follower`` (acceleration flags and other channels are reported only):
 
 import numpy as np
 
-from pipeline.errors import DataError
+from pipeline.common.errors import DataError
 
 MODEL_SIGNALS = ("v_leader", "v_follower")
 POLICIES = ("keep", "interpolate", "mask")

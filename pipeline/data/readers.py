@@ -2,7 +2,7 @@
 
 Every reader returns :class:`RawRun` objects in SI units with the toolkit's
 column names (:data:`TIDY_SIGNALS`); structural problems raise
-:class:`~pipeline.errors.DataError` naming the file and the run.
+:class:`~pipeline.common.errors.DataError` naming the file and the run.
 """
 
 import re
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline.errors import DataError
+from pipeline.common.errors import DataError
 
 #: G1 simulator layout, 0-based column -> tidy name (see shared data README).
 MAT_COLUMNS = {

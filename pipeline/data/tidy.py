@@ -12,7 +12,7 @@ import pandera.pandas as pa
 
 from pipeline.data import quality
 from pipeline.data.readers import OPTIONAL, read_source
-from pipeline.errors import DataError, PipelineError
+from pipeline.common.errors import DataError, PipelineError
 
 _finite = pa.Check(lambda s: np.isfinite(s).all(), error="non-finite values")
 

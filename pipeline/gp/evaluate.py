@@ -19,7 +19,7 @@ measurement (latent + noise).
 import numpy as np
 
 from pipeline.gp.discrepancy import INPUTS
-from pipeline.metrics import rmse
+from pipeline.common.scoring import rmse
 
 
 def one_step(rows, gp):

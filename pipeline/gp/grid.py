@@ -93,15 +93,18 @@ class GriddedGP:
     def _inside(self, a):
         return ((a[:, 0] >= self.gx[0]) & (a[:, 0] <= self.gx[-1]) & (a[:, 1] >= self.gy[0]) & (a[:, 1] <= self.gy[-1]))
 
-    def predict(self, a, include_noise=False):
-        """Mean and latent variance (plus the noise with ``include_noise``), as :meth:`PortableGP.predict`."""
+    def predict(self, a, include_noise=False, rowwise=False):
+        """Mean and latent variance (plus the noise with ``include_noise``), as :meth:`PortableGP.predict`.
+
+        Each point of the table is interpolated on its own; ``rowwise`` is passed to the GP off the grid.
+        """
         a = np.atleast_2d(np.asarray(a, dtype=float))
         mean = self._mean.ev(a[:, 0], a[:, 1])
         var = np.maximum(self._var.ev(a[:, 0], a[:, 1]), 0.0)
         out = ~self._inside(a)
         if out.any():
             if self.gp is not None:
-                mean[out], var[out] = self.gp.predict(a[out])
+                mean[out], var[out] = self.gp.predict(a[out], rowwise=rowwise)
             else:
                 mean[out], var[out] = self.mean_constant, self.prior_var
         if include_noise:

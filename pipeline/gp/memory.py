@@ -1,30 +1,28 @@
 """Memory of a GP from its shapes: training peaks, exported predictors, and the machine's budget.
 
 The counts are what gpytorch materialises during one loss-and-gradient
-evaluation of this toolkit's models (``tests/test_gp_size.py`` checks them
+evaluation of this toolkit's models (``tests/test_gp_sizing.py`` checks them
 against a measured evaluation).  No torch here: the Monte-Carlo engine uses
 these formulas without importing the training code.
 """
 
 import os
 
-from pipeline.peak import proc_kib
+from pipeline.common.peak import proc_kib
 
-#: ``N x N`` float64 matrices alive at the peak of exact-GP training with dense Cholesky: measured
-#: 11.1 over a whole L-BFGS training and export on 5,000 rows of the large set (6.7-8.5 in single
-#: evaluations at N = 3000-6000), at N = 1000 / 1500 / 2000 26.4-29.4 / 18.9-24.3 / 15.7-21.0 and at
-#: 2500 10.3 (six runs each, three optimiser steps; :data:`SMALL_N` and below, where it is small in bytes
-#: and the allocator's share is larger and varies from run to run); the estimate takes the top of each
-#: range from N = 1500 (at N = 1000, 240 MB, it may be short by 15 %).
+#: ``N x N`` float64 matrices alive at the peak of exact-GP training with dense Cholesky: the kernel,
+#: its factor and the autograd buffers of the distances and the exponential, taken at the top of what a
+#: whole training and export allocates.  Below :data:`SMALL_N` the allocator's share is larger and varies
+#: from run to run, so small problems use :data:`DENSE_COPIES_SMALL`.  ``tests/test_gp_sizing.py`` checks
+#: both against a measured evaluation; ``bench_gp`` records estimate and measurement side by side.
 DENSE_COPIES = 11.0
 DENSE_COPIES_SMALL = 25.0
 SMALL_N = 2500
-#: the same with gpytorch's conjugate gradients and Lanczos (no factor; measured 6.1-6.3 at N >= 4000).
+#: the same with gpytorch's conjugate gradients and Lanczos (no factor is held).
 CG_COPIES = 6.5
 #: ``N x M`` float64 matrices alive at the peak of one SGPR evaluation.
 INDUCING_COPIES = 12.0
-#: what one Python process with torch, gpytorch and the data loaded holds (measured: 260-300 MB, more
-#: with mlflow imported).
+#: what one Python process with torch, gpytorch and the data loaded holds, with a margin for mlflow.
 PROCESS_BYTES = 400e6
 #: L-BFGS evaluates the loss at most this many times per optimiser step (``max_iter`` of the optimiser).
 LBFGS_EVALUATIONS = 20

@@ -6,7 +6,7 @@ isotropic one) and is rebuilt from :func:`build` plus its ``state_dict``.
 
 import gpytorch
 
-from pipeline.gp.size import VARIANTS  # noqa: F401  (re-exported)
+from pipeline.gp.variants import VARIANTS
 
 
 def se_kernel(ard, n_inputs=2):

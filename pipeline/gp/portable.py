@@ -73,8 +73,17 @@ class PortableGP:
             sq = t if sq is None else sq + t
         return self.outputscale * np.exp(-0.5 * sq)
 
-    def variance_from_kernel(self, k):
-        """Latent variance given ``k = k(a, Z)`` (see :meth:`predict`)."""
+    def variance_from_kernel(self, k, rowwise=False):
+        """Latent variance given ``k = k(a, Z)`` (see :meth:`predict`).
+
+        ``rowwise``: evaluate each row as a batch of one.  BLAS does not promise that a row
+        of a matrix-matrix product or solve (gemm / trsm) has the bits it has alone (gemv /
+        trsv); on some processors they differ in the last place.  A lockstep batch of
+        rollouts (:class:`pipeline.mpc.plant.Plant`) asks for it, so that a rollout's numbers
+        do not depend on the other rollouts of its batch.
+        """
+        if rowwise and len(k) > 1:
+            return np.concatenate([self.variance_from_kernel(k[b:b + 1]) for b in range(len(k))])
         if self.L is not None:
             v = solve_triangular(self.L, k.T, lower=True, check_finite=False)
             quad = np.sum(v**2, axis=0)
@@ -82,7 +91,7 @@ class PortableGP:
             quad = np.sum((k @ self.A) * k, axis=1)
         return np.maximum(self.outputscale + self.jitter - quad, 0.0)
 
-    def predict(self, a, include_noise=False):
+    def predict(self, a, include_noise=False, rowwise=False):
         """Mean and variance at inputs ``a``.
 
         Parameters
@@ -91,6 +100,8 @@ class PortableGP:
             Discrepancy states ``(v_H(k-1), v_leader(k-1))``.
         include_noise : bool
             Add the observation noise to the variance (default: latent only).
+        rowwise : bool
+            Each row's variance as if it were alone (see :meth:`variance_from_kernel`).
 
         Returns
         -------
@@ -106,7 +117,7 @@ class PortableGP:
         """
         k = self.cross_kernel(a)
         mean = self.mean_constant + (k * self.w).sum(axis=1)
-        var = self.variance_from_kernel(k)
+        var = self.variance_from_kernel(k, rowwise)
         if include_noise:
             var = var + self.noise
         return mean, var

@@ -9,7 +9,7 @@ import torch
 from scipy.cluster.vq import kmeans2
 
 from pipeline.gp.models import build, kernel_of
-from pipeline.gp.size import svgp_epochs
+from pipeline.gp.variants import svgp_epochs
 
 #: gpytorch switches to iterative (CG/Lanczos) solves above 800 points by
 #: default; sparse, svgp and every export use dense Cholesky up to this size, which
@@ -66,7 +66,8 @@ def kmeans_inducing(X, M, seed):
     return centres
 
 
-def _initialise(model, likelihood, y, init):
+def initialise(model, likelihood, y, init):
+    """The hyperparameters training starts from (``init``; defaults from the target's variance and mean)."""
     kern = kernel_of(model)
     var = float(np.var(y)) if len(y) > 1 else 1.0
     kern.outputscale = init.get("outputscale", var)
@@ -75,28 +76,55 @@ def _initialise(model, likelihood, y, init):
     model.mean_module.constant.data.fill_(float(np.mean(y)))
 
 
-def _optimise_full(model, likelihood, x, y, p, bar):
-    mll = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+def objective(variant, model, likelihood, n_data):
+    """What training maximises: the exact marginal likelihood (exact, sparse) or the ELBO of eq. (svgp)."""
+    if variant == "svgp":
+        return gpytorch.mlls.VariationalELBO(likelihood, model, num_data=n_data)
+    return gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+
+
+def optimiser(variant, model, likelihood, p):
+    """The torch optimiser of a variant's training (``optimizer``: ``adam`` or ``lbfgs``; svgp: Adam)."""
+    if variant == "svgp":
+        return torch.optim.Adam(list(model.parameters()) + list(likelihood.parameters()), lr=p["lr"])
     params = list(model.parameters())
-    losses, converged = [], False
     if p["optimizer"] == "lbfgs":
-        opt = torch.optim.LBFGS(params, lr=p.get("lr", 1.0), max_iter=20, line_search_fn="strong_wolfe")
-    elif p["optimizer"] == "adam":
-        opt = torch.optim.Adam(params, lr=p["lr"])
-    else:
-        raise ValueError(f"unknown optimizer {p['optimizer']!r}; use adam or lbfgs")
+        return torch.optim.LBFGS(params, lr=p.get("lr", 1.0), max_iter=20, line_search_fn="strong_wolfe")
+    if p["optimizer"] == "adam":
+        return torch.optim.Adam(params, lr=p["lr"])
+    raise ValueError(f"unknown optimizer {p['optimizer']!r}; use adam or lbfgs")
 
-    evaluations = []  # every loss evaluation (L-BFGS evaluates several per step)
 
+def evaluate(opt, mll, model, x, y):
+    """One evaluation of training's loss (the negative objective) and its gradient; the loss tensor."""
+    opt.zero_grad()
+    loss = -mll(model(x), y)
+    loss.backward()
+    return loss
+
+
+def step(opt, mll, model, x, y, evaluations=None):
+    """One optimiser step of training: :func:`evaluate`, then the update; the loss.
+
+    L-BFGS evaluates several times in a step (each loss appended to ``evaluations``); Adam once.
+    Training (:func:`fit`) and the size probe (:mod:`pipeline.gp.sizing`) both call it.
+    """
     def closure():
-        opt.zero_grad()
-        loss = -mll(model(x), y)
-        loss.backward()
-        evaluations.append(float(loss.detach()))
+        loss = evaluate(opt, mll, model, x, y)
+        if evaluations is not None:
+            evaluations.append(float(loss.detach()))
         return loss
 
+    return opt.step(closure)
+
+
+def _optimise_full(variant, model, likelihood, x, y, p, bar):
+    mll = objective(variant, model, likelihood, len(y))
+    opt = optimiser(variant, model, likelihood, p)
+    losses, converged = [], False
+    evaluations = []  # every loss evaluation (L-BFGS evaluates several per step)
     for _ in range(p["iterations"]):
-        opt.step(closure)
+        step(opt, mll, model, x, y, evaluations)
         losses.append(evaluations[-1])
         bar.set_postfix(loss=f"{losses[-1]:.4f}")
         bar.update(1)
@@ -107,8 +135,8 @@ def _optimise_full(model, likelihood, x, y, p, bar):
 
 
 def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
-    mll = gpytorch.mlls.VariationalELBO(likelihood, model, num_data=len(y))
-    opt = torch.optim.Adam(list(model.parameters()) + list(likelihood.parameters()), lr=p["lr"])
+    mll = objective("svgp", model, likelihood, len(y))
+    opt = optimiser("svgp", model, likelihood, p)
     gen = torch.Generator().manual_seed(seed)
     batch = min(p["batch_size"], len(y))
     losses = []
@@ -117,10 +145,7 @@ def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
         total = 0.0
         for start in range(0, len(y), batch):
             idx = perm[start:start + batch]
-            opt.zero_grad()
-            loss = -mll(model(x[idx]), y[idx])
-            loss.backward()
-            opt.step()
+            loss = step(opt, mll, model, x[idx], y[idx])
             total += float(loss.detach()) * len(idx)
         losses.append(total / len(y))
         bar.set_postfix(loss=f"{losses[-1]:.4f}")
@@ -171,7 +196,7 @@ def fit(variant, X, y, p, seed, progress=None):
         inducing = torch.as_tensor(kmeans_inducing(X, p["num_inducing"], seed), dtype=torch.float64, device=dev)
     model, likelihood = build(variant, x_t, y_t, ard=p.get("ard", False), inducing=inducing)
     model, likelihood = model.to(dev), likelihood.to(dev)
-    _initialise(model, likelihood, y, p.get("init", {}))
+    initialise(model, likelihood, y, p.get("init", {}))
     model.train()
     likelihood.train()
     total = svgp_epochs(len(y), p) if variant == "svgp" else p["iterations"]
@@ -182,10 +207,10 @@ def fit(variant, X, y, p, seed, progress=None):
             losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, p, seed, bar)
     elif variant == "exact":
         with linear_algebra(p):
-            losses, converged = _optimise_full(model, likelihood, x_t, y_t, p, bar)
+            losses, converged = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
     else:
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
-            losses, converged = _optimise_full(model, likelihood, x_t, y_t, p, bar)
+            losses, converged = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
     seconds = time.perf_counter() - t0
     bar.close()
     if dev.type != "cpu":

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pipeline.hv.tf import HumanTF
-from pipeline.metrics import rms
+from pipeline.common.scoring import rms
 
 
 @dataclass

@@ -17,7 +17,7 @@ class Settings:
     (:mod:`pipeline.mpc.qp`; the GP-MPC's GP mean linearised along the plan and
     iterated ``qp_max_iter`` times at most, until the plan moves less than
     ``qp_tol``; ``qp_max_iter = 1`` is a real-time iteration); ``sqp`` and
-    ``ipopt`` are the CasADi references (:mod:`pipeline.mpc.controller`).
+    ``ipopt`` are the CasADi references (:mod:`pipeline.mpc.nlp`).
     """
 
     T: float = 0.1

@@ -2,8 +2,8 @@
 
 import pandas as pd
 
-from pipeline import config
-from pipeline.atomic import atomic_path
+from pipeline.common import config
+from pipeline.common.atomic import atomic_path
 from pipeline.data.average import average_table
 
 

@@ -5,7 +5,7 @@ Both train on the exact variant's own training rows (``gp.exact``, its
 stratified thinning), each in a fresh process so that its peak
 memory is its own, from the same initialisation and seed; the only difference is
 ``max_cholesky_size`` (all rows vs 0).  Recorded per path: the estimate printed
-before training (:mod:`pipeline.gp.size`), the measured training time and peak
+before training (:mod:`pipeline.gp.sizing`), the measured training time and peak
 memory, the hyperparameters, and the ARX+GP hold-out RMSE on the test runs
 (eq. 9b, the protocol of ``train_gp``).  ``reports/metrics/bench_gp.json``.
 """
@@ -17,15 +17,15 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 import pandas as pd
 
-from pipeline import config
-from pipeline.artifacts import load_arx
-from pipeline.atomic import write_json
-from pipeline.gp import size
+from pipeline.common import config
+from pipeline.common.atomic import write_json
+from pipeline.common.peak import peak_rss_bytes
+from pipeline.gp import sizing
 from pipeline.gp.evaluate import score_run, summarise
 from pipeline.gp.export import to_portable
 from pipeline.gp.train import fit, hyperparameters
-from pipeline.peak import peak_rss_bytes
-from pipeline.training import planned
+from pipeline.study.artifacts import load_arx
+from pipeline.study.gp_training import planned
 
 PATHS = ("cholesky", "cg")
 
@@ -59,12 +59,12 @@ def main(params):
     cap = min(limit, p["max_points"]) if p.get("max_points") and limit else (limit or p.get("max_points"))
     knob = "bench_gp.max_points" if limit and cap == limit else "gp.exact.max_points"
     X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, params, "bench_gp", timed=False, knob=knob)
-    budget = size.budget_bytes(config.section(params, "resources", "memory_gb"))
+    budget = sizing.budget_bytes(config.section(params, "resources", "memory_gb"))
     out = {"n_train": int(len(y)), "paths": {}}
     for path in PATHS:
         q = {**p, "max_cholesky_size": len(y) if path == "cholesky" else 0}
-        est = size.estimate("exact", X, y, q, seed=seed)
-        size.check(est, budget, size.knobs("exact", budget, path))
+        est = sizing.estimate("exact", X, y, q, seed=seed)
+        sizing.check(est, budget, sizing.knobs("exact", budget, path))
         t0 = time.perf_counter()
         with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
             r = pool.submit(train_one, (X, y, q, seed)).result()

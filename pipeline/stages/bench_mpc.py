@@ -12,9 +12,9 @@ control compared with the QP engine's (largest and median difference).
 References, timed in the same run: the CasADi ``sqp`` and ``ipopt`` paths of
 the GP-MPC (closed loops), the GP-MPC with the variance in the decision
 variables (``variance: symbolic``), the published code's formulation
-(:mod:`pipeline.mpc.reference`, rebuilt and cold-started every step, at
+(:mod:`pipeline.bench.matlab_style`, rebuilt and cold-started every step, at
 ``reference_steps`` recorded steps) and, when the optional ``do-mpc`` package is
-installed, the nominal problem in do-mpc (:mod:`pipeline.mpc.dompc`).  All of them are the controllers
+installed, the nominal problem in do-mpc (:mod:`pipeline.bench.dompc`).  All of them are the controllers
 of eq. (21)-(22) as printed (profile ``printed``), whatever ``mpc.profile`` selects.
 """
 
@@ -23,14 +23,20 @@ import time
 
 import numpy as np
 
-from pipeline import config
-from pipeline.artifacts import load_arx, load_gp
-from pipeline.atomic import write_json
-from pipeline.mpc.closed_loop import Plant, make_controller, run_one
+from pipeline.bench.matlab_style import ReferenceController
+from pipeline.common import config
+from pipeline.common.atomic import write_json
+from pipeline.common.progress import progress
+from pipeline.mpc.engine import make_controller, run_one
 from pipeline.mpc.measurement import Measurements
-from pipeline.mpc.reference import ReferenceController
-from pipeline.progress import progress
-from pipeline.study import initial_state, mpc_settings, plant_options, scenario_segments
+from pipeline.mpc.plant import Plant
+from pipeline.study.artifacts import load_arx, load_gp
+from pipeline.study.control import (
+    initial_state,
+    mpc_settings,
+    plant_options,
+    scenario_segments,
+)
 
 PROFILE = "printed"   # the benchmark times the controllers of eq. (21)-(22) as printed, whatever mpc.profile says
 TARGETS = {"gp_median_ms": 0.1, "gp_p99_ms": 0.5, "nominal_median_ms": 0.05, "csm_median_ms": 0.05,
@@ -148,7 +154,7 @@ def main(params):
 def _do_mpc(params, arx, segments, nominal_rec):
     """The nominal problem in do-mpc (optional dependency), timed on the nominal closed loop's recorded states."""
     try:
-        from pipeline.mpc.dompc import DoMPCNominal
+        from pipeline.bench.dompc import DoMPCNominal
     except ImportError as exc:
         return {"measured": False, "why": f"do-mpc is not installed ({exc.name}): pip install do-mpc"}
     ctrl = DoMPCNominal(mpc_settings(params, kind="nominal", profile=PROFILE, solver="ipopt"), arx)

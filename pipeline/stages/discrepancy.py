@@ -2,10 +2,10 @@
 
 import pandas as pd
 
-from pipeline import config
-from pipeline.artifacts import load_arx
-from pipeline.atomic import atomic_path
-from pipeline.errors import PipelineError
+from pipeline.common import config
+from pipeline.study.artifacts import load_arx
+from pipeline.common.atomic import atomic_path
+from pipeline.common.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
 
 

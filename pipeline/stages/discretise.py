@@ -2,9 +2,10 @@
 
 import json
 
-from pipeline import config
-from pipeline.artifacts import GROUPS
-from pipeline.atomic import write_json
+from pipeline import paper
+from pipeline.common import config
+from pipeline.study.artifacts import GROUPS
+from pipeline.common.atomic import write_json
 from pipeline.hv.tf import HumanTF
 
 
@@ -19,7 +20,7 @@ def main(params):
         return {"tf": tf.to_dict(), **tf.discretise(dt, p["pade_order"]).to_dict()}
 
     out["fitted"] = entry(HumanTF(**tf_data["fitted"]))
-    out["paper"] = entry(HumanTF(**p["paper_tf"]))
+    out["paper"] = entry(HumanTF(**paper.EQ11))
     for section in GROUPS.values():   # k-fold leave-out fits keep the drivers they leave out (``held_out``)
         out[section] = {name: {**entry(HumanTF(**fit["tf"])), **({"held_out": fit["held_out"]} if "held_out" in fit else {})}
                         for name, fit in tf_data.get(section, {}).items()}

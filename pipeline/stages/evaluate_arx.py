@@ -12,11 +12,12 @@ import json
 import numpy as np
 import pandas as pd
 
-from pipeline import config, plots
-from pipeline.atomic import Staged
+from pipeline.common import config
+from pipeline.report import figures as plots
+from pipeline.common.atomic import Staged
 from pipeline.hv.arx import ARX
 from pipeline.hv.tf import HumanTF
-from pipeline.metrics import rmse
+from pipeline.common.scoring import rmse
 
 MODELS = ("fitted", "paper")
 

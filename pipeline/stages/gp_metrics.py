@@ -2,9 +2,9 @@
 
 import json
 
-from pipeline import config
-from pipeline.atomic import write_json
-from pipeline.errors import PipelineError
+from pipeline.common import config
+from pipeline.common.atomic import write_json
+from pipeline.common.errors import PipelineError
 
 
 def main(params):

@@ -19,14 +19,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline import config
-from pipeline.atomic import write_json
-from pipeline.errors import PipelineError
+from pipeline import paper
+from pipeline.common import config
+from pipeline.common.atomic import write_json
+from pipeline.common.errors import PipelineError
 from pipeline.hv.identify import at_bounds, fit_tf, output_error
 from pipeline.hv.tf import HumanTF
-from pipeline.metrics import rms
-from pipeline.parallel import map_unordered
-from pipeline.progress import progress
+from pipeline.common.scoring import rms
+from pipeline.common.pool import map_unordered
+from pipeline.common.progress import progress
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +104,7 @@ def fit_groups(runs, pooled, paper, dt, p, seed, pade_order, workers=1, backend=
     ``p`` is the ``identify`` params section (bounds, ``max_nfev``, ``groups.n_starts``,
     ``groups.kfold_above``, ``groups.folds``, ``groups.kfold_starts``: the starts of a k-fold
     leave-out fit, which holds most of the data).  The fits are independent tasks on
-    ``workers`` processes (:func:`pipeline.parallel.map_unordered`); each is
+    ``workers`` processes (:func:`pipeline.common.pool.map_unordered`); each is
     seeded by ``seed`` alone, so the result does not depend on workers or order.
     Leave-out fits are filed under every driver they leave out, with ``held_out``.
     """
@@ -145,19 +146,20 @@ def main(params):
     p = config.section(params, "identify")
     dt = params["sample_time"]
     pade_order = config.section(params, "discretise", "pade_order")
-    paper = HumanTF(**config.section(params, "discretise", "paper_tf"))
+    eq11 = HumanTF(**paper.EQ11)
+    initial = paper.EQ11 if p["initial"] == "paper" else p["initial"]
     avg = pd.read_parquet(config.AVERAGES)
     chosen = select_traces(avg, p["subset"], p["traces"])
     traces = [(u, y) for _, _, u, y in chosen]
-    fit = fit_tf(traces, dt=dt, bounds=p["bounds"], initial=p["initial"], n_starts=p["n_starts"],
+    fit = fit_tf(traces, dt=dt, bounds=p["bounds"], initial=initial, n_starts=p["n_starts"],
                  seed=params["seed"], pade_order=pade_order, max_nfev=p["max_nfev"])
-    paper_res = output_error(paper, traces, dt, pade_order)
+    paper_res = output_error(eq11, traces, dt, pade_order)
     result = {
         "equation": "G_H(s) = K (1 + Tz s) / (1 + 2 gamma Tw s + Tw^2 s^2) exp(-Td s)   [paper eq. 1]",
         "fitted": fit.tf.to_dict(),
         "fitted_at_bound": at_bounds(fit.tf, p["bounds"]),
         "bounds": {k: list(map(float, v)) for k, v in p["bounds"].items()},
-        "paper_eq11": paper.to_dict(),
+        "paper_eq11": eq11.to_dict(),
         "fit_rmse": fit.rmse,
         "paper_rmse_on_same_traces": rms(np.concatenate(paper_res)),
         "traces": [{"group": g, "runs": runs, "samples": int(len(u)), "rmse_fitted": r, "rmse_paper": rms(e)}
@@ -165,7 +167,7 @@ def main(params):
         "subset": p["subset"], "sample_time": dt, "pade_order": pade_order, "starts": fit.starts,
     }
 
-    result.update(fit_groups(pd.read_parquet(config.RUNS), fit.tf, paper, dt, p, params["seed"], pade_order,
+    result.update(fit_groups(pd.read_parquet(config.RUNS), fit.tf, eq11, dt, p, params["seed"], pade_order,
                              workers=p.get("workers", 1), backend=p.get("backend", "loky")))
     result["driver_spread"] = spread(result["drivers"])
     write_json(config.TF_JSON, result)
@@ -175,7 +177,7 @@ def main(params):
                 for name, f in result[kind].items()] if flags]
     for label, flags, values in flagged[:5]:
         log.warning("identify: %s stopped on a bound: %s; widen identify.bounds in params.yaml and rerun "
-                    "(README: fitting real road data)", label,
+                    "(docs/identification.md)", label,
                     ", ".join(f"{k} = {values[k]:.3f} on its {side} bound {p['bounds'][k]}" for k, side in flags.items()))
     if len(flagged) > 5:
         log.warning("identify: %d more fits stopped on a bound (`at_bound` in %s)", len(flagged) - 5, config.TF_JSON)

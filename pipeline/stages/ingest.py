@@ -2,11 +2,11 @@
 
 from pathlib import Path
 
-from pipeline import config
-from pipeline.atomic import Staged
+from pipeline.common import config
+from pipeline.common.atomic import Staged
 from pipeline.data.tidy import load_runs, summarise_flags
-from pipeline.errors import PipelineError
-from pipeline.progress import progress
+from pipeline.common.errors import PipelineError
+from pipeline.common.progress import progress
 
 
 def check_sources_exist(ds):

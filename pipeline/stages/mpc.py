@@ -9,11 +9,14 @@ figure ``reports/figures/mpc/<scenario>_<controller>.png``.
 import numpy as np
 import pandas as pd
 
-from pipeline import config, plots
-from pipeline.artifacts import load_arx, load_gp
-from pipeline.atomic import Staged
-from pipeline.mpc.closed_loop import Plant, make_controller, metrics, run_one
-from pipeline.study import initial_state, mpc_settings, plant_options, scenario_segments
+from pipeline.common import config
+from pipeline.report import figures as plots
+from pipeline.study.artifacts import load_arx, load_gp
+from pipeline.common.atomic import Staged
+from pipeline.mpc.engine import make_controller, run_one
+from pipeline.mpc.loop_metrics import metrics
+from pipeline.mpc.plant import Plant
+from pipeline.study.control import initial_state, mpc_settings, plant_options, scenario_segments
 
 
 def simulate(params, scenario, controller_kind, s=None, plant_gp=None, controller_gp=None):

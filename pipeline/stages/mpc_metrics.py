@@ -2,10 +2,10 @@
 
 import json
 
-from pipeline import config
-from pipeline.atomic import write_json
-from pipeline.errors import PipelineError
-from pipeline.published import TABLES as PAPER
+from pipeline.common import config
+from pipeline.common.atomic import write_json
+from pipeline.common.errors import PipelineError
+from pipeline.paper import TABLES as PAPER
 
 
 def main(params):

@@ -12,12 +12,14 @@ measured row, and what is left between the last rung and the paper's row is the
 difference between our GP (and plant GP) and the authors' MATLAB GP.
 """
 
-from pipeline import config
-from pipeline.artifacts import load_arx, load_gp
-from pipeline.atomic import write_json
-from pipeline.mpc.closed_loop import Plant, make_controller, metrics, run_one
-from pipeline.published import TABLES
-from pipeline.study import initial_state, mpc_settings, plant_options, profile_of, scenario_segments
+from pipeline.common import config
+from pipeline.study.artifacts import load_arx, load_gp
+from pipeline.common.atomic import write_json
+from pipeline.mpc.engine import make_controller, run_one
+from pipeline.mpc.loop_metrics import metrics
+from pipeline.mpc.plant import Plant
+from pipeline.paper import TABLES
+from pipeline.study.control import initial_state, mpc_settings, plant_options, profile_of, scenario_segments
 
 COST_KEYS = ("vel_change", "acc_change")
 CONSTRAINT_KEYS = ("hard_gaps", "tightening")

@@ -33,7 +33,7 @@ Each model directory holds ``arx.json`` (eq. 3 coefficients) and the GP's
 (``grid.npz``, :mod:`pipeline.gp.grid`; the spacing halved for a GP whose
 interpolation error would exceed ``montecarlo.plant_gp.tolerance``) and the error
 measured at probe states goes into ``summary.json`` (``grids``).  The models are trained
-as independent tasks on ``montecarlo.workers`` processes (:mod:`pipeline.parallel`),
+as independent tasks on ``montecarlo.workers`` processes (:mod:`pipeline.common.pool`),
 the largest first, each on one torch thread (so the numbers do not depend on the
 number of workers); they are written in a fixed order whatever finishes first.
 """
@@ -44,19 +44,19 @@ from dataclasses import dataclass, replace
 
 import pandas as pd
 
-from pipeline import config
-from pipeline.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
-from pipeline.atomic import Staged
-from pipeline.errors import PipelineError
+from pipeline.common import config
+from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
+from pipeline.common.atomic import Staged
+from pipeline.common.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate_within
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
-from pipeline.parallel import map_unordered
-from pipeline.peak import trim
-from pipeline.progress import progress
-from pipeline.training import planned
+from pipeline.common.pool import map_unordered
+from pipeline.common.peak import trim
+from pipeline.common.progress import progress
+from pipeline.study.gp_training import planned
 
 log = logging.getLogger(__name__)
 
@@ -102,7 +102,7 @@ class Job:
     runs : DataFrame
         The runs it is trained on.
     source : str
-        Its ARX (``paper``, ``fitted``, ``driver:<d>``, ``without:<d>``; :func:`pipeline.artifacts.load_arx`).
+        Its ARX (``paper``, ``fitted``, ``driver:<d>``, ``without:<d>``; :func:`pipeline.study.artifacts.load_arx`).
     variant : str
         The GP variant (``montecarlo.mismatch_gp``).
     all_splits : bool
@@ -150,13 +150,13 @@ def train_job(job):
 
 def check_parallel(sizes, workers, params):
     """Refuse (before training) when the ``workers`` largest models together exceed ``resources.memory_gb``."""
-    from pipeline.gp import size
+    from pipeline.gp import sizing
 
     peaks = sorted((e.peak_bytes for e in sizes.values()), reverse=True)[:max(int(workers), 1)]
-    budget = size.budget_bytes(config.section(params, "resources", "memory_gb"))
+    budget = sizing.budget_bytes(config.section(params, "resources", "memory_gb"))
     if sum(peaks) > budget:
         raise PipelineError(f"plant_models: the {len(peaks)} largest GPs trained at once need about "
-                            f"{size.gib(sum(peaks)):.1f} GiB, the budget is {size.gib(budget):.1f} GiB; lower "
+                            f"{sizing.gib(sum(peaks)):.1f} GiB, the budget is {sizing.gib(budget):.1f} GiB; lower "
                             "montecarlo.workers or gp.exact.max_points, or raise resources.memory_gb")
 
 

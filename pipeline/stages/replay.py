@@ -13,15 +13,16 @@ from pathlib import Path
 import numpy as np
 import scipy.io
 
-from pipeline import config, plots
-from pipeline.atomic import Staged, file_digest
-from pipeline.errors import PipelineError
+from pipeline.common import config
+from pipeline.report import figures as plots
+from pipeline.common.atomic import Staged, file_digest
+from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
-from pipeline.mpc.closed_loop import make_controller
+from pipeline.mpc.engine import make_controller
 from pipeline.mpc.replay import agreement, recorded_measurements, replay
 from pipeline.mpc.scenario import reference_speed
-from pipeline.published import REFERENCE_SHA256
-from pipeline.study import mpc_settings, scenario_segments
+from pipeline.paper import REFERENCE_SHA256
+from pipeline.study.control import mpc_settings, scenario_segments
 
 FIGURE = config.FIGURES / "replay" / "published_nominal.png"
 

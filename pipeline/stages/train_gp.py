@@ -6,7 +6,7 @@ for torch-free prediction), ``reports/metrics/gp/<variant>.json`` and the
 Fig. 3-style figures in ``reports/figures/gp/<variant>/``, then logs one MLflow run:
 its duration spans the stage (data, training, evaluation, files), its dataset
 inputs are the training rows of the discrepancy table and the test runs, and its
-model is the variant as a pyfunc (:mod:`pipeline.mlflow_gp`), loadable by run id.
+model is the variant as a pyfunc (:mod:`pipeline.tracking.pyfunc`), loadable by run id.
 """
 
 import json
@@ -16,14 +16,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pipeline import config, tracking
-from pipeline.atomic import Staged, file_digest
-from pipeline.errors import PipelineError
+from pipeline.common import config
+from pipeline.tracking import views as mlviews
+from pipeline.tracking import runs as mlruns
+from pipeline.common.atomic import Staged, file_digest
+from pipeline.common.errors import PipelineError
 from pipeline.gp.discrepancy import INPUTS, TARGET
 from pipeline.gp.evaluate import one_step, score_run, summarise
-from pipeline.gp.size import VARIANTS
-from pipeline.progress import progress
-from pipeline.training import planned
+from pipeline.gp.variants import VARIANTS
+from pipeline.common.progress import progress
+from pipeline.study.gp_training import planned
 
 # torch, gpytorch, python-control, matplotlib and mlflow are imported once the size check has passed
 # (and the runs table read): a configuration that cannot fit is refused without paying for them
@@ -83,29 +85,29 @@ def evaluate(frame, table, gp, arx):
 
 def gp_views():
     """The ``hv-discrepancy`` Runs view: the variants as rows, hold-out accuracy, time, data and model as columns."""
-    cols = [tracking.attribute_column(a) for a in ("Duration", "Dataset", "Source", "Version", "Models")]
-    cols += [tracking.param_column("variant")]
-    cols += [tracking.metric_column(m) for m in ("rmse_arx_gp_mean", "rmse_arx_mean", "coverage_2sigma_mean",
+    cols = [mlviews.attribute_column(a) for a in ("Duration", "Dataset", "Source", "Version", "Models")]
+    cols += [mlviews.param_column("variant")]
+    cols += [mlviews.metric_column(m) for m in ("rmse_arx_gp_mean", "rmse_arx_mean", "coverage_2sigma_mean",
                                                  "nlpd_mean", "train_seconds", "n_train")]
-    return tracking.View(key="gp-variants", name="GP variants: hold-out accuracy", columns=cols,
-                         order_by=tracking.metric_column("rmse_arx_gp_mean"), ascending=True,
+    return mlviews.View(key="gp-variants", name="GP variants: hold-out accuracy", columns=cols,
+                         order_by=mlviews.metric_column("rmse_arx_gp_mean"), ascending=True,
                          bar_charts=["rmse_arx_gp_mean", "coverage_2sigma_mean", "train_seconds"])
 
 
 def model_spec(npz, json_path, example):
-    """The pyfunc model of one variant (:mod:`pipeline.mlflow_gp`): signature, example and requirements."""
+    """The pyfunc model of one variant (:mod:`pipeline.tracking.pyfunc`): signature, example and requirements."""
     import mlflow
     import scipy
     from mlflow.models import ModelSignature
     from mlflow.types import ColSpec, Schema
 
-    from pipeline import mlflow_gp
+    from pipeline.tracking import pyfunc as mlflow_gp
 
     signature = ModelSignature(inputs=Schema([ColSpec("double", c) for c in mlflow_gp.INPUTS]),
                                outputs=Schema([ColSpec("double", c) for c in mlflow_gp.OUTPUTS]))
     reqs = [f"mlflow=={mlflow.__version__}", f"numpy=={np.__version__}", f"scipy=={scipy.__version__}",
             f"pandas=={pd.__version__}"]
-    return tracking.Model(code=Path(mlflow_gp.__file__), artifacts={"portable_npz": npz, "portable_json": json_path},
+    return mlruns.Model(code=Path(mlflow_gp.__file__), artifacts={"portable_npz": npz, "portable_json": json_path},
                           signature=signature, input_example=example, pip_requirements=reqs)
 
 
@@ -118,8 +120,8 @@ def main(params, variant):
     frame = pd.read_parquet(config.DISCREPANCY)
     X, y, index, est = planned(variant, frame, p, params, f"train_gp@{variant}")
     table = pd.read_parquet(config.RUNS)
-    from pipeline import plots
-    from pipeline.artifacts import load_arx
+    from pipeline.report import figures as plots
+    from pipeline.study.artifacts import load_arx
     from pipeline.gp.export import to_portable
     from pipeline.gp.train import device_of, fit, hyperparameters
 
@@ -166,7 +168,7 @@ def main(params, variant):
         out.json(metrics_path, metrics)
     arx_data = json.loads(config.ARX_JSON.read_text())
     source = config.section(params, "hv_model", "arx_source")
-    tracking.log_run(
+    mlruns.log_run(
         experiment=config.section(params, "gp", "experiment"), run_name=f"gp-{variant}",
         params={"variant": variant, "kernel": "SE (eq. 5)", **p, "seed": seed,
                 "subsample": config.section(params, "gp_data", "subsample"), "arx_source": source,
@@ -182,10 +184,10 @@ def main(params, variant):
             if est.n < est.n_available else f"all {est.n} points"), "linear_algebra": est.path},
         source="pipeline/stages/train_gp.py", entry_point=f"train_gp@{variant}",
         start_time=started,
-        datasets=[tracking.Dataset(config.DISCREPANCY, "discrepancy", "training",
+        datasets=[mlruns.Dataset(config.DISCREPANCY, "discrepancy", "training",
                                    frame[frame.train_sample][["run_id", "time", *INPUTS, TARGET]]
                                    .iloc[index].reset_index(drop=True), targets=TARGET),
-                  tracking.Dataset(config.RUNS, "test-runs", "evaluation",
+                  mlruns.Dataset(config.RUNS, "test-runs", "evaluation",
                                    table[table.split == "test"].reset_index(drop=True))],
         model=model_spec(out_dir / "portable.npz", out_dir / "portable.json",
                          frame[frame.split == "test"][list(INPUTS)].head(5).reset_index(drop=True)),

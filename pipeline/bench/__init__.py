@@ -1,0 +1,1 @@
+"""Benchmarks: the whole repro stage by stage, do-mpc and the published MATLAB-style formulation."""

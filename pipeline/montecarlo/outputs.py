@@ -1,0 +1,105 @@
+"""What the Monte-Carlo stages write: per-configuration summaries, calibration tables, and MLflow children and views.
+
+Shared by the ``montecarlo``, ``montecarlo_sweep`` and ``montecarlo_profiles`` stages, which
+wire params to the rollouts (:mod:`pipeline.montecarlo.tasks`) and write these to files and MLflow.
+"""
+
+import json
+
+import numpy as np
+
+from pipeline.common import config
+from pipeline.common.errors import PipelineError
+from pipeline.gp import memory
+from pipeline.montecarlo.rollouts import summarise
+from pipeline.study.artifacts import PLANTS
+from pipeline.tracking import runs as mlruns
+from pipeline.tracking import views as mlviews
+
+ID_COLUMNS = ["scenario", "plant", "controller", "p_def", "rollout", "fold"]
+
+
+EXPERIMENT = "closed-loop-montecarlo"
+
+
+def child_metrics(summary):
+    """One configuration's summary as flat MLflow metrics: ``name`` is the value, ``name_ci_low`` etc. the rest."""
+    out = {}
+    for k, v in summary.items():
+        if k in ("p_def", "confidence"):
+            continue
+        if isinstance(v, dict):
+            out.update({(k if sub == "value" else f"{k}_{sub}"): x for sub, x in v.items()})
+        else:
+            out[k] = v
+    return mlruns.numeric(out)
+
+
+def mc_view(key, name, search, group_by):
+    cols = [mlviews.param_column(p) for p in ("scenario", "plant", "controller", "p_def")]
+    cols += [mlviews.metric_column(m) for m in ("collision_rate", "p_step_gap_ok", "p_step_gap_ok_ci_low",
+                                                 "p_step_gap_ok_ci_high", "min_gap_p5", "distance_av1", "rollouts")]
+    return mlviews.View(key=key, name=name, columns=cols, search=search, group_by=group_by,
+                         bar_charts=["p_step_gap_ok", "collision_rate", "min_gap_p5", "distance_av1"])
+
+
+def children(results, stage, extra=None):
+    """:class:`mlruns.Child` runs of ``{scenario: {plant: {label: summary}}}``."""
+    out = []
+    for scenario, ps in results.items():
+        for plant, cs in ps.items():
+            for label, m in cs.items():
+                controller = label.split("@")[0]
+                out.append(mlruns.Child(
+                    run_name=f"{scenario}/{plant}/{label}",
+                    params={"scenario": scenario, "plant": plant, "controller": controller, "label": label,
+                            "p_def": m["p_def"], **(extra or {})},
+                    metrics=child_metrics(m), tags={"stage": stage, "configuration": "true"}))
+    return out
+
+
+def summarise_group(g, mc, seed, v_max=None):
+    """:func:`summarise` of one configuration's rows."""
+    return summarise(g.drop(columns=ID_COLUMNS), float(g.p_def.iloc[0]), mc["confidence"], mc["bootstrap_resamples"],
+                     seed, v_max=v_max)
+
+
+def summaries(frame, mc, seed, v_max=None):
+    out = {}
+    for (scenario, plant, controller, _), g in frame.groupby(["scenario", "plant", "controller", "p_def"], sort=True):
+        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise_group(g, mc, seed, v_max)
+    return out
+
+
+def steps_of(params):
+    return int(round(config.section(params, "mpc", "duration") / params["sample_time"]))
+
+
+def plant_gp_accuracy(params):
+    """The grid's measured interpolation error per plant model (``models/plants/summary.json``)."""
+    form = config.section(params, "montecarlo", "plant_gp")
+    if form["form"] != "grid":
+        return {"form": form["form"]}
+    grids = json.loads((PLANTS / "summary.json").read_text()).get("grids", {})
+    return {"form": "grid", "spacing": form["spacing"], "per_model": grids,
+            "mean_max_abs": max((g["mean_max_abs"] for g in grids.values()), default=None),
+            "var_max_abs": max((g["var_max_abs"] for g in grids.values()), default=None)}
+
+
+def calibration_table(counts):
+    """``{scenario: {plant: {controller: {n, coverage, exceedance, rmse}}}}`` of :attr:`Collected.calibration`."""
+    out = {}
+    for (scenario, plant, name, _), c in sorted(counts.items()):
+        n = np.maximum(c[0], 1)
+        out.setdefault(scenario, {}).setdefault(plant, {})[name] = {
+            "n": c[0].astype(int).tolist(), "coverage": (c[1] / n).tolist(), "exceedance": (c[2] / n).tolist(),
+            "rmse": np.sqrt(c[3] / n).tolist()}
+    return out
+
+
+def budget(params):
+    """``resources.memory_gb`` in bytes (a params error as a one-line :class:`PipelineError`)."""
+    try:
+        return memory.budget_bytes(config.section(params, "resources", "memory_gb"))
+    except ValueError as e:
+        raise PipelineError(f"params.yaml: {e}") from None

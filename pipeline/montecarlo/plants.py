@@ -1,0 +1,101 @@
+"""The Monte-Carlo plants' HV models: which ARX and GP a rollout's human follows, per plant and fold.
+
+A ``montecarlo.plants`` entry names a model kind (``own``: the controller's ARX with its GP;
+``fitted_tf`` and ``leave_one_driver_out``: written by the ``plant_models`` stage to ``models/plants/``)
+and an AR(1) correlation of the human's deviation; :func:`plant_folds` turns it into
+``(fold, controller model, plant model)`` triples that a worker loads by path (:class:`HVModel`).
+"""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from pipeline.common import config
+from pipeline.common.errors import PipelineError
+from pipeline.hv.arx import ARX
+from pipeline.study.artifacts import PLANTS, load_arx, plant_gp_form
+
+MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf")
+
+
+KEEP = object()   # "use the params' value" where None has a meaning of its own
+
+
+def hv_speed_limit(params, limit=KEEP):
+    """The Monte-Carlo plants' HV speed limit in m/s (``montecarlo.hv_speed_limit``, or ``limit``; ``None``: inf)."""
+    raw = config.section(params, "montecarlo", "hv_speed_limit") if limit is KEEP else limit
+    if raw is None:
+        return float("inf")
+    try:
+        value = float(raw)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not value > 0.0:
+        raise PipelineError(f"params.yaml: montecarlo.hv_speed_limit = {raw!r}; needs a speed in m/s > 0, "
+                            "or null for none")
+    return value
+
+
+
+@dataclass(frozen=True)
+class HVModel:
+    """Where a worker finds an HV model: eq. (3) coefficients, a GP directory and, optionally, the GP's grid."""
+
+    name: str
+    c: tuple
+    b: tuple
+    gp_dir: str = None
+    grid: str = None
+
+    def arx(self):
+        return ARX(c=np.array(self.c), b=np.array(self.b))
+
+
+def _model(name, arx_dict, gp_dir, grid=None):
+    return HVModel(name, tuple(map(float, arx_dict["c"])), tuple(map(float, arx_dict["b"])),
+                   None if gp_dir is None else str(Path(gp_dir).resolve()),
+                   None if grid is None else str(Path(grid).resolve()))
+
+
+def _stored(name, form):
+    d = PLANTS / name
+    if not (d / "arx.json").exists():
+        raise PipelineError(f"{d}: missing plant model; run `dvc repro plant_models` first")
+    grid = d / "grid.npz" if form == "grid" else None
+    if grid is not None and not grid.exists():
+        raise PipelineError(f"{grid}: missing; run `dvc repro plant_models` (montecarlo.plant_gp.form: grid)")
+    gp_dir = Path(json.loads((d / "arx.json").read_text()).get("gp_dir", d))
+    return _model(name, json.loads((d / "arx.json").read_text()), gp_dir, grid)
+
+
+def plant_folds(params, plant):
+    """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition."""
+    mpc = config.section(params, "mpc")
+    form = plant_gp_form(params)["form"]
+    arx = load_arx(params).to_dict()
+    own_ctrl = _model("own", arx, config.GP_MODELS / mpc["controller_gp"])
+    kind = plant.get("model")
+    if kind == "own":
+        return [(None, own_ctrl, _stored("own", form))]
+    if kind == "fitted_tf":
+        return [(None, own_ctrl, _stored("fitted_tf", form))]
+    if kind == "leave_one_driver_out":
+        drivers = json.loads((PLANTS / "summary.json").read_text())["drivers"]
+        if len(drivers) < 2:
+            raise PipelineError("montecarlo: leave_one_driver_out needs two drivers or more; the dataset has "
+                                f"{len(drivers)} (remove the plant from montecarlo.plants)")
+        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo/{d}/plant", form)) for d in drivers]
+    raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
+
+
+def plant_correlation(plant):
+    """The AR(1) coefficient of a plant definition (``estimated``: from ``models/plants/noise.json``)."""
+    rho = plant.get("correlation", 0.0)
+    if rho == "estimated":
+        rho = json.loads((PLANTS / "noise.json").read_text())["estimated"]
+    rho = float(rho)
+    if not -1.0 < rho < 1.0:
+        raise PipelineError(f"params.yaml: montecarlo plant correlation {rho}; needs -1 < rho < 1")
+    return rho

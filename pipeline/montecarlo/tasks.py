@@ -1,0 +1,177 @@
+"""Monte-Carlo rollouts as tasks: a chunk of one configuration with everything a worker needs.
+
+A :class:`Task` is a chunk of rollout indices of one scenario x plant x
+controller (x fold) with everything a worker needs (settings, where the
+models are); :func:`run_task` runs the chunk in lockstep
+(:func:`pipeline.montecarlo.rollouts.rollouts`) and returns its rows and gap
+traces.  A rollout's numbers depend only on (seed, scenario, plant, index):
+not on the chunk, the worker or the backend (``tests/test_distribute.py``
+runs the same rollouts in this process, in loky workers and on a Dask
+``LocalCluster`` and compares them bit for bit).
+
+Where the tasks run is :mod:`pipeline.montecarlo.backends`; how their results are
+gathered, :mod:`pipeline.montecarlo.collector`.
+"""
+
+import dataclasses
+import logging
+import os
+import resource
+import time
+
+import numpy as np
+
+from pipeline.common import config
+from pipeline.common.errors import PipelineError
+from pipeline.gp.grid import GriddedGP
+from pipeline.gp.portable import PortableGP
+from pipeline.montecarlo import plants
+from pipeline.montecarlo.rollouts import rollout_rng, rollouts
+from pipeline.mpc.engine import make_controller
+from pipeline.mpc.plant import PlantOptions
+from pipeline.study import control as study
+
+log = logging.getLogger(__name__)
+
+# per-process caches: a worker loads each GP and builds each controller once
+_GPS, _CONTROLLERS = {}, {}
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """A chunk of rollouts of one scenario x plant x controller (x fold): everything a worker needs."""
+
+    scenario: str
+    plant: str
+    controller: str
+    settings: object
+    controller_model: object        # pipeline.study.control.HVModel
+    plant_model: object
+    segments: tuple
+    duration: float
+    spacing: float
+    exclude_start: float
+    correlation: float
+    include_noise: bool
+    seed: int
+    indices: tuple
+    fold: str = None
+    plant_options: object = PlantOptions()
+    label: str = None               # the configuration's name in the results when not the controller kind
+    calibrate: bool = False         # also count how the predicted HV positions met the realised ones
+
+    @property
+    def name(self):
+        return self.label or self.controller
+
+    @property
+    def config(self):
+        """The configuration the rollouts belong to: ``(scenario, plant, name, p_def)``."""
+        return (self.scenario, self.plant, self.name, float(self.settings.p_def))
+
+
+@dataclasses.dataclass
+class TaskResult:
+    indices: np.ndarray
+    summary: dict
+    gaps: np.ndarray       # (len(indices), steps), float32
+    seconds: float
+    maxrss_kb: int
+    pid: int
+    calibration: np.ndarray = None   # (3, N) counts (pipeline.mpc.loop_metrics.calibration) with Task.calibrate
+
+
+def gp_kept(model, grid=True):
+    """What a worker keeps of ``model``'s GP: ``(grid path or None, whether it loads the GP itself)``.
+
+    The grid alone when there is one wide enough to predict the prior off it (no ``N x N`` factor);
+    a narrow grid and the GP for off the grid; the GP alone without a grid (or for a controller).
+    """
+    if grid and model.grid:
+        return model.grid, GriddedGP.needs_gp(model.grid)
+    return None, True
+
+
+def gp_key(model, grid=True):
+    """What identifies a GP a worker keeps: its directory and, for a plant, its grid."""
+    return model.gp_dir, model.grid if grid else None
+
+
+def _gp(model, grid=True):
+    """The model's GP as a worker keeps it (:func:`gp_kept`), loaded once per process."""
+    key = gp_key(model, grid)
+    if key not in _GPS:
+        table, with_gp = gp_kept(model, grid)
+        exact = PortableGP.load(model.gp_dir) if with_gp else None
+        _GPS[key] = GriddedGP.load(table, gp=exact) if table else exact
+    return _GPS[key]
+
+
+def run_task(task):
+    """Run a task's rollouts in lockstep; a :class:`TaskResult`.  Same numbers in any process."""
+    t0 = time.perf_counter()
+    key = (task.controller, task.settings, task.controller_model)
+    if key not in _CONTROLLERS:
+        m = task.controller_model
+        _CONTROLLERS[key] = make_controller(task.controller, task.settings, arx=m.arx(),
+                                            gp=_gp(m, grid=False) if task.controller == "gp" else None)
+    pm = task.plant_model
+    rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
+    out = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
+                   task.duration, task.spacing, rngs, task.correlation, task.include_noise, task.exclude_start,
+                   task.plant_options, task.calibrate)
+    return TaskResult(np.asarray(task.indices), out[0], out[1].astype(np.float32), time.perf_counter() - t0,
+                      resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid(),
+                      out[2] if task.calibrate else None)
+
+
+def chunked(indices, chunk):
+    """``indices`` in consecutive chunks of at most ``chunk``."""
+    return [tuple(indices[i:i + chunk]) for i in range(0, len(indices), chunk)]
+
+
+def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None, profile=None, label=None,
+               calibrate=False, hv_speed_limit=plants.KEEP, **overrides):
+    """The :class:`Task` chunks of ``count`` rollouts of one configuration (the ``mpc`` and ``montecarlo`` params).
+
+    ``profile`` (default ``mpc.profile``) and ``overrides`` set the controller (:func:`pipeline.study.control.mpc_settings`)
+    and the plant's conventions; ``label`` names the configuration in the results (default: the controller).
+    The plant's HV obeys ``montecarlo.hv_speed_limit`` unless ``hv_speed_limit`` says otherwise (``None``: no limit).
+    Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).
+    """
+    mc = config.section(params, "montecarlo")
+    mpc = config.section(params, "mpc")
+    if plant_name not in mc["plants"]:
+        raise PipelineError(f"params.yaml: montecarlo has no plant {plant_name!r} (has {', '.join(mc['plants'])})")
+    plant = mc["plants"][plant_name]
+    if p_def is not None:
+        overrides["p_def"] = float(p_def)
+    options = dataclasses.replace(study.plant_options(params, profile),
+                                  v_max=plants.hv_speed_limit(params, hv_speed_limit))
+    folds = plants.plant_folds(params, plant)
+    segments = tuple(tuple(x) for x in study.scenario_segments(params, scenario))
+    tasks = []
+    for f, (fold, cm, pm) in enumerate(folds):
+        kind, variant = study.controller_variant(params, controller, fold)
+        s = study.mpc_settings(params, kind=kind, profile=profile, **{**variant, **overrides})
+        idx = [i for i in range(count) if i % len(folds) == f]
+        for part in chunked(idx, chunk or mc["chunk"]):
+            tasks.append(Task(scenario, plant_name, kind, s, cm, pm, segments, float(mpc["duration"]),
+                              float(mpc["initial_spacing"]), float(mpc["exclude_start"]), plants.plant_correlation(plant),
+                              bool(mc["include_noise"]), int(params["seed"]), part, fold, options,
+                              label or (controller if controller != kind else None), calibrate))
+    return tasks
+
+
+
+
+
+
+
+
+
+
+
+
+
+

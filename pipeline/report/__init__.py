@@ -1,0 +1,1 @@
+"""The generated study report (reports/report.md) and the figures the stages write."""

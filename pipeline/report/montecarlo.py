@@ -1,0 +1,261 @@
+"""Report section on the Monte-Carlo safety study: plants, controllers, the p_def sweep, speed limits."""
+
+from pipeline.common import config
+from pipeline.report.format import ci, figure, fmt, table
+
+SCENARIO_HEADER = ["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
+                   "min gap median m", "AV1 distance m", "AVs at v_max", "slack (sum)"]
+CALIBRATION_HEADER = ["scenario", "plant", "controller", "beyond i=1", "i=5", "i=10", "coverage i=1", "i=5", "i=10",
+                      "rmse i=1", "i=5", "i=10"]
+CALIBRATION_STAGES = (0, 4, 9)    # indices of horizon stages 1, 5 and 10 (0.1, 0.5 and 1 s ahead)
+SWEEP_HEADER = ["controller", "P(step)", "min gap p5 m", "AV1 distance m", "AVs at v_max", "collision rate"]
+
+
+def section_montecarlo(mc, sweep, params, mcp):
+    """The whole Monte-Carlo section: set-up, one table per scenario, the chance-constraint verdicts with the
+    calibration, and the p_def sweep. Composes the helpers below; all the numbers come from the metrics files."""
+    p = config.section(params, "montecarlo")
+    res = mc.get("results")
+    parts = intro(mc, params)
+    p_def = mc.get("p_def")
+    answers = []
+    for scenario in p["scenarios"]:
+        parts += scenario_table(mc, scenario, p["plants"], p["controllers"])
+        answers += scenario_answers(res, scenario, p["plants"], p["controllers"], p_def)
+    parts += chance_constraint_section(mc, mcp, answers)
+    parts += tradeoff_section(sweep)
+    return "\n".join(parts)
+
+
+def intro(mc, params):
+    """The section's heading and opening paragraph: how many rollouts, the plants, and what P(step)/P(run) mean,
+    so the reader knows what the tables below measure before reading them."""
+    p = config.section(params, "montecarlo")
+    p_def, delta = mc.get("p_def"), mc.get("delta")
+    return ["## Safety under uncertain and mismatched drivers (Monte Carlo)", "",
+            f"{mc.get('rollouts_total')} seeded rollouts ({p['rollouts']} per scenario x plant x controller, "
+            f"{mc.get('workers')} {mc.get('backend')} workers, {fmt(mc.get('rollouts_per_second'), 2)} rollouts/s, "
+            f"{fmt(mc.get('wall_seconds'), 0)} s). "
+            f"The HV deviates from its model by draws of the plant GP's predictive distribution "
+            f"({'latent + noise' if p['include_noise'] else 'latent'} variance) each step; plants: "
+            + plants_text(mc, p["plants"])
+            + ". All controllers face the same draws. " + speed_limit_text(mc.get("hv_speed_limit"), mc.get("v_max"))
+            + " Intervals are "
+            f"{int(100 * p['confidence'])} %: {mc.get('ci_method')}. Gap statistics leave out the first "
+            f"{config.section(params, 'mpc', 'exclude_start')} s. *P(step)*: share of steps with HV-AV gap >= "
+            f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
+            "below Delta. " + plant_gp_text(mc.get("plant_gp")), ""]
+
+
+def plants_text(mc, plants):
+    """The plants as ``name`` (model, correlation), ``; ``-separated: which driver each plant simulates and how
+    persistent its deviation is."""
+    return "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)})"
+                     for name, d in plants.items())
+
+
+def scenario_row(plant, controller, m):
+    """One row of a scenario table from the rollout summary ``m`` of one plant and controller."""
+    return [plant, controller, ci(m["collision_rate"], 1, pct=True), ci(m["p_step_gap_ok"], 3),
+            ci(m["p_run_gap_ok"], 2), ci(m["min_gap_p5"]), ci(m["min_gap_median"]),
+            ci(m["distance_av1"], 1), at_v_max(m), ci(m["slack_total"], 1)]
+
+
+def scenario_table(mc, scenario, plants, controllers):
+    """A scenario's subsection: the table of every plant x controller, then its minimum-gap and gap-fan figures.
+    Reads each summary with ``mc.get`` so that a missing controller is reported by name."""
+    rows = [scenario_row(plant, c, mc.get("results", scenario, plant, c)) for plant in plants for c in controllers]
+    return [f"### {scenario}", "",
+            table(SCENARIO_HEADER, rows), "",
+            figure(config.FIGURES / "montecarlo" / f"min_gap_{scenario}.png", f"minimum gap, {scenario}"), "",
+            *[figure(config.FIGURES / "montecarlo" / f"gap_fan_{scenario}_{plant}.png", f"gap fan {scenario} {plant}")
+              for plant in plants], ""]
+
+
+def gp_controllers(controllers):
+    """The chance-constrained controllers (``gp``, ``gp_ar1``, ...): the ones whose P(step) is judged against p_def."""
+    return [c for c in controllers if c.startswith("gp")]
+
+
+def verdict(q, p_def):
+    """Where the interval ``q`` (value/ci_low/ci_high) of P(step) lies relative to p_def: wholly at or above it,
+    straddling it, or wholly below it. Pure; the wording of the per-plant answers."""
+    if q["ci_low"] >= p_def:
+        return "at or above p_def (the whole interval)"
+    if q["ci_high"] >= p_def:
+        return "consistent with p_def"
+    return "below p_def (the interval excludes it)"
+
+
+def beyond_text(g):
+    """`` (k of n with the HV faster than the AVs' speed limit ...)``: how many of summary ``g``'s collisions no AV
+    could have avoided; blank without collisions or for results that do not count them."""
+    beyond = g.get("collisions_hv_beyond_v_max")
+    if not g["collision_rate"]["count"] or beyond is None:
+        return ""
+    return (f" ({beyond} of {g['collision_rate']['count']} with the HV faster than the AVs' "
+            "speed limit, which no AV can keep ahead of)")
+
+
+def answer_line(scenario, plant, name, g, p_def):
+    """The bullet answering, for one scenario, plant and chance-constrained controller ``name`` with summary ``g``,
+    whether P(step) meets p_def, and at what collision rate and distance."""
+    q = g["p_step_gap_ok"]
+    return (f"- {scenario}, plant `{plant}`, `{name}`: P(step) {ci(q, 3)}, {verdict(q, p_def)}; collision rate "
+            f"{ci(g['collision_rate'], 1, pct=True)}" + beyond_text(g) + f"; AV1 distance {ci(g['distance_av1'], 1)} m"
+            + at_limit_text(g) + ".")
+
+
+def scenario_answers(res, scenario, plants, controllers, p_def):
+    """The answer bullets of one scenario, plant by plant, for each chance-constrained controller."""
+    return [answer_line(scenario, plant, name, res[scenario][plant][name], p_def)
+            for plant in plants for name in gp_controllers(controllers)]
+
+
+def calibration_rows(cal):
+    """The calibration table's rows: per scenario, plant and chance-constrained controller, the exceedance,
+    coverage and RMSE of the predicted HV position at stages 1, 5 and 10."""
+    rows = []
+    for sc, ps in cal["per"].items():
+        for pl, cs in ps.items():
+            for name, c in cs.items():
+                if not name.startswith("gp"):
+                    continue
+                rows.append([sc, pl, name] + [f"{c['exceedance'][i]:.3f}" for i in CALIBRATION_STAGES]
+                            + [f"{c['coverage'][i]:.3f}" for i in CALIBRATION_STAGES]
+                            + [f"{c['rmse'][i]:.2f}" for i in CALIBRATION_STAGES])
+    return rows
+
+
+def chance_constraint_text(p_def):
+    """What the chance constraint is and how ``gp``, ``gp_ar1`` and ``gp_ar1_tail`` model the deviation: the
+    preamble to the per-plant answers."""
+    return (f"The chance constraint (21h) is set per predicted step with p_def = {p_def}. `gp` is eq. (21) as printed "
+            "(each step's deviation fresh, the GP's latent variance); `gp_ar1` (`mpc.variants`) models the deviation "
+            "as an AR(1) process whose coefficient it estimates from its own training data (for the leave-one-"
+            "driver-out folds from the other drivers only), conditions on the deviation it has just measured and "
+            "includes the observation noise (`pipeline/mpc/chance.py`); `gp_ar1_tail` is `gp_ar1` whose last "
+            "predicted stage also holds the gap the measured deviation is still expected to close after the horizon "
+            "(`residual_tail`), so the AVs start earlier to keep ahead of a persistently faster human: the column "
+            "*AVs at v_max* counts the rollouts in which the AVs ran up to their speed limit doing so. Per plant:")
+
+
+def calibration_text(cal, p_def):
+    """The paragraph introducing the calibration table, with the values each column should take for p_def."""
+    return ("**Calibration** of the predicted HV position over the horizon: the share of realised positions beyond "
+            f"the bound mean + {fmt(cal['band'], 3)} sd the chance constraint allowed for (should be "
+            f"{fmt(1 - p_def, 2)}), the coverage of the two-sided band (should be {fmt(2 * p_def - 1, 2)}) and the "
+            "RMSE (m), at stages 1, 5 and 10 (0.1, 0.5 and 1 s ahead).")
+
+
+def chance_constraint_section(mc, mcp, answers):
+    """The subsection on whether the chance constraint holds: the controllers, the per-plant ``answers``, the
+    HV speed-limit comparison and the calibration table."""
+    p_def = mc.get("p_def")
+    cal = mc.get("calibration")
+    rows = calibration_rows(cal)
+    return ["### Does the chance constraint hold for correlated and unseen drivers?", "",
+            chance_constraint_text(p_def),
+            "", *answers, "",
+            *speed_limit_comparison(mcp.get("speed_limit"), mcp.get("rollouts")),
+            calibration_text(cal, p_def), "",
+            table(CALIBRATION_HEADER, rows), "",
+            figure(config.FIGURES / "montecarlo" / "calibration.png", "calibration"), ""]
+
+
+def sweep_row(label, v):
+    """One row of the sweep table from the summary ``v`` of a sweep point or of a reference controller."""
+    return [label, ci(v["p_step_gap_ok"], 3), ci(v["min_gap_p5"]), ci(v["distance_av1"], 1), at_v_max(v),
+            ci(v["collision_rate"], 1, pct=True)]
+
+
+def sweep_rows(sweep):
+    """The sweep table's rows: every p_def point of every swept controller, then the unswept reference controllers."""
+    rows = [sweep_row(f"{name}, p_def {k}", v) for name, pts in sweep.get("curves").items() for k, v in pts.items()]
+    return rows + [sweep_row(c, v) for c, v in sweep.get("others").items()]
+
+
+def sweep_track(name, pts):
+    """The bullet saying, for swept controller ``name`` with points ``pts`` (p_def -> summary), at which p_def its
+    P(step) meets p_def (``meets_p_def``: ci_high >= that point's p_def), where it falls short and why, and how
+    P(step) and the min-gap p5 move from the first point to the last."""
+    ok = [k for k, v in pts.items() if v["p_step_gap_ok"]["meets_p_def"]]
+    short = [(k, v) for k, v in pts.items() if not v["p_step_gap_ok"]["meets_p_def"]]
+    line = f"- `{name}`: P(step) at or above p_def (within its interval) at p_def {', '.join(ok) or 'none'}"
+    if short:
+        line += "; below at " + "; ".join(f"{k} ({ci(v['p_step_gap_ok'], 3)}{at_limit_text(v)})" for k, v in short)
+    ks = list(pts)
+    first, last = pts[ks[0]], pts[ks[-1]]
+    line += (f"; P(step) {fmt(first['p_step_gap_ok']['value'], 3)} to {fmt(last['p_step_gap_ok']['value'], 3)} "
+             f"and min-gap p5 {fmt(first['min_gap_p5']['value'])} to {fmt(last['min_gap_p5']['value'])} m "
+             f"from p_def {ks[0]} to {ks[-1]}")
+    return line + "."
+
+
+def sweep_tracks(sweep):
+    """One :func:`sweep_track` bullet per swept controller: does its delivered P(step) track p_def?"""
+    return [sweep_track(name, pts) for name, pts in sweep.get("curves").items()]
+
+
+def tradeoff_section(sweep):
+    """The subsection on the safety-efficiency trade-off over p_def: the sweep table, the tracking bullets and the
+    trade-off figure."""
+    rows = sweep_rows(sweep)
+    tracks = sweep_tracks(sweep)
+    return ["### Safety-efficiency trade-off over p_def", "",
+            f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
+            "point (nominal and CSM: the main run's rollouts). Left panel: does the delivered P(step) track p_def; "
+            "right: what it costs in distance.", "",
+            table(SWEEP_HEADER, rows), "",
+            "Does P(step) track p_def?", "", *tracks, "",
+            figure(config.FIGURES / "montecarlo_sweep" / "tradeoff.png", "trade-off")]
+
+
+def at_limit_text(m):
+    """``; `` and how many rollouts of summary ``m`` had the HV at the AVs' limit, with their share of the short
+    steps."""
+    if not m.get("rollouts_hv_at_v_max"):
+        return ""
+    return (f"; the HV reached the AVs' speed limit in {m['rollouts_hv_at_v_max']} rollouts, which hold "
+            f"{fmt(100 * m['violation_share_hv_at_v_max'], 0)} % of the steps below Delta")
+
+
+def at_v_max(m):
+    """``k / n``: the rollouts of summary ``m`` whose AVs ran up to their speed limit (blank for older results)."""
+    k = m.get("rollouts_av_at_v_max")
+    return "" if k is None else f"{k} / {m['rollouts']}"
+
+
+def speed_limit_text(limit, v_max):
+    if limit is None:
+        return "The plant HV has no speed limit (`montecarlo.hv_speed_limit: null`)."
+    return (f"The plant HV obeys the road's speed limit of {fmt(limit, 0)} m/s (`montecarlo.hv_speed_limit`; the AVs' "
+            f"limit is {fmt(v_max, 0)} m/s): its actual velocity is clamped to [0, {fmt(limit, 0)}] m/s.")
+
+
+def speed_limit_comparison(sl, rollouts):
+    """The table of ``montecarlo_profiles``' ``speed_limit``: the same controllers with another HV speed limit."""
+    name = {None: "none"}
+    rows = []
+    for sc, pls in sl["results"].items():
+        for pl, cs in pls.items():
+            for c, d in cs.items():
+                for key, limit in (("limit", sl["limit"]), ("other", sl["other"])):
+                    m = d[key]
+                    rows.append([sc, pl, c, name.get(limit, f"{fmt(limit, 0)} m/s"), ci(m["p_step_gap_ok"], 3),
+                                 ci(m["collision_rate"], 1, pct=True), str(m.get("collisions_hv_beyond_v_max", "n/a")),
+                                 ci(m["min_gap_p5"]), ci(m["distance_av1"], 1)])
+    return [f"**What the HV's speed limit changes** ({rollouts} rollouts per row; the same draws): a deviation that "
+            "persists for seconds (the correlated plants) lets an unbounded simulated human drive faster than any "
+            "driver in the data and than the AVs may; the AVs flee to their limit and the HV still closes in.", "",
+            table(["scenario", "plant", "controller", "HV speed limit", "P(step)", "collision rate",
+                   "collisions with HV beyond the AVs' limit", "min gap p5 m", "AV1 distance m"], rows), ""]
+
+
+def plant_gp_text(g):
+    if g.get("form") != "grid":
+        return "The plant GP is evaluated exactly at every step."
+    return (f"The plant GP's mean and variance are tabulated on a {g['spacing']} m/s grid and interpolated "
+            "(bicubic; off the grid, `montecarlo.plant_gp.margin` lengthscales beyond the data, the GP's prior, "
+            f"or the exact GP for a margin below 8): largest error at the probe states {g['mean_max_abs']:.1e} m/s "
+            f"in the mean and {g['var_max_abs']:.1e} m^2/s^2 in the variance over the plant models.")

@@ -1,0 +1,1 @@
+"""The wiring between params.yaml, models/ and the domain: typed settings and where the models live."""

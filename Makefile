@@ -1,4 +1,5 @@
-# Two entry points do all the set-up: `make repro` (the study) and `make test` (the tests).
+# Two entry points do all the set-up: `make repro` (the study) and `make test` (the fast tests;
+# `make test-all` runs every test, end-to-end and browser included).
 # Each creates the virtual environment in .venv first when it is missing or out of date.
 PYTHON ?= python3.11
 VENV   := .venv
@@ -8,7 +9,7 @@ STAMP  := $(VENV)/.installed
 export PATH := $(CURDIR)/$(VENV)/bin:$(PATH)
 export VIRTUAL_ENV := $(CURDIR)/$(VENV)
 
-.PHONY: repro test env bench clean-env
+.PHONY: repro test test-all env bench clean-env
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,8 +23,17 @@ env: $(STAMP)
 repro: $(STAMP)
 	dvc repro
 
+# the benchmarks (timings, memory, throughput) -> reports/benchmarks.md; not part of `dvc repro`
+bench: $(STAMP)
+	dvc repro pipeline/bench/dvc.yaml
+
+# the fast tier: unit and small integration tests (the end-to-end ones are marked slow)
 test: $(STAMP)
-	python -m pytest
+	python -m pytest -m "not slow"
+
+# every test, with the slowest listed
+test-all: $(STAMP)
+	python -m pytest --durations=30
 
 clean-env:
 	rm -rf $(VENV)

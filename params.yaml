@@ -6,7 +6,7 @@ seed: 0
 resources:
   # Memory the GP stages may use (GiB), or auto = 80 % of what the machine has available when a
   # stage starts. A GP that would need more is refused before training, with the estimate and the
-  # params to change (README: large datasets).
+  # params to change (docs/scaling.md).
   memory_gb: auto
 
 data:
@@ -60,8 +60,8 @@ identify:
     folds: 10
     kfold_starts: 1       # starts of a k-fold leave-out fit (90 % of the data: the pooled fit is next to its optimum)
   workers: 2              # the per-driver, per-dataset and leave-out fits as parallel tasks (1 = in this process)
-  backend: loky           # loky | dask (pipeline/parallel.py)
-  initial: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
+  backend: loky           # loky | dask (pipeline/common/pool.py)
+  initial: paper           # the first start: paper = eq. (11) (pipeline/paper.py), or {K: .., Tz: .., gamma: .., Tw: .., Td: ..}
   bounds:
     K: [0.5, 1.5]
     Tz: [0.0, 15.0]
@@ -71,8 +71,7 @@ identify:
 
 discretise:
   pade_order: 2
-  # The paper's published transfer function, eq. (11).
-  paper_tf: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512}
+  # the paper's eq. (11) is discretised too (models/arx.json `paper`); its values live in pipeline/paper.py
 
 hv_model:
   # Which ARX the GP and MPC stages use: paper (eq. 11) | fitted (pooled fit) |
@@ -99,7 +98,7 @@ gp:
     # gpytorch's conjugate gradients + stochastic Lanczos quadrature above (cg_tolerance,
     # num_trace_samples probe vectors, fixed for the run). max_preconditioner_size stays 0: with
     # fixed probes this gpytorch's pivoted-Cholesky preconditioner biases the log determinant
-    # (measured on the default data: -657 instead of -4.5 at one point; README, large datasets).
+    # (measured on the default data: -657 instead of -4.5 at one point; docs/scaling.md).
     max_points: 3000
     max_cholesky_size: 6000   # dense up to here, CG above (bench_gp measures both on the same rows)
     cg_tolerance: 0.001
@@ -151,7 +150,7 @@ mpc:
   solver:
     # qp: each step a condensed QP solved by DAQP (pipeline/mpc/qp.py; the GP-MPC's mean linearised
     #     and iterated, IPOPT on a step that does not converge) | sqp (CasADi sqpmethod) | ipopt:
-    #     the CasADi references (pipeline/mpc/controller.py)
+    #     the CasADi references (pipeline/mpc/nlp.py)
     name: qp
     qp_max_iter: 20       # qp: QPs per GP-MPC step at most (1 = real-time iteration, no convergence test)
     qp_tol: 1.0e-9        # qp: KKT tolerance of the GP-MPC step (m/s^2 on the accelerations, m on the HV gap)
@@ -165,7 +164,7 @@ mpc:
   # the Settings fields vel_change / acc_change (weights of the velocity- and acceleration-change
   # terms that eq. 21a does not print), hard_gaps (hard safety constraints) and tightening
   # (variance: eq. 21f | std: the published code's standard deviation), and under `plant` the
-  # plant and measurement conventions of pipeline/mpc/closed_loop.py PlantOptions.
+  # plant and measurement conventions of pipeline/mpc/plant.py PlantOptions.
   profile: printed
   profiles:
     printed: {}                 # eq. (13), (21), (22) as printed
@@ -192,7 +191,7 @@ mpc:
       residual_measured: true   # condition on the deviation measured now; its expectation decays as rho^i
       deviation_noise: true     # the deviation's variance includes the GP's observation noise
     gp_ar1_tail:            # gp_ar1 whose last stage also holds the gap the measured deviation is expected to
-      kind: gp              # close after the horizon (residual_tail; README: Monte Carlo): what it buys, what it costs
+      kind: gp              # close after the horizon (residual_tail; docs/chance-constraint.md): what it buys, what it costs
       residual_rho: estimated
       residual_measured: true
       deviation_noise: true
@@ -261,7 +260,7 @@ montecarlo:
   controllers: [nominal, gp, gp_ar1, gp_ar1_tail, csm]
   calibration: true         # count how the GP-MPCs' predicted HV positions met the realised ones
   include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
-  hv_speed_limit: 35.0      # m/s: the road's limit the plant HV obeys (as the AVs, mpc.v); null = none (README: Monte Carlo)
+  hv_speed_limit: 35.0      # m/s: the road's limit the plant HV obeys (as the AVs, mpc.v); null = none (docs/montecarlo.md)
   plants:
     # model: own (the controller's ARX + the mpc.plant_gp GP) | leave_one_driver_out |
     #        fitted_tf (pooled fitted TF + its own GP, controller keeps hv_model.arx_source)

@@ -628,6 +628,7 @@ stages:
       - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
+      - pipeline/montecarlo/settings.py
       - pipeline/montecarlo/stats.py
       - pipeline/montecarlo/tasks.py
       - pipeline/mpc/__init__.py
@@ -736,6 +737,7 @@ stages:
       - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
+      - pipeline/montecarlo/settings.py
       - pipeline/montecarlo/stats.py
       - pipeline/montecarlo/tasks.py
       - pipeline/mpc/__init__.py
@@ -840,6 +842,7 @@ stages:
       - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
+      - pipeline/montecarlo/settings.py
       - pipeline/montecarlo/stats.py
       - pipeline/montecarlo/tasks.py
       - pipeline/mpc/__init__.py
@@ -902,7 +905,20 @@ stages:
       - pipeline/common/atomic.py
       - pipeline/common/config.py
       - pipeline/common/errors.py
+      - pipeline/common/peak.py
       - pipeline/common/progress.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/memory.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/tf.py
+      - pipeline/montecarlo/__init__.py
+      - pipeline/montecarlo/settings.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/plant.py
+      - pipeline/mpc/settings.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/control.py
@@ -912,3 +928,6 @@ stages:
       - pipeline/report/montecarlo.py
       - pipeline/stages/__init__.py
       - pipeline/stages/report.py
+      - pipeline/study/__init__.py
+      - pipeline/study/artifacts.py
+      - pipeline/study/control.py

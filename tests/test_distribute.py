@@ -1,6 +1,7 @@
 """Monte-Carlo tasks in this process, in loky workers and on a real Dask cluster; the streamed many-rollout path."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -130,11 +131,20 @@ def test_calibration_sums_do_not_depend_on_the_order_results_arrive(models, tmp_
         assert np.array_equal(s, sums[0])   # bit for bit: summed in task order whatever the arrival order
 
 
+def _mc(**montecarlo):
+    """The repository's params with ``montecarlo`` entries replaced, as MonteCarlo settings."""
+    from pipeline.common import config
+    from pipeline.montecarlo.settings import MonteCarlo
+    params = config.load_params(Path(__file__).resolve().parents[1] / "params.yaml")
+    params["montecarlo"].update(montecarlo)
+    return MonteCarlo.from_params(params)
+
+
 @pytest.mark.parametrize("value, expected", [(35.0, 35.0), (30, 30.0), (None, np.inf)])
 def test_hv_speed_limit_of_the_params(value, expected):
     from pipeline.montecarlo import plants
-    assert plants.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}}) == expected
-    assert plants.hv_speed_limit({"montecarlo": {"hv_speed_limit": 35.0}}, value) == expected   # an override wins
+    assert plants.hv_speed_limit(_mc(hv_speed_limit=value)) == expected
+    assert plants.hv_speed_limit(_mc(hv_speed_limit=35.0), value) == expected   # an override wins
 
 
 @pytest.mark.parametrize("value", [0.0, -3.0, "fast", [35.0]])
@@ -142,8 +152,10 @@ def test_bad_hv_speed_limit_is_a_one_line_params_error(value):
     from pipeline.montecarlo import plants
     from pipeline.common.errors import PipelineError
     with pytest.raises(PipelineError, match=r"^params.yaml: montecarlo.hv_speed_limit = .*; needs a speed") as e:
-        plants.hv_speed_limit({"montecarlo": {"hv_speed_limit": value}})
+        _mc(hv_speed_limit=value)
     assert "\n" not in str(e.value)
+    with pytest.raises(PipelineError, match=r"^params.yaml: montecarlo.hv_speed_limit = .*; needs a speed"):
+        plants.hv_speed_limit(_mc(), value)   # an override is checked too
 
 
 def test_worker_memory_counts_each_model_once_and_a_narrow_grid_with_its_gp(models, tmp_path):

@@ -175,3 +175,40 @@ def test_no_private_name_imported_across_modules():
                 found += [f"{f.relative_to(REPO)}: {node.module}.{a.name}" for a in node.names
                           if a.name.startswith("_") and not a.name.startswith("__")]
     assert not found, "private names imported: " + ", ".join(found)
+
+
+# where the params file may be read: the stages and commands (the edge), the CLI, config itself
+EDGE = ("pipeline/stages/", "pipeline/commands/", "pipeline/cli.py", "pipeline/common/config.py")
+
+
+def params_reads(tree):
+    """``[(line, enclosing function)]`` of every ``config.section(...)`` / ``section(...)`` call in ``tree``."""
+    out = []
+
+    def visit(node, func):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                visit(child, child.name)
+                continue
+            if isinstance(child, ast.Call):
+                f = child.func
+                name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
+                if name == "section":
+                    out.append((child.lineno, func))
+            visit(child, func)
+
+    visit(tree, None)
+    return out
+
+
+def test_below_the_stages_only_the_settings_read_the_params_file():
+    """The params file is read at the stage's edge: below it, only a settings class's ``from_params``."""
+    found = []
+    for f in PKG.rglob("*.py"):
+        rel = f.relative_to(REPO).as_posix()
+        if rel.startswith(EDGE):
+            continue
+        found += [f"{rel}:{line} ({func})" for line, func in params_reads(ast.parse(f.read_text()))
+                  if func != "from_params"]
+    assert not found, "params read below the stages: " + ", ".join(found)
+    assert params_reads(ast.parse("def f(p):\n    return config.section(p, 'mpc')\n")) == [(2, "f")]

@@ -86,14 +86,14 @@ def test_arx_source_names_a_per_driver_model(tmp_path, monkeypatch):
     monkeypatch.setattr(config, "ARX_JSON", tmp_path / "arx.json")
     config.TF_JSON.write_text(json.dumps(tf_json))
     discretise.main({"sample_time": 0.1, "discretise": {"pade_order": 2}})
-    got = artifacts.load_arx(source="driver:DA")
+    got = artifacts.load_arx("driver:DA")
     want = b.discretise(0.1, 2)
     np.testing.assert_allclose(got.c, want.c, rtol=1e-12)
-    np.testing.assert_allclose(artifacts.load_arx(source="without:DB").b, want.b, rtol=1e-12)
+    np.testing.assert_allclose(artifacts.load_arx("without:DB").b, want.b, rtol=1e-12)
     with pytest.raises(PipelineError, match="no driver 'XX' \\(has DA\\)"):
-        artifacts.load_arx(source="driver:XX")
+        artifacts.load_arx("driver:XX")
     with pytest.raises(PipelineError, match="use paper, fitted"):
-        artifacts.load_arx(source="pooled")
+        artifacts.load_arx("pooled")
 
 
 @pytest.mark.parametrize("td_bounds,expect", [((0.05, 0.6), {"Td": "upper"}), ((1.3, 2.0), {"Td": "lower"}),

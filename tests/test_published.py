@@ -48,8 +48,8 @@ def published():
 def test_replay_tells_the_published_cost_from_the_printed_one(published):
     rec, ms = published
     params = config.load_params(REPO / "params.yaml")
-    pub = study.mpc_settings(params, kind="nominal", profile="published_code")
-    printed = study.mpc_settings(params, kind="nominal", profile="printed")
+    pub = study.ClosedLoop.from_params(params).settings(kind="nominal", profile="published_code")
+    printed = study.ClosedLoop.from_params(params).settings(kind="nominal", profile="printed")
     _, with_terms = agreement(replay(make_controller("nominal", pub, arx=ARX4), ms), rec["av_accel"])
     _, without = agreement(replay(make_controller("nominal", printed, arx=ARX4), ms), rec["av_accel"])
     assert with_terms["within_tolerance"] >= 270          # an independent re-implementation matched 274
@@ -123,9 +123,9 @@ def test_printed_profile_leaves_the_controllers_bit_for_bit():
     p_av, p_h = initial_positions(2, 20.0)
     base = dict(T=0.1, N=10, Q1=5.0, Q2=5.0, R=10.0, p_def=0.95, delta=20.0)
     for kind in ("nominal", "gp"):
-        s = study.mpc_settings(params, kind=kind, profile="printed")
+        s = study.ClosedLoop.from_params(params).settings(kind=kind, profile="printed")
         assert (s.vel_change, s.acc_change, s.hard_gaps, s.tightening) == (0.0, 0.0, False, "variance")
-        assert study.plant_options(params, "printed") == PlantOptions()
+        assert study.ClosedLoop.from_params(params).plant_options("printed") == PlantOptions()
         runs = [run_one(make_controller(kind, st, arx=PAPER_ARX, gp=gp), Plant(PAPER_ARX, gp, 0.1, p_av, p_h),
                         [[0.0, 20.0], [3.0, 10.0]], 6.0, 0.1, 10)["acc"] for st in (s, Settings(**base))]
         np.testing.assert_array_equal(runs[0], runs[1])

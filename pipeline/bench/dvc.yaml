@@ -167,9 +167,9 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
-      - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
+      - pipeline/montecarlo/settings.py
       - pipeline/montecarlo/stats.py
       - pipeline/montecarlo/tasks.py
       - pipeline/mpc/__init__.py
@@ -191,10 +191,6 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
-      - pipeline/tracking/__init__.py
-      - pipeline/tracking/runs.py
-      - pipeline/tracking/store.py
-      - pipeline/tracking/views.py
 
   bench_scale:
     cmd: python -m pipeline bench-scale
@@ -265,9 +261,9 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
-      - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
+      - pipeline/montecarlo/settings.py
       - pipeline/montecarlo/stats.py
       - pipeline/montecarlo/tasks.py
       - pipeline/mpc/__init__.py
@@ -289,10 +285,6 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
-      - pipeline/tracking/__init__.py
-      - pipeline/tracking/runs.py
-      - pipeline/tracking/store.py
-      - pipeline/tracking/views.py
 
   bench_report:
     cmd: python -m pipeline bench_report

@@ -8,9 +8,6 @@ import json
 
 import numpy as np
 
-from pipeline.common import config
-from pipeline.common.errors import PipelineError
-from pipeline.gp import memory
 from pipeline.montecarlo.rollouts import summarise
 from pipeline.study.artifacts import PLANTS
 from pipeline.tracking import runs as mlruns
@@ -58,26 +55,23 @@ def children(results, stage, extra=None):
     return out
 
 
-def summarise_group(g, mc, seed, v_max=None):
-    """:func:`summarise` of one configuration's rows."""
-    return summarise(g.drop(columns=ID_COLUMNS), float(g.p_def.iloc[0]), mc["confidence"], mc["bootstrap_resamples"],
-                     seed, v_max=v_max)
+def summarise_group(g, mc):
+    """:func:`summarise` of one configuration's rows (``mc``: MonteCarlo; AVs at the limit ``mpc.v``)."""
+    return summarise(g.drop(columns=ID_COLUMNS), float(g.p_def.iloc[0]), mc.confidence, mc.bootstrap_resamples,
+                     mc.seed, v_max=mc.closed_loop.base["v_max"])
 
 
-def summaries(frame, mc, seed, v_max=None):
+def summaries(frame, mc):
+    """``{scenario: {plant: {controller: summary}}}`` of the rollout rows ``frame``."""
     out = {}
     for (scenario, plant, controller, _), g in frame.groupby(["scenario", "plant", "controller", "p_def"], sort=True):
-        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise_group(g, mc, seed, v_max)
+        out.setdefault(scenario, {}).setdefault(plant, {})[controller] = summarise_group(g, mc)
     return out
 
 
-def steps_of(params):
-    return int(round(config.section(params, "mpc", "duration") / params["sample_time"]))
-
-
-def plant_gp_accuracy(params):
-    """The grid's measured interpolation error per plant model (``models/plants/summary.json``)."""
-    form = config.section(params, "montecarlo", "plant_gp")
+def plant_gp_accuracy(form):
+    """The grid's measured interpolation error per plant model (``models/plants/summary.json``) under ``form``
+    (``montecarlo.plant_gp``)."""
     if form["form"] != "grid":
         return {"form": form["form"]}
     grids = json.loads((PLANTS / "summary.json").read_text()).get("grids", {})
@@ -95,11 +89,3 @@ def calibration_table(counts):
             "n": c[0].astype(int).tolist(), "coverage": (c[1] / n).tolist(), "exceedance": (c[2] / n).tolist(),
             "rmse": np.sqrt(c[3] / n).tolist()}
     return out
-
-
-def budget(params):
-    """``resources.memory_gb`` in bytes (a params error as a one-line :class:`PipelineError`)."""
-    try:
-        return memory.budget_bytes(config.section(params, "resources", "memory_gb"))
-    except ValueError as e:
-        raise PipelineError(f"params.yaml: {e}") from None

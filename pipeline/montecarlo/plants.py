@@ -15,28 +15,18 @@ import numpy as np
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
-from pipeline.study.artifacts import PLANTS, load_arx, plant_gp_form
+from pipeline.montecarlo.settings import speed_limit
+from pipeline.study.artifacts import PLANTS
 
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf")
 
 
-KEEP = object()   # "use the params' value" where None has a meaning of its own
+KEEP = object()   # "use the settings' value" where None has a meaning of its own
 
 
-def hv_speed_limit(params, limit=KEEP):
-    """The Monte-Carlo plants' HV speed limit in m/s (``montecarlo.hv_speed_limit``, or ``limit``; ``None``: inf)."""
-    raw = config.section(params, "montecarlo", "hv_speed_limit") if limit is KEEP else limit
-    if raw is None:
-        return float("inf")
-    try:
-        value = float(raw)
-    except (TypeError, ValueError):
-        value = float("nan")
-    if not value > 0.0:
-        raise PipelineError(f"params.yaml: montecarlo.hv_speed_limit = {raw!r}; needs a speed in m/s > 0, "
-                            "or null for none")
-    return value
-
+def hv_speed_limit(mc, limit=KEEP):
+    """The plant HV's speed limit in m/s: ``mc.hv_speed_limit``, or ``limit`` (a params value; ``None``: inf)."""
+    return mc.hv_speed_limit if limit is KEEP else speed_limit(limit)
 
 
 @dataclass(frozen=True)
@@ -70,12 +60,11 @@ def _stored(name, form):
     return _model(name, json.loads((d / "arx.json").read_text()), gp_dir, grid)
 
 
-def plant_folds(params, plant):
-    """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition."""
-    mpc = config.section(params, "mpc")
-    form = plant_gp_form(params)["form"]
-    arx = load_arx(params).to_dict()
-    own_ctrl = _model("own", arx, config.GP_MODELS / mpc["controller_gp"])
+def plant_folds(mc, plant):
+    """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition (``mc``: MonteCarlo)."""
+    form = mc.plant_gp["form"]
+    arx = mc.closed_loop.arx().to_dict()
+    own_ctrl = _model("own", arx, config.GP_MODELS / mc.closed_loop.controller_gp)
     kind = plant.get("model")
     if kind == "own":
         return [(None, own_ctrl, _stored("own", form))]

@@ -21,15 +21,12 @@ import time
 
 import numpy as np
 
-from pipeline.common import config
-from pipeline.common.errors import PipelineError
 from pipeline.gp.grid import GriddedGP
 from pipeline.gp.portable import PortableGP
 from pipeline.montecarlo import plants
 from pipeline.montecarlo.rollouts import rollout_rng, rollouts
 from pipeline.mpc.engine import make_controller
 from pipeline.mpc.plant import PlantOptions
-from pipeline.study import control as study
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +42,7 @@ class Task:
     plant: str
     controller: str
     settings: object
-    controller_model: object        # pipeline.study.control.HVModel
+    controller_model: object        # pipeline.montecarlo.plants.HVModel
     plant_model: object
     segments: tuple
     duration: float
@@ -130,48 +127,46 @@ def chunked(indices, chunk):
     return [tuple(indices[i:i + chunk]) for i in range(0, len(indices), chunk)]
 
 
-def make_tasks(params, scenario, plant_name, controller, count, p_def=None, chunk=None, profile=None, label=None,
+def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=None, profile=None, label=None,
                calibrate=False, hv_speed_limit=plants.KEEP, **overrides):
-    """The :class:`Task` chunks of ``count`` rollouts of one configuration (the ``mpc`` and ``montecarlo`` params).
+    """The :class:`Task` chunks of ``count`` rollouts of one configuration.
 
-    ``profile`` (default ``mpc.profile``) and ``overrides`` set the controller (:func:`pipeline.study.control.mpc_settings`)
-    and the plant's conventions; ``label`` names the configuration in the results (default: the controller).
-    The plant's HV obeys ``montecarlo.hv_speed_limit`` unless ``hv_speed_limit`` says otherwise (``None``: no limit).
+    Parameters
+    ----------
+    mc : pipeline.montecarlo.settings.MonteCarlo
+        The Monte-Carlo and closed-loop settings.
+    scenario, plant_name, controller : str
+        A scenario of ``mpc.scenarios``, a plant of ``montecarlo.plants``, a controller kind or variant.
+    count : int
+        Rollouts of the configuration.
+    p_def, profile, **overrides
+        The controller's settings (:meth:`pipeline.study.control.ClosedLoop.settings`; profile default
+        ``mpc.profile``) and the plant's conventions.
+    chunk : int, optional
+        Rollouts per task (default ``montecarlo.chunk``).
+    label : str, optional
+        The configuration's name in the results (default: the controller).
+    calibrate : bool
+        Also count how the predicted HV positions met the realised ones.
+    hv_speed_limit : float or None, optional
+        The plant HV's speed limit instead of ``montecarlo.hv_speed_limit`` (``None``: no limit).
+
     Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).
     """
-    mc = config.section(params, "montecarlo")
-    mpc = config.section(params, "mpc")
-    if plant_name not in mc["plants"]:
-        raise PipelineError(f"params.yaml: montecarlo has no plant {plant_name!r} (has {', '.join(mc['plants'])})")
-    plant = mc["plants"][plant_name]
+    cl = mc.closed_loop
+    plant = mc.plant(plant_name)
     if p_def is not None:
         overrides["p_def"] = float(p_def)
-    options = dataclasses.replace(study.plant_options(params, profile),
-                                  v_max=plants.hv_speed_limit(params, hv_speed_limit))
-    folds = plants.plant_folds(params, plant)
-    segments = tuple(tuple(x) for x in study.scenario_segments(params, scenario))
+    options = dataclasses.replace(cl.plant_options(profile), v_max=plants.hv_speed_limit(mc, hv_speed_limit))
+    folds = plants.plant_folds(mc, plant)
+    segments = tuple(tuple(x) for x in cl.segments(scenario))
     tasks = []
     for f, (fold, cm, pm) in enumerate(folds):
-        kind, variant = study.controller_variant(params, controller, fold)
-        s = study.mpc_settings(params, kind=kind, profile=profile, **{**variant, **overrides})
+        kind, variant = cl.variant(controller, fold)
+        s = cl.settings(kind=kind, profile=profile, **{**variant, **overrides})
         idx = [i for i in range(count) if i % len(folds) == f]
-        for part in chunked(idx, chunk or mc["chunk"]):
-            tasks.append(Task(scenario, plant_name, kind, s, cm, pm, segments, float(mpc["duration"]),
-                              float(mpc["initial_spacing"]), float(mpc["exclude_start"]), plants.plant_correlation(plant),
-                              bool(mc["include_noise"]), int(params["seed"]), part, fold, options,
-                              label or (controller if controller != kind else None), calibrate))
+        for part in chunked(idx, chunk or mc.chunk):
+            tasks.append(Task(scenario, plant_name, kind, s, cm, pm, segments, cl.duration, cl.initial_spacing,
+                              cl.exclude_start, plants.plant_correlation(plant), mc.include_noise, mc.seed, part,
+                              fold, options, label or (controller if controller != kind else None), calibrate))
     return tasks
-
-
-
-
-
-
-
-
-
-
-
-
-
-

@@ -11,38 +11,37 @@ CALIBRATION_STAGES = (0, 4, 9)    # indices of horizon stages 1, 5 and 10 (0.1, 
 SWEEP_HEADER = ["controller", "P(step)", "min gap p5 m", "AV1 distance m", "AVs at v_max", "collision rate"]
 
 
-def section_montecarlo(mc, sweep, params, mcp):
+def section_montecarlo(mc, sweep, settings, mcp):
     """The whole Monte-Carlo section: set-up, one table per scenario, the chance-constraint verdicts with the
-    calibration, and the p_def sweep. Composes the helpers below; all the numbers come from the metrics files."""
-    p = config.section(params, "montecarlo")
+    calibration, and the p_def sweep. Composes the helpers below; all the numbers come from the metrics files,
+    the set-up's words from ``settings`` (:class:`pipeline.montecarlo.settings.MonteCarlo`)."""
     res = mc.get("results")
-    parts = intro(mc, params)
+    parts = intro(mc, settings)
     p_def = mc.get("p_def")
     answers = []
-    for scenario in p["scenarios"]:
-        parts += scenario_table(mc, scenario, p["plants"], p["controllers"])
-        answers += scenario_answers(res, scenario, p["plants"], p["controllers"], p_def)
+    for scenario in settings.scenarios:
+        parts += scenario_table(mc, scenario, settings.plants, settings.controllers)
+        answers += scenario_answers(res, scenario, settings.plants, settings.controllers, p_def)
     parts += chance_constraint_section(mc, mcp, answers)
     parts += tradeoff_section(sweep)
     return "\n".join(parts)
 
 
-def intro(mc, params):
+def intro(mc, settings):
     """The section's heading and opening paragraph: how many rollouts, the plants, and what P(step)/P(run) mean,
     so the reader knows what the tables below measure before reading them."""
-    p = config.section(params, "montecarlo")
     p_def, delta = mc.get("p_def"), mc.get("delta")
     return ["## Safety under uncertain and mismatched drivers (Monte Carlo)", "",
-            f"{mc.get('rollouts_total')} seeded rollouts ({p['rollouts']} per scenario x plant x controller, "
+            f"{mc.get('rollouts_total')} seeded rollouts ({settings.rollouts} per scenario x plant x controller, "
             f"{mc.get('workers')} {mc.get('backend')} workers, {fmt(mc.get('rollouts_per_second'), 2)} rollouts/s, "
             f"{fmt(mc.get('wall_seconds'), 0)} s). "
             f"The HV deviates from its model by draws of the plant GP's predictive distribution "
-            f"({'latent + noise' if p['include_noise'] else 'latent'} variance) each step; plants: "
-            + plants_text(mc, p["plants"])
+            f"({'latent + noise' if settings.include_noise else 'latent'} variance) each step; plants: "
+            + plants_text(mc, settings.plants)
             + ". All controllers face the same draws. " + speed_limit_text(mc.get("hv_speed_limit"), mc.get("v_max"))
             + " Intervals are "
-            f"{int(100 * p['confidence'])} %: {mc.get('ci_method')}. Gap statistics leave out the first "
-            f"{config.section(params, 'mpc', 'exclude_start')} s. *P(step)*: share of steps with HV-AV gap >= "
+            f"{int(100 * settings.confidence)} %: {mc.get('ci_method')}. Gap statistics leave out the first "
+            f"{settings.closed_loop.exclude_start} s. *P(step)*: share of steps with HV-AV gap >= "
             f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
             "below Delta. " + plant_gp_text(mc.get("plant_gp")), ""]
 

@@ -54,11 +54,12 @@ def main(params):
     seed = params["seed"]
     frame = pd.read_parquet(config.DISCREPANCY)
     table = pd.read_parquet(config.RUNS)
-    arx = load_arx(params)
+    arx = load_arx(config.section(params, "hv_model", "arx_source"))
     limit = config.section(params, "bench_gp", "max_points")
     cap = min(limit, p["max_points"]) if p.get("max_points") and limit else (limit or p.get("max_points"))
     knob = "bench_gp.max_points" if limit and cap == limit else "gp.exact.max_points"
-    X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, params, "bench_gp", timed=False, knob=knob)
+    X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, config.section(params, "resources", "memory_gb"),
+                         seed, "bench_gp", timed=False, knob=knob)
     budget = sizing.budget_bytes(config.section(params, "resources", "memory_gb"))
     out = {"n_train": int(len(y)), "paths": {}}
     for path in PATHS:

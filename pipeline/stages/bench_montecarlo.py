@@ -22,29 +22,31 @@ import numpy as np
 from pipeline.common import config
 from pipeline.common.atomic import write_json
 from pipeline.montecarlo.collector import run_collect
-from pipeline.montecarlo.outputs import steps_of
+from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.montecarlo.tasks import make_tasks
 
 
-def _timed(params, tasks, workers, backend, desc):
+def _timed(steps, tasks, workers, backend, desc):
     with tempfile.TemporaryDirectory() as tmp:
-        c = run_collect(tasks, Path(tmp) / "rows.parquet", steps_of(params), workers, backend, desc=desc)
+        c = run_collect(tasks, Path(tmp) / "rows.parquet", steps, workers, backend, desc=desc)
     return c.frame, c.seconds, c.memory
 
 
 def main(params):
     mc = config.section(params, "montecarlo")
+    settings = MonteCarlo.from_params(params)
+    steps = settings.closed_loop.steps
     b = mc["bench"]
     out = {"scenario": b["scenario"], "plant": b["plant"], "controller": b["controller"], "rollouts": b["rollouts"],
            "repeats": b["repeats"], "chunk": mc["chunk"], "cpu_count": os.cpu_count(),
            "python": platform.python_version(), "backend": mc["backend"], "workers": {}, "controllers": {}}
-    tasks = make_tasks(params, b["scenario"], b["plant"], b["controller"], b["rollouts"])
+    tasks = make_tasks(settings, b["scenario"], b["plant"], b["controller"], b["rollouts"])
     min_gaps = []
     for w in b["workers"]:
-        _timed(params, tasks, w, mc["backend"], f"bench warm-up {w} worker(s)")
+        _timed(steps, tasks, w, mc["backend"], f"bench warm-up {w} worker(s)")
         rates = []
         for _ in range(b["repeats"]):
-            frame, seconds, _ = _timed(params, tasks, w, mc["backend"], f"bench {w} worker(s)")
+            frame, seconds, _ = _timed(steps, tasks, w, mc["backend"], f"bench {w} worker(s)")
             rates.append(len(frame) / seconds)
             min_gaps.append(frame.min_gap.to_numpy())
         out["workers"][str(w)] = {"rollouts_per_second_median": float(np.median(rates)), "all": rates}
@@ -53,9 +55,9 @@ def main(params):
     if len(ws) > 1:
         out["speedup"] = out["workers"][ws[-1]]["rollouts_per_second_median"] / out["workers"][ws[0]]["rollouts_per_second_median"]
     for controller in mc["controllers"]:
-        ctasks = make_tasks(params, b["scenario"], b["plant"], controller, b["rollouts"])
-        _timed(params, ctasks[:1], 1, mc["backend"], f"bench warm-up {controller}")
-        rates = [len(f) / s for f, s, _ in (_timed(params, ctasks, 1, mc["backend"], f"bench {controller}")
+        ctasks = make_tasks(settings, b["scenario"], b["plant"], controller, b["rollouts"])
+        _timed(steps, ctasks[:1], 1, mc["backend"], f"bench warm-up {controller}")
+        rates = [len(f) / s for f, s, _ in (_timed(steps, ctasks, 1, mc["backend"], f"bench {controller}")
                                             for _ in range(b["repeats"]))]
         out["controllers"][controller] = {"rollouts_per_second_median_1_worker": float(np.median(rates)), "all": rates}
     write_json(config.BENCH_MONTECARLO, out)
@@ -64,5 +66,3 @@ def main(params):
           + "; 1 worker per controller: " + ", ".join(f"{c} {v['rollouts_per_second_median_1_worker']:.1f}"
                                                       for c, v in out["controllers"].items()))
     return out
-
-

@@ -30,13 +30,8 @@ from pipeline.common.progress import progress
 from pipeline.mpc.engine import make_controller, run_one
 from pipeline.mpc.measurement import Measurements
 from pipeline.mpc.plant import Plant
-from pipeline.study.artifacts import load_arx, load_gp
-from pipeline.study.control import (
-    initial_state,
-    mpc_settings,
-    plant_options,
-    scenario_segments,
-)
+from pipeline.study.artifacts import load_gp
+from pipeline.study.control import ClosedLoop
 
 PROFILE = "printed"   # the benchmark times the controllers of eq. (21)-(22) as printed, whatever mpc.profile says
 TARGETS = {"gp_median_ms": 0.1, "gp_p99_ms": 0.5, "nominal_median_ms": 0.05, "csm_median_ms": 0.05,
@@ -63,9 +58,9 @@ def replay_times(ctrl, measurements, repeats):
     return np.median(times, axis=0)
 
 
-def control_differences(kind, params, rec, arx, gp):
+def control_differences(kind, cl, rec, arx, gp):
     """Largest and median |first control - IPOPT's| over the recorded states (IPOPT from the same plan)."""
-    ref = make_controller(kind, mpc_settings(params, kind=kind, profile=PROFILE, solver="ipopt"), arx=arx, gp=gp)
+    ref = make_controller(kind, cl.settings(kind=kind, profile=PROFILE, solver="ipopt"), arx=arx, gp=gp)
     diffs = []
     for m, plan, acc in progress(list(zip(rec["measurements"], rec["plans"], rec["acc"])), desc=f"ipopt {kind}",
                                  unit="step"):
@@ -79,21 +74,22 @@ def main(params):
     p = config.section(params, "mpc")
     b = p["bench"]
     scenario = b["scenario"]
-    segments = scenario_segments(params, scenario)
-    arx = load_arx(params)
-    sparse, plant_gp = load_gp(p["controller_gp"]), load_gp(p["plant_gp"])
+    cl = ClosedLoop.from_params(params)
+    segments = cl.segments(scenario)
+    arx = cl.arx()
+    sparse, plant_gp = load_gp(cl.controller_gp), load_gp(cl.plant_gp)
     out = {"scenario": scenario, "N": p["N"], "n_av": p["n_av"], "repeats": b["repeats"],
            "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
            "controllers": {}}
 
     def closed_loop(kind, keep=False, **overrides):
-        s = mpc_settings(params, kind=kind, profile=PROFILE, **overrides)
+        s = cl.settings(kind=kind, profile=PROFILE, **overrides)
         t0 = time.perf_counter()
         ctrl = make_controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
         build = time.perf_counter() - t0
-        p_av, p_h = initial_state(params, s.n_av)
-        rec = run_one(ctrl, Plant(arx, plant_gp, s.T, p_av, p_h, options=plant_options(params, PROFILE)), segments,
-                      p["duration"], s.T, s.N, keep)
+        p_av, p_h = cl.initial_state(s.n_av)
+        rec = run_one(ctrl, Plant(arx, plant_gp, s.T, p_av, p_h, options=cl.plant_options(PROFILE)), segments,
+                      cl.duration, s.T, s.N, keep)
         outcome = {"build_s": build, "solver": s.solver, "variance": s.variance if kind == "gp" else None,
                    "iterations_median": float(np.median(rec["iterations"])),
                    "iterations_max": int(np.max(rec["iterations"])), "ipopt_fallbacks": int(rec["fallback"].sum()),
@@ -107,14 +103,14 @@ def main(params):
         recorded[kind] = rec
         replay = replay_times(ctrl, rec["measurements"], b["repeats"])
         out["controllers"][kind] = {**_summary(replay), **outcome, "in_loop": _summary(rec["solve_s"]),
-                                    **control_differences(kind, params, rec, arx, sparse)}
+                                    **control_differences(kind, cl, rec, arx, sparse)}
     for name, kind, overrides in (("gp_sqp", "gp", {"solver": "sqp"}), ("gp_ipopt", "gp", {"solver": "ipopt"}),
                                   ("gp_symbolic_variance", "gp", {"solver": "sqp", "variance": "symbolic"}),
                                   ("nominal_ipopt", "nominal", {"solver": "ipopt"})):
         _, rec, outcome = closed_loop(kind, **overrides)
         out["controllers"][name] = {**_summary(rec["solve_s"]), **outcome}
     # the published code's formulation, on recorded GP-MPC states
-    ref = ReferenceController(mpc_settings(params, kind="gp", profile=PROFILE, solver="ipopt"), arx, sparse)
+    ref = ReferenceController(cl.settings(kind="gp", profile=PROFILE, solver="ipopt"), arx, sparse)
     gp_rec = recorded["gp"]
     idx = np.unique(np.linspace(0, len(gp_rec["measurements"]) - 1, b["reference_steps"]).astype(int))
     times, diffs = [], []
@@ -126,7 +122,7 @@ def main(params):
     out["controllers"]["reference_callback_fd_lbfgs_rebuild"] = {
         **_summary(times), "max_abs_control_difference_to_gp": float(np.max(diffs)),
         "median_abs_control_difference_to_gp": float(np.median(diffs))}
-    out["do_mpc"] = _do_mpc(params, arx, segments, recorded["nominal"])
+    out["do_mpc"] = _do_mpc(cl, arx, segments, recorded["nominal"])
     c = out["controllers"]
     gp_med = c["gp"]["median_ms"]
     out["ratios"] = {"reference_over_gp": c["reference_callback_fd_lbfgs_rebuild"]["median_ms"] / gp_med,
@@ -151,13 +147,13 @@ def main(params):
     return out
 
 
-def _do_mpc(params, arx, segments, nominal_rec):
+def _do_mpc(cl, arx, segments, nominal_rec):
     """The nominal problem in do-mpc (optional dependency), timed on the nominal closed loop's recorded states."""
     try:
         from pipeline.bench.dompc import DoMPCNominal
     except ImportError as exc:
         return {"measured": False, "why": f"do-mpc is not installed ({exc.name}): pip install do-mpc"}
-    ctrl = DoMPCNominal(mpc_settings(params, kind="nominal", profile=PROFILE, solver="ipopt"), arx)
+    ctrl = DoMPCNominal(cl.settings(kind="nominal", profile=PROFILE, solver="ipopt"), arx)
     times, diffs = [], []
     for m, acc in progress(list(zip(nominal_rec["measurements"], nominal_rec["acc"])), desc="bench do-mpc", unit="step"):
         t0 = time.perf_counter()

@@ -13,19 +13,20 @@ import numpy as np
 from pipeline.common import config
 from pipeline.common.atomic import write_json
 from pipeline.montecarlo.collector import run_collect
-from pipeline.montecarlo.outputs import steps_of
+from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.montecarlo.tasks import make_tasks
 
 
 def main(params, rollouts=None):
     """One configuration of many rollouts, streamed: wall time and peak memory (``bench.scale``)."""
     mc = config.section(params, "montecarlo")
+    settings = MonteCarlo.from_params(params)
     sc = mc["bench"]["scale"]
     n = int(rollouts or sc["rollouts"])
-    tasks = make_tasks(params, sc["scenario"], sc["plant"], sc["controller"], n)
+    tasks = make_tasks(settings, sc["scenario"], sc["plant"], sc["controller"], n)
     with tempfile.TemporaryDirectory() as tmp:
         rows = Path(tmp) / "rows.parquet"
-        c = run_collect(tasks, rows, steps_of(params), mc["workers"], mc["backend"], desc=f"{n} rollouts")
+        c = run_collect(tasks, rows, settings.closed_loop.steps, mc["workers"], mc["backend"], desc=f"{n} rollouts")
         parquet_bytes = rows.stat().st_size
     frame, seconds, memory = c.frame, c.seconds, c.memory
     out = {"scenario": sc["scenario"], "plant": sc["plant"], "controller": sc["controller"], "rollouts": int(len(frame)),

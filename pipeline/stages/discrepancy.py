@@ -14,7 +14,7 @@ def main(params):
     table = pd.read_parquet(config.RUNS)
     if not (table.split == "test").any():
         raise PipelineError("no test runs: name at least one in data.datasets.<dataset>.test in params.yaml")
-    frame = discrepancy_frame(table, load_arx(params), subsample=p["subsample"], offset=p["offset"])
+    frame = discrepancy_frame(table, load_arx(config.section(params, "hv_model", "arx_source")), subsample=p["subsample"], offset=p["offset"])
     if not frame.train_sample.any():
         raise PipelineError("the GP training set is empty: no valid train samples after subsampling")
     with atomic_path(config.DISCREPANCY) as tmp:

@@ -11,7 +11,7 @@ rollouts per second, peak memory), ``reports/montecarlo/rollouts.parquet``
 run per scenario x plant x controller (the same metric names in every child, so
 the UI compares them as rows).
 
-Plants (``montecarlo.plants``, :func:`pipeline.study.control.plant_folds`): ``own`` is
+Plants (``montecarlo.plants``, :func:`pipeline.montecarlo.plants.plant_folds`): ``own`` is
 the controller's ARX with the ``mpc.plant_gp`` GP; ``fitted_tf`` and
 ``leave_one_driver_out`` come from ``plant_models``.  Under
 ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers``, and every
@@ -29,15 +29,14 @@ from pipeline.common.atomic import Staged
 from pipeline.montecarlo.collector import PERCENTILES, run_collect
 from pipeline.montecarlo.outputs import (
     EXPERIMENT,
-    budget,
     calibration_table,
     children,
     mc_view,
     plant_gp_accuracy,
-    steps_of,
     summaries,
 )
 from pipeline.montecarlo.plants import plant_correlation
+from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.montecarlo.tasks import make_tasks
 from pipeline.report import figures as plots
 from pipeline.tracking import runs as mlruns
@@ -45,49 +44,34 @@ from pipeline.tracking import runs as mlruns
 SOURCE = "pipeline/stages/montecarlo.py"
 
 
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
-
 def main(params):
     started = time.time()
     mc = config.section(params, "montecarlo")
+    settings = MonteCarlo.from_params(params)
+    cl = settings.closed_loop
     tasks = [t for scenario in mc["scenarios"] for plant in mc["plants"] for controller in mc["controllers"]
-             for t in make_tasks(params, scenario, plant, controller, mc["rollouts"], calibrate=mc["calibration"])]
+             for t in make_tasks(settings, scenario, plant, controller, settings.rollouts,
+                                 calibrate=settings.calibration)]
     rows_path = config.MONTECARLO / "rollouts.parquet"
-    p_def = config.section(params, "mpc", "p_def")
+    p_def = cl.base["p_def"]
     with Staged() as out:
-        c = run_collect(tasks, out.path(rows_path), steps_of(params), mc["workers"], mc["backend"],
-                        scheduler=mc.get("scheduler"), budget=budget(params))
+        c = run_collect(tasks, out.path(rows_path), cl.steps, settings.workers, settings.backend,
+                        scheduler=settings.scheduler, budget=settings.budget())
         frame, pct, n = c.frame, c.percentiles, len(c.frame)
-        v_max = config.section(params, "mpc", "v")[1]
-        metrics = {"results": summaries(frame, mc, params["seed"], v_max), "rollouts_total": n, "wall_seconds": c.seconds,
+        v_max = cl.base["v_max"]
+        metrics = {"results": summaries(frame, settings), "rollouts_total": n, "wall_seconds": c.seconds,
                    "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
-                   "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(params),
+                   "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(settings.plant_gp),
                    "correlation": {p: plant_correlation(d) for p, d in mc["plants"].items()},
                    "hv_speed_limit": mc["hv_speed_limit"], "v_max": v_max,
-                   "delta": config.section(params, "mpc", "delta"), "p_def": p_def,
-                   "solver": config.section(params, "mpc", "solver", "name"), "controllers": list(mc["controllers"]),
+                   "delta": cl.base["delta"], "p_def": p_def,
+                   "solver": cl.base["solver"], "controllers": list(mc["controllers"]),
                    "calibration": {"band": float(norm.ppf(p_def)), "per": calibration_table(c.calibration)},
                    "ci_method": "proportions: Clopper-Pearson; others: percentile bootstrap over rollouts"}
         fig_dir = config.FIGURES / "montecarlo"
         figures = []
         delta = metrics["delta"]
-        t = np.arange(steps_of(params)) * params["sample_time"]
+        t = np.arange(cl.steps) * cl.T
         with open(out.path(config.MONTECARLO / "gap_percentiles.npz"), "wb") as f:
             np.savez_compressed(f, percentiles=np.array(PERCENTILES),
                                 **{"/".join(map(str, k)): v for k, v in sorted(pct.items())})
@@ -96,7 +80,7 @@ def main(params):
             path = fig_dir / f"min_gap_{scenario}.png"
             plots.save(plots.min_gap_histograms(sub, mc["plants"], mc["controllers"], delta,
                                                 title=f"{scenario}: minimum HV-AV gap after the first "
-                                                      f"{config.section(params, 'mpc', 'exclude_start')} s"),
+                                                      f"{cl.exclude_start} s"),
                        out.path(path))
             figures.append(path)
             for plant in mc["plants"]:
@@ -123,7 +107,3 @@ def main(params):
                      view=mc_view("configurations", "Monte Carlo: scenario x plant x controller, grouped by plant",
                                   "tags.stage = 'montecarlo' and tags.configuration = 'true'", "plant"))
     return metrics
-
-
-
-

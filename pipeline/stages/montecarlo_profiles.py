@@ -6,11 +6,8 @@ import json
 from pipeline.common import config
 from pipeline.common.atomic import Staged
 from pipeline.montecarlo.collector import run_collect
-from pipeline.montecarlo.outputs import (
-    calibration_table,
-    steps_of,
-    summaries,
-)
+from pipeline.montecarlo.outputs import calibration_table, summaries
+from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.montecarlo.tasks import make_tasks
 
 
@@ -28,26 +25,26 @@ def main(params):
     ``montecarlo.hv_speed_limit`` (today's run): what bounding the simulated human changes.
     """
     mc = config.section(params, "montecarlo")
+    settings = MonteCarlo.from_params(params)
     cmp_ = mc["compare"]
     base = json.loads(config.MONTECARLO_METRICS.read_text())
     n = cmp_["rollouts"]
     lf, tg, ps = cmp_["like_for_like"], cmp_["tightening"], cmp_["prediction_start"]
-    tasks = [t for c in ("nominal", "gp") for t in make_tasks(params, lf["scenario"], lf["plant"], c, n,
+    tasks = [t for c in ("nominal", "gp") for t in make_tasks(settings, lf["scenario"], lf["plant"], c, n,
                                                               profile=lf["profile"], label=f"{c}@{lf['profile']}")]
     tasks += [t for scenario in mc["scenarios"]
-              for t in make_tasks(params, scenario, tg["plant"], "gp", n, label="gp@std", tightening="std")]
+              for t in make_tasks(settings, scenario, tg["plant"], "gp", n, label="gp@std", tightening="std")]
     tasks += [t for scenario in mc["scenarios"] for plant in ps["plants"] for c in ps["controllers"]
-              for t in make_tasks(params, scenario, plant, c, n, label=f"{c}@measured", calibrate=True,
+              for t in make_tasks(settings, scenario, plant, c, n, label=f"{c}@measured", calibrate=True,
                                   prediction_start="measured")]
     sl = cmp_["speed_limit"]
     other = "unbounded" if sl["limit"] is None else f"limit={sl['limit']:g}"
     tasks += [t for scenario in mc["scenarios"] for plant in sl["plants"] for c in sl["controllers"]
-              for t in make_tasks(params, scenario, plant, c, n, label=f"{c}@{other}", hv_speed_limit=sl["limit"])]
+              for t in make_tasks(settings, scenario, plant, c, n, label=f"{c}@{other}", hv_speed_limit=sl["limit"])]
     with Staged() as out:
-        c = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), steps_of(params), mc["workers"],
-                        mc["backend"], desc="profiles", scheduler=mc.get("scheduler"))
-        v_max = config.section(params, "mpc", "v")[1]
-        res, cal = summaries(c.frame, mc, params["seed"], v_max), calibration_table(c.calibration)
+        c = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), settings.closed_loop.steps, settings.workers,
+                        settings.backend, desc="profiles", scheduler=settings.scheduler)
+        res, cal = summaries(c.frame, settings), calibration_table(c.calibration)
         today = {k: base["results"][lf["scenario"]][lf["plant"]][k] for k in ("nominal", "gp")}
         shared = {k: res[lf["scenario"]][lf["plant"]][f"{k}@{lf['profile']}"] for k in ("nominal", "gp")}
 
@@ -65,7 +62,7 @@ def main(params):
                    "like_for_like": {"scenario": lf["scenario"], "plant": lf["plant"], "profile": lf["profile"],
                                      "today": today, "shared_cost": shared,
                                      "gp_vs_nominal_today": verdict(today), "gp_vs_nominal_shared_cost": verdict(shared)},
-                   "tightening": {"plant": tg["plant"], "p_def": config.section(params, "mpc", "p_def"),
+                   "tightening": {"plant": tg["plant"], "p_def": settings.closed_loop.base["p_def"],
                                   "scenarios": {s: {"variance": base["results"][s][tg["plant"]]["gp"],
                                                     "std": res[s][tg["plant"]]["gp@std"]} for s in mc["scenarios"]}},
                    "prediction_start": {"plants": ps["plants"], "controllers": ps["controllers"], "results": start},

@@ -13,12 +13,11 @@ from pipeline.common.errors import PipelineError
 from pipeline.montecarlo.collector import run_collect
 from pipeline.montecarlo.outputs import (
     EXPERIMENT,
-    budget,
     children,
     mc_view,
-    steps_of,
     summarise_group,
 )
+from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.montecarlo.tasks import make_tasks
 from pipeline.report import figures as plots
 from pipeline.tracking import runs as mlruns
@@ -29,6 +28,7 @@ SOURCE = "pipeline/stages/montecarlo_sweep.py"
 def main(params):
     started = time.time()
     mc = config.section(params, "montecarlo")
+    settings = MonteCarlo.from_params(params)
     sw = mc["sweep"]
     scenario, plant = sw["scenario"], sw["plant"]
     main_metrics = json.loads(config.MONTECARLO_METRICS.read_text())["results"]
@@ -39,14 +39,12 @@ def main(params):
                             "name a scenario and plant of montecarlo.scenarios / montecarlo.plants") from None
     names = sw["controllers"]
     tasks = [t for name in names for p_def in sw["p_def"]
-             for t in make_tasks(params, scenario, plant, name, sw["rollouts"], p_def)]
+             for t in make_tasks(settings, scenario, plant, name, sw["rollouts"], p_def)]
     path = config.FIGURES / "montecarlo_sweep" / "tradeoff.png"
     with Staged() as out:
-        c = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), steps_of(params), mc["workers"], mc["backend"],
-                        budget=budget(params),
-                        desc="p_def sweep", scheduler=mc.get("scheduler"))
-        v_max = config.section(params, "mpc", "v")[1]
-        curves = {name: {f"{p_def:g}": summarise_group(g, mc, params["seed"], v_max)
+        c = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), settings.closed_loop.steps, settings.workers,
+                        settings.backend, budget=settings.budget(), desc="p_def sweep", scheduler=settings.scheduler)
+        curves = {name: {f"{p_def:g}": summarise_group(g, settings)
                          for p_def, g in c.frame[c.frame.controller == name].groupby("p_def", sort=True)}
                   for name in names}
         metrics = {"scenario": scenario, "plant": plant, "rollouts": sw["rollouts"], "gp": curves.get("gp", {}),

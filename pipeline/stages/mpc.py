@@ -11,26 +11,25 @@ import pandas as pd
 
 from pipeline.common import config
 from pipeline.report import figures as plots
-from pipeline.study.artifacts import load_arx, load_gp
+from pipeline.study.artifacts import load_gp
 from pipeline.common.atomic import Staged
 from pipeline.mpc.engine import make_controller, run_one
 from pipeline.mpc.loop_metrics import metrics
 from pipeline.mpc.plant import Plant
-from pipeline.study.control import initial_state, mpc_settings, plant_options, scenario_segments
+from pipeline.study.control import ClosedLoop
 
 
-def simulate(params, scenario, controller_kind, s=None, plant_gp=None, controller_gp=None):
-    """Run one closed loop with the params' settings; return ``(record, metrics, plant_gp)``."""
-    p = config.section(params, "mpc")
-    s = s or mpc_settings(params, kind=controller_kind)
-    arx = load_arx(params)
-    cgp = controller_gp if controller_gp is not None else (load_gp(p["controller_gp"]) if controller_kind == "gp" else None)
-    pgp = plant_gp if plant_gp is not None else load_gp(p["plant_gp"])
+def simulate(cl, scenario, controller_kind, s=None, plant_gp=None, controller_gp=None):
+    """Run one closed loop under ``cl`` (:class:`ClosedLoop`); return ``(record, metrics, plant_gp)``."""
+    s = s or cl.settings(kind=controller_kind)
+    arx = cl.arx()
+    cgp = controller_gp if controller_gp is not None else (load_gp(cl.controller_gp) if controller_kind == "gp" else None)
+    pgp = plant_gp if plant_gp is not None else load_gp(cl.plant_gp)
     ctrl = make_controller(controller_kind, s, arx=arx, gp=cgp)
-    p_av, p_h = initial_state(params, s.n_av)
-    rec = run_one(ctrl, Plant(arx, pgp, s.T, p_av, p_h, options=plant_options(params)),
-                  scenario_segments(params, scenario), p["duration"], s.T, s.N)
-    return rec, metrics(rec, exclude_start=p["exclude_start"]), pgp
+    p_av, p_h = cl.initial_state(s.n_av)
+    rec = run_one(ctrl, Plant(arx, pgp, s.T, p_av, p_h, options=cl.plant_options()), cl.segments(scenario),
+                  cl.duration, s.T, s.N)
+    return rec, metrics(rec, exclude_start=cl.exclude_start), pgp
 
 
 def trajectory_frame(rec, noise):
@@ -52,9 +51,10 @@ def trajectory_frame(rec, noise):
 
 
 def main(params, scenario, controller):
-    rec, m, pgp = simulate(params, scenario, controller)
+    cl = ClosedLoop.from_params(params)
+    rec, m, pgp = simulate(cl, scenario, controller)
     p = config.section(params, "mpc")
-    m.update({"scenario": scenario, "controller": controller, "segments": scenario_segments(params, scenario),
+    m.update({"scenario": scenario, "controller": controller, "segments": cl.segments(scenario),
               "plant_gp": p["plant_gp"], "controller_gp": p["controller_gp"] if controller == "gp" else None,
               "variance": p["variance"] if controller == "gp" else None, "solver": p["solver"]["name"],
               "profile": p.get("profile", "printed"),

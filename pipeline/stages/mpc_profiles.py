@@ -13,21 +13,21 @@ difference between our GP (and plant GP) and the authors' MATLAB GP.
 """
 
 from pipeline.common import config
-from pipeline.study.artifacts import load_arx, load_gp
+from pipeline.study.artifacts import load_gp
 from pipeline.common.atomic import write_json
 from pipeline.mpc.engine import make_controller, run_one
 from pipeline.mpc.loop_metrics import metrics
 from pipeline.mpc.plant import Plant
 from pipeline.paper import TABLES
-from pipeline.study.control import initial_state, mpc_settings, plant_options, profile_of, scenario_segments
+from pipeline.study.control import ClosedLoop
 
 COST_KEYS = ("vel_change", "acc_change")
 CONSTRAINT_KEYS = ("hard_gaps", "tightening")
 
 
-def ladder(params, published="published_code"):
+def ladder(cl, published="published_code"):
     """``[(rung, description, profile dict)]``: the published profile's groups added one at a time."""
-    _, pub = profile_of(params, published)
+    _, pub = cl.profile_of(published)
     ctrl = pub.get("controllers", {}) or {}
 
     def only(keys):
@@ -39,14 +39,14 @@ def ladder(params, published="published_code"):
             (published, "+ its plant and measurement conventions (the published_code profile)", pub)]
 
 
-def row(params, scenario, controller, profile, arx, gps):
-    p = config.section(params, "mpc")
-    s = mpc_settings(params, kind=controller, profile=profile)
+def row(cl, scenario, controller, profile, arx, gps):
+    """One closed loop under ``profile``: ``([AV final positions..., HV final position, min gap], metrics)``."""
+    s = cl.settings(kind=controller, profile=profile)
     ctrl = make_controller(controller, s, arx=arx, gp=gps["controller"] if controller == "gp" else None)
-    p_av, p_h = initial_state(params, s.n_av)
-    rec = run_one(ctrl, Plant(arx, gps["plant"], s.T, p_av, p_h, options=plant_options(params, profile)),
-                  scenario_segments(params, scenario), p["duration"], s.T, s.N)
-    m = metrics(rec, exclude_start=p["exclude_start"])
+    p_av, p_h = cl.initial_state(s.n_av)
+    rec = run_one(ctrl, Plant(arx, gps["plant"], s.T, p_av, p_h, options=cl.plant_options(profile)),
+                  cl.segments(scenario), cl.duration, s.T, s.N)
+    m = metrics(rec, exclude_start=cl.exclude_start)
     return m["final_position_av"] + [m["final_position_hv"], round(m["min_gap_hv_av_after_5s"], 4)], m
 
 
@@ -57,8 +57,9 @@ def compare(ours, paper):
 def main(params):
     mp = config.section(params, "mpc_profiles")
     mpc = config.section(params, "mpc")
-    arx = load_arx(params)
-    gps = {"controller": load_gp(mpc["controller_gp"]), "plant": load_gp(mpc["plant_gp"])}
+    cl = ClosedLoop.from_params(params)
+    arx = cl.arx()
+    gps = {"controller": load_gp(cl.controller_gp), "plant": load_gp(cl.plant_gp)}
     out = {"profiles": {}, "ladder": {}, "order": list(mp["profiles"]), "dataset": config.section(params, "data", "dataset"),
            "columns": ["AV1", "AV2", "HV final position", "min HV-AV gap after 5 s"]}
     for profile in mp["profiles"]:
@@ -66,7 +67,7 @@ def main(params):
         for scenario in mpc["run_scenarios"]:
             rows = {}
             for controller in mpc["controllers"]:
-                ours, m = row(params, scenario, controller, profile, arx, gps)
+                ours, m = row(cl, scenario, controller, profile, arx, gps)
                 paper = TABLES.get(scenario, {}).get(controller)
                 rows[controller] = ours
                 table.append({"scenario": scenario, "controller": controller, "ours": ours, "paper": paper,
@@ -79,13 +80,13 @@ def main(params):
                                     "distance_gp_minus_nominal": round(rows["gp"][0] - rows["nominal"][0], 3),
                                     "gap_gp_minus_nominal": round(rows["gp"][-1] - rows["nominal"][-1], 3)}
         out["profiles"][profile] = {"table": table, "gp_vs_nominal": answer,
-                                    "definition": profile_of(params, profile)[1]}
+                                    "definition": cl.profile_of(profile)[1]}
     for scenario in mp["ladder_scenarios"]:
         for controller in mpc["controllers"]:
             rungs, prev = [], None
             paper = TABLES.get(scenario, {}).get(controller)
-            for name, text, prof in ladder(params):
-                ours, _ = row(params, scenario, controller, prof, arx, gps)
+            for name, text, prof in ladder(cl):
+                ours, _ = row(cl, scenario, controller, prof, arx, gps)
                 rungs.append({"rung": name, "what": text, "ours": ours, "to_paper": compare(ours, paper),
                               "step": None if prev is None else [round(a - b, 3) for a, b in zip(ours, prev)]})
                 prev = ours

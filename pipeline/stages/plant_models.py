@@ -81,7 +81,8 @@ def train_model(frame, variant, params, where, warm=None):
     hyperparameters instead of ``gp.<variant>.init`` and runs that many steps.
     """
     p = config.section(params, "gp", variant)
-    X, y, _, est = planned(variant, frame, p, params, where, timed=False, level=logging.DEBUG)
+    X, y, _, est = planned(variant, frame, p, config.section(params, "resources", "memory_gb"), params["seed"], where,
+                           timed=False, level=logging.DEBUG)
     if warm is not None:
         start, steps = warm
         p = dict(p, iterations=int(steps), init={"outputscale": start.outputscale, "noise": start.noise,
@@ -134,10 +135,10 @@ def train_job(job):
     threads = torch.get_num_threads()
     torch.set_num_threads(1)   # one thread per task wherever it runs: the same numbers with any montecarlo.workers
     try:
-        frame = discrepancies(job.runs, load_arx(source=job.source), params, job.all_splits)
+        frame = discrepancies(job.runs, load_arx(job.source), params, job.all_splits)
         gp, est = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
         out = {"gp": gp, "estimate": est}
-        form = plant_gp_form(params)
+        form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if name.endswith("/controller"):
             out["ar1"] = ar1(list(standardised_residuals(frame, gp).values()))
         elif form["form"] == "grid":
@@ -177,11 +178,12 @@ def main(params):
                                 variants["controller"], True))
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     residuals = {"lodo": {}}
-    form = plant_gp_form(params)
+    form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
     # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
     # not kept (with many drivers they would hold the data once per fold)
-    sizes = {j.name: planned(j.variant, discrepancies(j.runs, load_arx(source=j.source), params, j.all_splits),
-                             config.section(params, "gp", j.variant), params, f"plant_models {j.name}", timed=False,
+    sizes = {j.name: planned(j.variant, discrepancies(j.runs, load_arx(j.source), params, j.all_splits),
+                             config.section(params, "gp", j.variant), config.section(params, "resources", "memory_gb"),
+                             params["seed"], f"plant_models {j.name}", timed=False,
                              level=None)[3]
              for j in jobs}
     largest = max(sizes, key=lambda k: sizes[k].peak_bytes)

@@ -22,7 +22,7 @@ from pipeline.mpc.engine import make_controller
 from pipeline.mpc.replay import agreement, recorded_measurements, replay
 from pipeline.mpc.scenario import reference_speed
 from pipeline.paper import REFERENCE_SHA256
-from pipeline.study.control import mpc_settings, scenario_segments
+from pipeline.study.control import ClosedLoop
 
 FIGURE = config.FIGURES / "replay" / "published_nominal.png"
 
@@ -43,8 +43,9 @@ def main(params):
         if digest != REFERENCE_SHA256:
             raise PipelineError(f"{path}: sha256 {digest} is not the published run's {REFERENCE_SHA256}")
         rec = scipy.io.loadmat(path)
-        s0 = mpc_settings(params, kind="nominal")
-        segments = scenario_segments(params, r["scenario"])
+        cl = ClosedLoop.from_params(params)
+        s0 = cl.settings(kind="nominal")
+        segments = cl.segments(r["scenario"])
         K = rec["av_accel"].shape[0]
         v_ref = np.array([np.full(s0.N, float(reference_speed(segments, k * s0.T))) for k in range(K)])
         measurements = recorded_measurements(rec["pp0"], rec["vv0"], rec["pp0_h_gp"], rec["vv0_h_gp"], v_ref)
@@ -52,7 +53,7 @@ def main(params):
         metrics = {"measured": True, "reference": str(path), "sha256": digest, "steps": K, "profiles": {}}
         diffs = {}
         for profile in r["profiles"]:
-            s = mpc_settings(params, kind="nominal", profile=profile)
+            s = cl.settings(kind="nominal", profile=profile)
             controls = replay(make_controller("nominal", s, arx=arx), measurements)
             diffs[profile], summary = agreement(controls, rec["av_accel"], r["tolerance"])
             metrics["profiles"][profile] = {**summary, "settings": {k: getattr(s, k) for k in

@@ -8,6 +8,7 @@ are not in it: they are the benchmark pipeline's ``reports/benchmarks.md``
 
 from pipeline.common import config
 from pipeline.common.atomic import write_text
+from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.report.control import section_measurement, section_mpc, section_published
 from pipeline.report.format import Metrics, revision
 from pipeline.report.gp import section_gp
@@ -33,7 +34,7 @@ def main(params):
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_gp(gp, variants), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
-        section_montecarlo(mc, sweep, params, mcp), "",
+        section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp), "",
     ]
     write_text(REPORT, "\n".join(parts))
     return REPORT

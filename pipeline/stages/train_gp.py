@@ -118,7 +118,8 @@ def main(params, variant):
     p = config.section(params, "gp", variant)
     seed = params["seed"]
     frame = pd.read_parquet(config.DISCREPANCY)
-    X, y, index, est = planned(variant, frame, p, params, f"train_gp@{variant}")
+    X, y, index, est = planned(variant, frame, p, config.section(params, "resources", "memory_gb"), seed,
+                               f"train_gp@{variant}")
     table = pd.read_parquet(config.RUNS)
     from pipeline.report import figures as plots
     from pipeline.study.artifacts import load_arx
@@ -129,7 +130,7 @@ def main(params, variant):
         device_of(p)
     except ValueError as e:
         raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
-    arx = load_arx(params)
+    arx = load_arx(config.section(params, "hv_model", "arx_source"))
     res = fit(variant, X, y, p, seed=seed, progress=progress)
     gp = to_portable(variant, res.model, res.likelihood, X)
     per_run, curves = evaluate(frame, table, gp, arx)

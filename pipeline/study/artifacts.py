@@ -28,9 +28,8 @@ def arx_entry(data, source):
     return known[name]
 
 
-def load_arx(params=None, source=None):
-    """The ARX model the later stages use (``hv_model.arx_source``, or ``source``)."""
-    source = source or config.section(params, "hv_model", "arx_source")
+def load_arx(source):
+    """The ARX model (eq. 3) of ``models/arx.json`` named by an ``hv_model.arx_source`` value."""
     return ARX.from_dict(arx_entry(json.loads(config.ARX_JSON.read_text()), source))
 
 
@@ -42,9 +41,8 @@ def load_gp(variant):
     return PortableGP.load(path)
 
 
-def plant_gp_form(params):
-    """``montecarlo.plant_gp``: how the Monte-Carlo plant's GP is evaluated (``grid`` or ``exact``), checked."""
-    form = config.section(params, "montecarlo", "plant_gp")
+def plant_gp_form(form):
+    """``montecarlo.plant_gp`` (how the Monte-Carlo plant's GP is evaluated: ``grid`` or ``exact``), checked."""
     if form.get("form") not in PLANT_GP_FORMS:
         raise PipelineError(f"params.yaml: montecarlo.plant_gp.form = {form.get('form')!r}; "
                             f"use one of {', '.join(PLANT_GP_FORMS)}")

@@ -1,130 +1,173 @@
-"""The closed-loop study's typed settings, built once from params.
+"""The closed-loop study's typed settings, read from params once, at the stage's edge.
 
-Stages wire params to the domain through this module and
-:mod:`pipeline.study.artifacts` (and never import each other's helpers):
-:func:`mpc_settings` is the controller's :class:`~pipeline.mpc.settings.Settings`
-from the ``mpc`` section, :func:`scenario_segments` and :func:`initial_state` the
-closed loop's scenario and start, :func:`plant_folds` the Monte-Carlo plants of
-the ``montecarlo`` section (:func:`pipeline.montecarlo.tasks.make_tasks` turns them into tasks).
+A stage calls :meth:`ClosedLoop.from_params` (the ``mpc`` section, ``sample_time`` and
+``hv_model.arx_source``) and passes the result down; nothing below the stages reads the
+params file.  :meth:`ClosedLoop.settings` is a controller's
+:class:`~pipeline.mpc.settings.Settings` under a profile, :meth:`ClosedLoop.variant` a named
+controller of ``mpc.variants``, :meth:`ClosedLoop.plant_options` the plant's conventions,
+:meth:`ClosedLoop.segments` and :meth:`ClosedLoop.initial_state` a scenario's lead
+reference and start.  The Monte-Carlo settings built on it are
+:class:`pipeline.montecarlo.settings.MonteCarlo`.
 """
 
 import json
+from dataclasses import dataclass
 
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.mpc.plant import PlantOptions, initial_positions
 from pipeline.mpc.settings import KINDS, Settings
-from pipeline.study.artifacts import PLANTS
+from pipeline.study.artifacts import PLANTS, load_arx
 
 PROFILE_KEYS = ("controllers", "plant")
 
 
-def profile_of(params, profile=None):
-    """The ``mpc.profiles`` entry named by ``profile`` (default ``mpc.profile``; a dict is the entry itself), checked."""
-    if isinstance(profile, dict):
-        return "custom", profile
-    p = config.section(params, "mpc")
-    name = profile or p.get("profile", "printed")
-    profiles = p.get("profiles", {})
-    if name not in profiles:
-        raise PipelineError(f"params.yaml: mpc.profile = {name!r} is not one of mpc.profiles "
-                            f"({', '.join(profiles) or 'none defined'})")
-    prof = profiles[name] or {}
-    unknown = set(prof) - set(PROFILE_KEYS)
-    if unknown:
-        raise PipelineError(f"params.yaml: mpc.profiles.{name}: unknown keys {', '.join(sorted(unknown))} "
-                            f"(use {', '.join(PROFILE_KEYS)})")
-    return name, prof
+def _frozen(d):
+    """A copy of a params mapping (the settings never share the caller's dict)."""
+    return dict(d or {})
 
 
-def mpc_settings(params, kind=None, profile=None, **overrides):
-    """:class:`Settings` of controller ``kind`` from the ``mpc`` params section (and ``sample_time``).
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The ``mpc`` params section (with ``sample_time`` and ``hv_model.arx_source``) as typed settings.
 
-    The profile (``mpc.profile`` or ``profile``) adds its ``controllers.all`` and ``controllers.<kind>``
-    entries; ``overrides`` come last.
+    Attributes
+    ----------
+    base : Mapping
+        :class:`Settings` keyword arguments of the section (paper Sec. 4.1), before a profile or a variant.
+    profile : str
+        ``mpc.profile``: the conventions used where a caller names none.
+    profiles, variants, scenarios : Mapping
+        ``mpc.profiles``, ``mpc.variants`` (named controllers), ``mpc.scenarios`` (lead references).
+    duration, initial_spacing, exclude_start : float
+        Seconds of a closed loop, the start's spacing (m), the seconds the minimum gaps skip.
+    n_av : int
+    controller_gp, plant_gp : str
+        The GP variants inside the GP-MPC and in the simulated HV (eq. 13).
+    arx_source : str
+        ``hv_model.arx_source``: which ARX (eq. 3) the controllers and the plant use.
     """
-    p = config.section(params, "mpc")
-    solver = p["solver"]
-    kw = dict(T=params["sample_time"], N=p["N"], Q1=p["Q1"], Q2=p["Q2"], R=p["R"], acc_min=p["acc"][0],
-              acc_max=p["acc"][1], v_min=p["v"][0], v_max=p["v"][1], p_def=p["p_def"], delta=p["delta"],
-              delta_ext=p["delta_ext"], n_av=p["n_av"], slack_l1=p["slack"]["l1"], slack_l2=p["slack"]["l2"],
-              variance=p["variance"], solver=solver["name"], max_iter=solver["max_iter"],
-              sqp_max_iter=solver["sqp_max_iter"], qpsol=solver["qpsol"], tol=solver["tol"],
-              qp_max_iter=solver["qp_max_iter"], qp_tol=solver["qp_tol"])
-    name, prof = profile_of(params, profile)
-    ctrl = prof.get("controllers", {}) or {}
-    kw.update(ctrl.get("all", {}) or {})
-    if kind is not None:
-        kw.update(ctrl.get(kind, {}) or {})
-    kw.update(overrides)
-    try:
-        return Settings(**kw)
-    except (TypeError, ValueError) as exc:
-        raise PipelineError(f"params.yaml: mpc (profile {name}): {exc}") from None
 
+    base: object
+    profile: str
+    profiles: object
+    variants: object
+    scenarios: object
+    duration: float
+    initial_spacing: float
+    exclude_start: float
+    n_av: int
+    controller_gp: str
+    plant_gp: str
+    arx_source: str
 
-def controller_variant(params, name, fold=None):
-    """``(kind, overrides)`` of a controller name: a kind (nominal, gp, csm) or an entry of ``mpc.variants``.
+    @classmethod
+    def from_params(cls, params):
+        """Read the section once; a missing key is a one-line :class:`PipelineError` naming it."""
+        p = config.section(params, "mpc")
+        solver = config.section(params, "mpc", "solver")
+        need = lambda *k: config.section(params, "mpc", *k)   # noqa: E731
+        base = dict(T=config.section(params, "sample_time"), N=need("N"), Q1=need("Q1"), Q2=need("Q2"),
+                    R=need("R"), acc_min=need("acc")[0], acc_max=need("acc")[1], v_min=need("v")[0],
+                    v_max=need("v")[1], p_def=need("p_def"), delta=need("delta"), delta_ext=need("delta_ext"),
+                    n_av=need("n_av"), slack_l1=need("slack", "l1"), slack_l2=need("slack", "l2"),
+                    variance=need("variance"), solver=solver["name"], max_iter=solver["max_iter"],
+                    sqp_max_iter=solver["sqp_max_iter"], qpsol=solver["qpsol"], tol=solver["tol"],
+                    qp_max_iter=solver["qp_max_iter"], qp_tol=solver["qp_tol"])
+        return cls(base=_frozen(base), profile=p.get("profile", "printed"), profiles=_frozen(p.get("profiles")),
+                   variants=_frozen(p.get("variants")), scenarios=_frozen(need("scenarios")),
+                   duration=float(need("duration")), initial_spacing=float(need("initial_spacing")),
+                   exclude_start=float(need("exclude_start")), n_av=int(need("n_av")),
+                   controller_gp=need("controller_gp"), plant_gp=need("plant_gp"),
+                   arx_source=config.section(params, "hv_model", "arx_source"))
 
-    A variant's ``residual_rho: estimated`` is the AR(1) coefficient of the controller's own residual model
-    (``models/plants/residuals.json``): pooled, or, for the leave-one-driver-out fold of ``fold``, the fit on
-    the other drivers' runs only.
-    """
-    if name in KINDS:
-        return name, {}
-    variants = config.section(params, "mpc").get("variants", {}) or {}
-    if name not in variants:
-        raise PipelineError(f"params.yaml: controller {name!r} is neither a kind ({', '.join(KINDS)}) nor an "
-                            f"entry of mpc.variants ({', '.join(variants) or 'none'})")
-    v = dict(variants[name])
-    kind = v.pop("kind", None)
-    if kind not in KINDS:
-        raise PipelineError(f"params.yaml: mpc.variants.{name}.kind = {kind!r}; use one of {', '.join(KINDS)}")
-    if v.get("residual_rho") == "estimated":
-        path = PLANTS / "residuals.json"
-        if not path.exists():
-            raise PipelineError(f"{path}: missing; run `dvc repro plant_models` (mpc.variants.{name} estimates its rho)")
-        res = json.loads(path.read_text())
-        fit = res["lodo"].get(fold) if fold is not None else res["pooled"]
-        if fit is None:
-            raise PipelineError(f"{path}: no residual model of the fold {fold!r}")
-        v["residual_rho"] = float(fit["rho"])
-    return kind, v
+    @property
+    def T(self):
+        """The sample time (s)."""
+        return self.base["T"]
 
+    @property
+    def steps(self):
+        """Sample steps of one closed loop (``duration / T``)."""
+        return int(round(self.duration / self.T))
 
+    def arx(self):
+        """The ARX model (eq. 3) of ``arx_source`` (:func:`pipeline.study.artifacts.load_arx`)."""
+        return load_arx(self.arx_source)
 
+    def profile_of(self, profile=None):
+        """``(name, entry)`` of ``mpc.profiles`` named by ``profile`` (default ``mpc.profile``; a dict is the entry), checked."""
+        if isinstance(profile, dict):
+            return "custom", profile
+        name = profile or self.profile
+        if name not in self.profiles:
+            raise PipelineError(f"params.yaml: mpc.profile = {name!r} is not one of mpc.profiles "
+                                f"({', '.join(self.profiles) or 'none defined'})")
+        prof = self.profiles[name] or {}
+        unknown = set(prof) - set(PROFILE_KEYS)
+        if unknown:
+            raise PipelineError(f"params.yaml: mpc.profiles.{name}: unknown keys {', '.join(sorted(unknown))} "
+                                f"(use {', '.join(PROFILE_KEYS)})")
+        return name, prof
 
-def plant_options(params, profile=None):
-    """:class:`PlantOptions` of the profile (``mpc.profile`` or ``profile``): eq. (13) unless it says otherwise."""
-    name, prof = profile_of(params, profile)
-    try:
-        return PlantOptions(**(prof.get("plant", {}) or {}))
-    except (TypeError, ValueError) as exc:
-        raise PipelineError(f"params.yaml: mpc.profiles.{name}.plant: {exc}") from None
+    def settings(self, kind=None, profile=None, **overrides):
+        """:class:`Settings` of controller ``kind``: the section, then the profile's ``controllers.all`` and
+        ``controllers.<kind>`` entries, then ``overrides``."""
+        kw = dict(self.base)
+        name, prof = self.profile_of(profile)
+        ctrl = prof.get("controllers", {}) or {}
+        kw.update(ctrl.get("all", {}) or {})
+        if kind is not None:
+            kw.update(ctrl.get(kind, {}) or {})
+        kw.update(overrides)
+        try:
+            return Settings(**kw)
+        except (TypeError, ValueError) as exc:
+            raise PipelineError(f"params.yaml: mpc (profile {name}): {exc}") from None
 
+    def variant(self, name, fold=None):
+        """``(kind, overrides)`` of a controller name: a kind (nominal, gp, csm) or an entry of ``mpc.variants``.
 
+        A variant's ``residual_rho: estimated`` is the AR(1) coefficient of the controller's own residual model
+        (``models/plants/residuals.json``): pooled, or, for the leave-one-driver-out fold of ``fold``, the fit on
+        the other drivers' runs only.
+        """
+        if name in KINDS:
+            return name, {}
+        if name not in self.variants:
+            raise PipelineError(f"params.yaml: controller {name!r} is neither a kind ({', '.join(KINDS)}) nor an "
+                                f"entry of mpc.variants ({', '.join(self.variants) or 'none'})")
+        v = dict(self.variants[name])
+        kind = v.pop("kind", None)
+        if kind not in KINDS:
+            raise PipelineError(f"params.yaml: mpc.variants.{name}.kind = {kind!r}; use one of {', '.join(KINDS)}")
+        if v.get("residual_rho") == "estimated":
+            path = PLANTS / "residuals.json"
+            if not path.exists():
+                raise PipelineError(f"{path}: missing; run `dvc repro plant_models` (mpc.variants.{name} estimates "
+                                    "its rho)")
+            res = json.loads(path.read_text())
+            fit = res["lodo"].get(fold) if fold is not None else res["pooled"]
+            if fit is None:
+                raise PipelineError(f"{path}: no residual model of the fold {fold!r}")
+            v["residual_rho"] = float(fit["rho"])
+        return kind, v
 
+    def plant_options(self, profile=None):
+        """:class:`PlantOptions` of the profile (``mpc.profile`` or ``profile``): eq. (13) unless it says otherwise."""
+        name, prof = self.profile_of(profile)
+        try:
+            return PlantOptions(**(prof.get("plant", {}) or {}))
+        except (TypeError, ValueError) as exc:
+            raise PipelineError(f"params.yaml: mpc.profiles.{name}.plant: {exc}") from None
 
-def scenario_segments(params, scenario):
-    """The lead reference ``[[t_start, speed], ...]`` of ``mpc.scenarios.<scenario>``."""
-    scen = config.section(params, "mpc", "scenarios")
-    if scenario not in scen:
-        raise PipelineError(f"params.yaml: mpc.scenarios has no scenario {scenario!r} (has {', '.join(scen)})")
-    return scen[scenario]
+    def segments(self, scenario):
+        """The lead reference ``[[t_start, speed], ...]`` of ``mpc.scenarios.<scenario>``."""
+        if scenario not in self.scenarios:
+            raise PipelineError(f"params.yaml: mpc.scenarios has no scenario {scenario!r} "
+                                f"(has {', '.join(self.scenarios)})")
+        return self.scenarios[scenario]
 
-
-def initial_state(params, n_av=None):
-    """AV positions and the HV position at the start (``mpc.initial_spacing``)."""
-    p = config.section(params, "mpc")
-    return initial_positions(n_av or p["n_av"], p["initial_spacing"])
-
-
-
-
-
-
-
-
-
-
-
+    def initial_state(self, n_av=None):
+        """AV positions and the HV position at the start (``mpc.initial_spacing``)."""
+        return initial_positions(n_av or self.n_av, self.initial_spacing)

@@ -6,7 +6,6 @@ sized the same way (:mod:`pipeline.gp.sizing`) against ``resources.memory_gb``.
 
 import logging
 
-from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.gp import sizing
 from pipeline.gp.discrepancy import training_arrays
@@ -14,7 +13,7 @@ from pipeline.gp.discrepancy import training_arrays
 log = logging.getLogger(__name__)
 
 
-def planned(variant, frame, p, params, where, timed=True, level=logging.INFO, knob=None):
+def planned(variant, frame, p, memory_gb, seed, where, timed=True, level=logging.INFO, knob=None):
     """The training rows of ``variant`` in ``frame`` (exact: ``max_points`` subset) and their size estimate.
 
     Parameters
@@ -24,8 +23,10 @@ def planned(variant, frame, p, params, where, timed=True, level=logging.INFO, kn
         A discrepancy table (:func:`pipeline.gp.discrepancy.discrepancy_frame`).
     p : dict
         The variant's params section.
-    params : dict
-        All params (``resources.memory_gb``, ``seed``).
+    memory_gb : float or "auto"
+        ``resources.memory_gb``: the memory budget (:func:`pipeline.gp.sizing.budget_bytes`).
+    seed : int
+        Seeds the stratified subset.
     where : str
         What trains it, for the log line and the error (``train_gp@exact``).
     timed : bool
@@ -51,8 +52,8 @@ def planned(variant, frame, p, params, where, timed=True, level=logging.INFO, kn
     X, y = training_arrays(frame)
     run_ids = frame[frame.train_sample].run_id.to_numpy()
     try:
-        budget = sizing.budget_bytes(config.section(params, "resources", "memory_gb"))
-        index, est = sizing.plan(variant, X, y, run_ids, p, budget, seed=params["seed"], timed=timed)
+        budget = sizing.budget_bytes(memory_gb)
+        index, est = sizing.plan(variant, X, y, run_ids, p, budget, seed=seed, timed=timed)
     except sizing.TooLarge as e:
         raise PipelineError(f"{where}: {e}") from None
     except ValueError as e:

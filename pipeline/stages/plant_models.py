@@ -130,10 +130,14 @@ def train_job(job):
     runs it was trained on.
     """
     import torch
+    from threadpoolctl import threadpool_limits
 
     name, params = job.name, job.params
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)   # one thread per task wherever it runs: the same numbers with any montecarlo.workers
+    # one thread per task wherever it runs (torch and the BLAS numpy calls), as in a loky worker: the same
+    # numbers with any montecarlo.workers, whatever this process ran before
+    torch.set_num_threads(1)
+    blas = threadpool_limits(limits=1, user_api="blas")
     try:
         frame = discrepancies(job.runs, load_arx(job.source), params, job.all_splits)
         gp, est = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
@@ -145,6 +149,7 @@ def train_job(job):
             out["grid"] = tabulated(gp, form)
         return out
     finally:
+        blas.restore_original_limits()
         torch.set_num_threads(threads)
         trim()
 

@@ -22,11 +22,6 @@ from pipeline.study.artifacts import PLANTS, load_arx
 PROFILE_KEYS = ("controllers", "plant")
 
 
-def _frozen(d):
-    """A copy of a params mapping (the settings never share the caller's dict)."""
-    return dict(d or {})
-
-
 @dataclass(frozen=True)
 class ClosedLoop:
     """The ``mpc`` params section (with ``sample_time`` and ``hv_model.arx_source``) as typed settings.
@@ -41,7 +36,6 @@ class ClosedLoop:
         ``mpc.profiles``, ``mpc.variants`` (named controllers), ``mpc.scenarios`` (lead references).
     duration, initial_spacing, exclude_start : float
         Seconds of a closed loop, the start's spacing (m), the seconds the minimum gaps skip.
-    n_av : int
     controller_gp, plant_gp : str
         The GP variants inside the GP-MPC and in the simulated HV (eq. 13).
     arx_source : str
@@ -56,7 +50,6 @@ class ClosedLoop:
     duration: float
     initial_spacing: float
     exclude_start: float
-    n_av: int
     controller_gp: str
     plant_gp: str
     arx_source: str
@@ -64,9 +57,8 @@ class ClosedLoop:
     @classmethod
     def from_params(cls, params):
         """Read the section once; a missing key is a one-line :class:`PipelineError` naming it."""
-        p = config.section(params, "mpc")
-        solver = config.section(params, "mpc", "solver")
         need = lambda *k: config.section(params, "mpc", *k)   # noqa: E731
+        p, solver = need(), need("solver")
         base = dict(T=config.section(params, "sample_time"), N=need("N"), Q1=need("Q1"), Q2=need("Q2"),
                     R=need("R"), acc_min=need("acc")[0], acc_max=need("acc")[1], v_min=need("v")[0],
                     v_max=need("v")[1], p_def=need("p_def"), delta=need("delta"), delta_ext=need("delta_ext"),
@@ -74,10 +66,11 @@ class ClosedLoop:
                     variance=need("variance"), solver=solver["name"], max_iter=solver["max_iter"],
                     sqp_max_iter=solver["sqp_max_iter"], qpsol=solver["qpsol"], tol=solver["tol"],
                     qp_max_iter=solver["qp_max_iter"], qp_tol=solver["qp_tol"])
-        return cls(base=_frozen(base), profile=p.get("profile", "printed"), profiles=_frozen(p.get("profiles")),
-                   variants=_frozen(p.get("variants")), scenarios=_frozen(need("scenarios")),
+        # copies: the settings never share the caller's dicts
+        return cls(base=base, profile=p.get("profile", "printed"), profiles=dict(p.get("profiles") or {}),
+                   variants=dict(p.get("variants") or {}), scenarios=dict(need("scenarios")),
                    duration=float(need("duration")), initial_spacing=float(need("initial_spacing")),
-                   exclude_start=float(need("exclude_start")), n_av=int(need("n_av")),
+                   exclude_start=float(need("exclude_start")),
                    controller_gp=need("controller_gp"), plant_gp=need("plant_gp"),
                    arx_source=config.section(params, "hv_model", "arx_source"))
 
@@ -85,6 +78,11 @@ class ClosedLoop:
     def T(self):
         """The sample time (s)."""
         return self.base["T"]
+
+    @property
+    def n_av(self):
+        """The number of AVs ahead of the HV (``mpc.n_av``)."""
+        return self.base["n_av"]
 
     @property
     def steps(self):

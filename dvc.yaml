@@ -77,6 +77,53 @@ stages:
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/identify.py
+      - pipeline/study/__init__.py
+      - pipeline/study/groups.py
+
+  identify_spacing:
+    cmd: python -m pipeline identify_spacing
+    params:
+      - sample_time
+      - seed
+      - identify_spacing
+      - identify.groups
+      - discretise.pade_order
+    outs:
+      - models/spacing.json:
+          cache: false
+    metrics:
+      - reports/metrics/spacing.json:
+          cache: false
+    plots:
+      - reports/figures/spacing:
+          cache: false
+    deps:
+      - data_processed/runs.parquet
+      - models/transfer_function.json
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/cli.py
+      - pipeline/common/__init__.py
+      - pipeline/common/atomic.py
+      - pipeline/common/config.py
+      - pipeline/common/errors.py
+      - pipeline/common/pool.py
+      - pipeline/common/progress.py
+      - pipeline/common/scoring.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/identify.py
+      - pipeline/hv/identify_spacing.py
+      - pipeline/hv/spacing.py
+      - pipeline/hv/tf.py
+      - pipeline/paper.py
+      - pipeline/report/__init__.py
+      - pipeline/report/figures.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/identify_spacing.py
+      - pipeline/study/__init__.py
+      - pipeline/study/groups.py
+      - pipeline/study/spacing.py
 
   discretise:
     cmd: python -m pipeline discretise
@@ -881,6 +928,8 @@ stages:
       - reports/report.md:
           cache: false
     deps:
+      - models/spacing.json
+      - reports/metrics/spacing.json
       - reports/data_quality.json
       - models/transfer_function.json
       - models/arx.json
@@ -898,6 +947,7 @@ stages:
       - reports/figures/montecarlo
       - reports/figures/montecarlo_sweep
       - reports/figures/replay
+      - reports/figures/spacing
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/cli.py
@@ -926,6 +976,7 @@ stages:
       - pipeline/report/gp.py
       - pipeline/report/identification.py
       - pipeline/report/montecarlo.py
+      - pipeline/report/spacing.py
       - pipeline/stages/__init__.py
       - pipeline/stages/report.py
       - pipeline/study/__init__.py

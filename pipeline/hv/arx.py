@@ -12,6 +12,38 @@ import numpy as np
 ORDER = 4
 
 
+def recursion(c, b, vh_past, vl_past, s=None, e_past=None):
+    """The right-hand side of eq. (3): ``sum b_i vl_past[i-1] - sum c_i vh_past[i-1]``.
+
+    The one place the recursion is written.  :meth:`ARX.step` calls it with the
+    model's coefficients; a batch of models (e.g. the parameter sets of an
+    identification's finite differences, :mod:`pipeline.hv.spacing`) calls it
+    with arrays of coefficients, one column per model.
+
+    Parameters
+    ----------
+    c, b : sequence of 4
+        Coefficients (floats, or arrays broadcasting against the histories).
+    vh_past, vl_past : sequence of 4
+        Histories, newest first (floats, arrays or CasADi symbols).
+    s, e_past : sequence of 4, optional
+        The exogenous spacing input of :mod:`pipeline.hv.spacing`: its coefficients
+        and the spacing errors ``e_{k-1}..e_{k-4}``.  Left out, eq. (3) as printed.
+
+    Returns
+    -------
+    value
+        ``v^H_k``.
+    """
+    y = (
+        b[0] * vl_past[0] + b[1] * vl_past[1] + b[2] * vl_past[2] + b[3] * vl_past[3]
+        - c[0] * vh_past[0] - c[1] * vh_past[1] - c[2] * vh_past[2] - c[3] * vh_past[3]
+    )
+    if s is None:
+        return y
+    return y + (s[0] * e_past[0] + s[1] * e_past[1] + s[2] * e_past[2] + s[3] * e_past[3])
+
+
 @dataclass(frozen=True)
 class ARX:
     r"""Fourth-order ARX model of the HV velocity, eq. (3).
@@ -60,11 +92,7 @@ class ARX:
             ``v^H_k``; floats, numpy arrays and CasADi symbols all work, since only
             ``+`` and ``*`` are used.
         """
-        c, b = self.c, self.b
-        return (
-            b[0] * vl_past[0] + b[1] * vl_past[1] + b[2] * vl_past[2] + b[3] * vl_past[3]
-            - c[0] * vh_past[0] - c[1] * vh_past[1] - c[2] * vh_past[2] - c[3] * vh_past[3]
-        )
+        return recursion(self.c, self.b, vh_past, vl_past)
 
     def simulate(self, v_leader, correction=None):
         """Open-loop (free-run) simulation driven by the leader velocity.

@@ -106,7 +106,7 @@ def fit_tf(traces, dt, bounds, initial, n_starts=8, seed=0, pade_order=2, max_nf
     return FitResult(tf=tf, rmse=best[1], rmse_per_trace=per, starts=starts)
 
 
-def at_bounds(tf, bounds, rtol=1e-3):
+def at_bounds(tf, bounds, rtol=1e-3, names=HumanTF.NAMES):
     """Parameters of a fit that ended on a bound of the search box.
 
     A fit stopped by a bound is the bound's value, not an estimate: widen the bound
@@ -120,6 +120,8 @@ def at_bounds(tf, bounds, rtol=1e-3):
         ``{name: (low, high)}`` as passed to :func:`fit_tf`.
     rtol : float
         Distance to a bound, as a fraction of the bound's width, that counts as on it.
+    names : sequence of str
+        The parameters to check (default eq. 1's; the spacing model passes its fitted ones).
 
     Returns
     -------
@@ -134,7 +136,7 @@ def at_bounds(tf, bounds, rtol=1e-3):
     """
     values = tf.to_dict() if hasattr(tf, "to_dict") else tf
     out = {}
-    for name in HumanTF.NAMES:
+    for name in names:
         lo, hi = (float(v) for v in bounds[name])
         tol = rtol * (hi - lo)
         if values[name] - lo <= tol:

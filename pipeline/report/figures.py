@@ -13,7 +13,7 @@ def save(fig, path):
     plt.close(fig)
 
 
-def velocity_traces(time, measured, models, title, band=None):
+def velocity_traces(time, measured, models, title, band=None, ylabel="HV velocity [m/s]", measured_label="measured HV"):
     """Measured HV velocity against model predictions, optionally with a +/-2 sigma band.
 
     Parameters
@@ -23,16 +23,18 @@ def velocity_traces(time, measured, models, title, band=None):
         ``{label: prediction}``.
     band : tuple, optional
         ``(center, two_sigma, label)`` drawn as a shaded band.
+    ylabel, measured_label : str
+        Axis and legend labels (e.g. for a gap instead of a velocity).
     """
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    ax.plot(time, measured, color="k", lw=1.2, label="measured HV")
+    ax.plot(time, measured, color="k", lw=1.2, label=measured_label)
     if band is not None:
         center, half, label = band
         ax.fill_between(time, center - half, center + half, color="tab:orange", alpha=0.25, lw=0, label=label)
     for (label, pred), color in zip(models.items(), ("tab:blue", "tab:orange", "tab:green", "tab:red")):
         ax.plot(time, pred, lw=1.0, color=color, label=label)
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("HV velocity [m/s]")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8)

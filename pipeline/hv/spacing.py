@@ -1,0 +1,208 @@
+r"""The human who answers to the gap: eq. (1) driven by a command with a spacing term.
+
+The velocity-only model of the paper lets the human follow the velocity of the
+vehicle ahead, ``v^H = G_H(s) v^{N_a}`` (eq. 1).  Here the driver's command adds
+a response to the *spacing error*, the gap beyond a constant-time-headway gap:
+
+.. math::
+    u = v^{N_a} + k_g \left( (p^{N_a} - p^H) - g_0 - h\,v^H \right), \qquad
+    v^H = G_H(s)\,u ,
+
+so the spacing response shares eq. (1)'s dynamics and its delay ``T_d``, and
+with ``k_g = 0`` the model is eq. (1) exactly.  Discretised, eq. (3) gains an
+exogenous spacing input with coefficients ``k_g b_i``:
+
+.. math::
+    v^H_k = -\sum_{i=1}^4 c_i v^H_{k-i} + \sum_{i=1}^4 b_i v^{N_a}_{k-i}
+            + \sum_{i=1}^4 k_g b_i\, e_{k-i}, \qquad
+    e_k = p^{N_a}_k - p^H_k - g_0 - h v^H_k ,
+
+computed as eq. (3) with the command ``u_k = v^{N_a}_k + k_g e_k`` in place of
+the velocity of the vehicle ahead (one recursion, :func:`pipeline.hv.arx.recursion`).
+A free run integrates the HV's own position, ``p^H_{k+1} = p^H_k + T v^H_k``
+(eq. 13b), so the gap it answers to is the simulated one.
+"""
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import BadCoefficients
+
+from pipeline.hv.arx import ARX, ORDER, recursion
+from pipeline.hv.tf import HumanTF
+
+
+@dataclass(frozen=True)
+class Spacing:
+    """The spacing response's parameters.
+
+    Parameters
+    ----------
+    k_g : float
+        Spacing gain, 1/s: m/s of command per m of spacing error.
+    g0 : float
+        Gap at standstill, m (positions as logged: it includes the vehicle length).
+    h : float
+        Time headway, s.
+
+    Examples
+    --------
+    >>> Spacing(k_g=0.2, g0=5.0, h=1.5).command(10.0, 25.0, 10.0)
+    11.0
+    >>> Spacing().command(10.0, 25.0, 10.0)   # no gain: the velocity of the vehicle ahead, eq. (1)
+    10.0
+    """
+
+    k_g: float = 0.0
+    g0: float = 0.0
+    h: float = 0.0
+
+    NAMES = ("k_g", "g0", "h")
+
+    def error(self, gap, v_h):
+        """Spacing error ``gap - g0 - h v_H``, m."""
+        return gap - self.g0 - self.h * v_h
+
+    def command(self, v_leader, gap, v_h):
+        """The driver's command ``u = v_L + k_g e``; ``v_L`` itself when ``k_g = 0``."""
+        if self.k_g == 0.0:
+            return v_leader
+        return v_leader + self.k_g * self.error(gap, v_h)
+
+    def to_dict(self):
+        return {n: float(getattr(self, n)) for n in self.NAMES}
+
+
+FORMS = ("lag", "command")
+
+
+@dataclass(frozen=True)
+class HumanModel:
+    """Eq. (1) plus the spacing response (:class:`Spacing`); ``k_g = 0`` is eq. (1).
+
+    Parameters
+    ----------
+    tf : HumanTF
+    spacing : Spacing
+    form : {"lag", "command"}
+        How the spacing error reaches the velocity.  ``lag``: through eq. (1)'s
+        denominator and delay without its zero, ``k_g e^{-T_d s} / (1 + 2 gamma T_w s + T_w^2 s^2)``
+        (the HV's acceleration answers the spacing error); ``command``: through all of
+        eq. (1), as part of the command ``u = v_L + k_g e`` (the zero then also answers
+        the error's rate, ``k_g T_z (v_L - v_H)``).
+    """
+
+    tf: HumanTF
+    spacing: Spacing = field(default_factory=Spacing)
+    form: str = "lag"
+
+    NAMES = HumanTF.NAMES + Spacing.NAMES
+
+    def __post_init__(self):
+        if self.form not in FORMS:
+            raise ValueError(f"spacing form {self.form!r}: use one of {', '.join(FORMS)}")
+
+    def discretise(self, dt, pade_order=2):
+        """The discrete model: eq. (1)'s ARX and the spacing input's coefficients (:class:`DiscreteHuman`)."""
+        arx = self.tf.discretise(dt, pade_order)
+        k_g = self.spacing.k_g
+        if k_g == 0.0:
+            s = (0.0,) * ORDER
+        elif self.form == "command":
+            s = tuple(k_g * x for x in arx.b)
+        else:
+            with warnings.catch_warnings():   # scipy flags the zero leading numerator coefficient (Tz = 0)
+                warnings.simplefilter("ignore", BadCoefficients)
+                lag = HumanTF(K=k_g, Tz=0.0, gamma=self.tf.gamma, Tw=self.tf.Tw, Td=self.tf.Td).discretise(dt, pade_order)
+            if not np.allclose(lag.c, arx.c, rtol=1e-9, atol=1e-12):
+                raise ValueError("the spacing lag's discrete poles differ from eq. (1)'s")
+            s = lag.b
+        return DiscreteHuman(arx=arx, s=tuple(float(x) for x in s), g0=self.spacing.g0, h=self.spacing.h)
+
+    def as_array(self):
+        return np.concatenate([self.tf.as_array(), [getattr(self.spacing, n) for n in Spacing.NAMES]])
+
+    @classmethod
+    def from_array(cls, x, form="lag"):
+        x = [float(v) for v in x]
+        n = len(HumanTF.NAMES)
+        return cls(tf=HumanTF.from_array(x[:n]), spacing=Spacing(*x[n:]), form=form)
+
+    def to_dict(self):
+        return {**self.tf.to_dict(), **self.spacing.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d, form="lag"):
+        return cls.from_array([d.get(n, 0.0) for n in cls.NAMES], form)
+
+
+@dataclass(frozen=True)
+class DiscreteHuman:
+    """Eq. (3) with the exogenous spacing input: ``arx``, the input's coefficients ``s``, ``g0``, ``h``."""
+
+    arx: ARX
+    s: tuple
+    g0: float
+    h: float
+
+    def free_run(self, v_leader, p_leader, p_h0, dt):
+        """:func:`free_run` of this model."""
+        return free_run(self.arx.c, self.arx.b, self.s, self.g0, self.h, v_leader, p_leader, p_h0, dt)
+
+
+def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
+    """Free run of eq. (3) with the spacing input, for one model or a batch of models and traces.
+
+    ``v^H_k = recursion(c, b) + sum_i s_i e_{k-i}`` with ``e_k = p^{N_a}_k - p^H_k - g0 - h v^H_k``
+    and ``p^H_{k+1} = p^H_k + T v^H_k``.  Histories before the first sample are zero (the
+    run starts at rest), as in :meth:`pipeline.hv.arx.ARX.simulate`, which this equals
+    bit for bit when ``s`` is zero.
+
+    Parameters
+    ----------
+    c, b, s : array_like, shape (4,) or (4, m)
+        ARX coefficients and the spacing input's, one column per model of the batch.
+    g0, h : float or array_like, shape (m,)
+        Standstill gap and time headway of the spacing error.
+    v_leader, p_leader : array_like, shape (n,) or (n, m)
+        Velocity and position of the vehicle ahead.
+    p_h0 : float or array_like, shape (m,)
+        The HV's position at the first sample.
+    dt : float
+        Sample time, s.
+
+    Returns
+    -------
+    v_h, p_h : ndarray, shape of ``v_leader`` broadcast against the models
+        Simulated HV velocity and position.
+
+    Examples
+    --------
+    >>> from pipeline.hv.arx import ARX
+    >>> m = ARX(c=(-0.5, 0.0, 0.0, 0.0), b=(0.5, 0.0, 0.0, 0.0))
+    >>> v, p = free_run(m.c, m.b, [0.0] * 4, 0.0, 0.0, [1.0, 1.0, 1.0], [10.0, 10.1, 10.2], 0.0, 0.1)
+    >>> v.tolist() == m.simulate([1.0, 1.0, 1.0]).tolist()
+    True
+    """
+    vl = np.asarray(v_leader, dtype=float)
+    pl = np.asarray(p_leader, dtype=float)
+    c, b, s = ([np.asarray(x, dtype=float) for x in coef] for coef in (c, b, s))
+    zero = np.zeros(np.broadcast_shapes(vl.shape[1:], np.shape(c[0]), np.shape(s[0]), np.shape(g0)))
+    gain = any(np.any(x != 0.0) for x in s)
+    vh_hist = [zero] * ORDER
+    vl_hist = [zero] * ORDER
+    e_hist = [zero] * ORDER
+    p = zero + np.asarray(p_h0, dtype=float)
+    v_out = np.empty((len(vl),) + zero.shape)
+    p_out = np.empty_like(v_out)
+    for k in range(len(vl)):
+        y = recursion(c, b, vh_hist, vl_hist, s, e_hist) if gain else recursion(c, b, vh_hist, vl_hist)
+        v_out[k] = y
+        p_out[k] = p
+        vh_hist = [y, vh_hist[0], vh_hist[1], vh_hist[2]]
+        vl_hist = [vl[k], vl_hist[0], vl_hist[1], vl_hist[2]]
+        if gain:
+            e_hist = [pl[k] - p - g0 - h * y, e_hist[0], e_hist[1], e_hist[2]]
+        p = p + dt * y
+    return v_out, p_out

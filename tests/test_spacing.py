@@ -1,0 +1,159 @@
+"""The human who answers to the gap (pipeline/hv/spacing.py, identify_spacing.py)."""
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from pipeline import paper
+from pipeline.hv.arx import recursion
+from pipeline.hv.identify import output_error
+from pipeline.hv.identify_spacing import Batch, GapTrace, fit_spacing, scores
+from pipeline.hv.simulator import G1_LIKE_PROFILES, lead_speed
+from pipeline.hv.spacing import HumanModel, Spacing, free_run
+from pipeline.hv.tf import HumanTF
+
+EQ11 = HumanTF(**paper.EQ11)
+DT = 0.1
+SPACED = HumanModel(HumanTF(K=1.0, Tz=2.5, gamma=1.2, Tw=1.8, Td=0.9), Spacing(k_g=0.2, g0=6.0, h=1.5))
+
+
+def leader(profile=1, n=1800, seed=0):
+    """A G1-like leader velocity with a little noise, and its position (from 40 m ahead of the HV at 100 m)."""
+    t = np.arange(n) * DT
+    v = lead_speed(G1_LIKE_PROFILES[profile], t) + np.random.default_rng(seed).normal(0, 0.2, n)
+    p = 140.0 + np.concatenate([[0.0], np.cumsum(v[:-1]) * DT])
+    return v, p
+
+
+@pytest.mark.parametrize("form", ["lag", "command"])
+def test_zero_gain_is_eq1_bit_for_bit(form):
+    # k_g = 0: the discrete model is eq. (1)'s ARX and the free run is ARX.simulate, bit for bit
+    m = HumanModel(EQ11, Spacing(k_g=0.0, g0=8.0, h=1.4), form)
+    d = m.discretise(DT)
+    assert d.arx == EQ11.discretise(DT) and d.s == (0.0,) * 4
+    v, p = leader()
+    vh, ph = d.free_run(v, p, 100.0, DT)
+    assert vh.tolist() == EQ11.discretise(DT).simulate(v).tolist()
+    # and the identification's residuals are eq. (1)'s output error
+    tr = GapTrace(v, p, vh + 0.3 * np.sin(np.arange(len(v))), ph, None)
+    r = Batch([tr]).residuals([m], DT, gap_weight=0.0)[:, 0]
+    assert r.tolist() == output_error(EQ11, [(v, tr.v_follower)], DT)[0].tolist()
+
+
+def test_lag_coefficients_are_the_continuous_lag_sampled():
+    # The spacing input's coefficients: the ZOH-sampled k_g e^{-Td s}/den (Pade), against scipy's continuous simulation
+    d = SPACED.discretise(DT)
+    n = 400
+    e = np.random.default_rng(3).normal(0, 5, n)           # held over each sample (ZOH)
+    y = np.zeros(n)
+    for k in range(n):
+        past = [y[k - i] if k >= i else 0.0 for i in range(1, 5)]
+        ep = [e[k - i] if k >= i else 0.0 for i in range(1, 5)]
+        y[k] = recursion(d.arx.c, (0.0,) * 4, past, (0.0,) * 4, d.s, ep)
+    tf = SPACED.tf
+    lag = HumanTF(K=SPACED.spacing.k_g, Tz=0.0, gamma=tf.gamma, Tw=tf.Tw, Td=tf.Td).continuous(2)
+    sys = scipy.signal.lti(np.squeeze(lag.num[0][0]), np.squeeze(lag.den[0][0]))
+    _, ref, _ = scipy.signal.lsim(sys, e, np.arange(n) * DT, interp=False)
+    np.testing.assert_allclose(y, ref, atol=1e-9)
+
+
+@pytest.mark.parametrize("form", ["lag", "command"])
+def test_free_run_equals_the_closed_loop_filter(form):
+    # Second implementation: the closed loop as one rational filter.  With D = 1 - q^-1,
+    # [D A + T q^-1 S + h D S] v = D B v_L + D S x,  x_k = p_L(k) - p_H(0) - g0 (k >= 0)
+    m = HumanModel(SPACED.tf, SPACED.spacing, form)
+    d = m.discretise(DT)
+    v, p = leader(2, seed=4)
+    vh, ph = d.free_run(v, p, 100.0, DT)
+    A, B, S = np.r_[1.0, d.arx.c], np.r_[0.0, d.arx.b], np.r_[0.0, d.s]
+    D = np.array([1.0, -1.0])
+    den = np.convolve(D, A) + DT * np.r_[0.0, S] + d.h * np.r_[np.convolve(D, S)]
+    x = p - 100.0 - d.g0
+    ref = scipy.signal.lfilter(np.convolve(D, B), den, v) + scipy.signal.lfilter(np.convolve(D, S), den, x)
+    np.testing.assert_allclose(vh, ref, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ph, 100.0 + np.concatenate([[0.0], np.cumsum(vh[:-1]) * DT]), atol=1e-8)
+
+
+def test_the_spacing_model_holds_the_gap_the_velocity_model_loses():
+    # Steady state: a gap-keeping driver settles at g0 + h v behind a constant-speed leader; eq. (1) with K < 1 drifts
+    v = np.full(3000, 15.0)
+    p = 140.0 + np.arange(3000) * DT * 15.0
+    vh, ph = SPACED.discretise(DT).free_run(v, p, 100.0, DT)
+    assert p[-1] - ph[-1] == pytest.approx(6.0 + 1.5 * 15.0, abs=0.05)
+    assert vh[-1] == pytest.approx(15.0, abs=1e-3)
+
+
+def test_identification_recovers_known_gains():
+    # Runs made by a known spacing model (plus sensor noise): the fit finds its gains
+    rng = np.random.default_rng(7)
+    traces = []
+    for prof, seed in ((1, 1), (2, 2), (3, 3)):
+        v, p = leader(prof, n=1500, seed=seed)
+        vh, ph = SPACED.discretise(DT).free_run(v, p, 100.0, DT)
+        traces.append(GapTrace(v, p, vh + rng.normal(0, 0.05, len(v)), ph, None))
+    start = {**paper.EQ11, "K": 1.0, "k_g": 0.05, "g0": 15.0, "h": 0.8}
+    bounds = {"K": (0.5, 1.5), "Tz": (0, 15), "gamma": (0.2, 4), "Tw": (0.3, 10), "Td": (0.05, 2),
+              "k_g": (-0.5, 2), "g0": (0, 60), "h": (0, 4)}
+    f = fit_spacing(traces, DT, bounds, start, gap_weight=0.05, n_starts=1, fixed={"K": 1.0})
+    got = f.model.to_dict()
+    for name, want in SPACED.spacing.to_dict().items():
+        assert got[name] == pytest.approx(want, rel=0.02, abs=0.02), name
+    assert max(s["gap_rmse"] for s in scores(f.model, traces, DT)) < 0.2
+
+
+def _stage_workspace(tmp_path, positions):
+    """A workspace for the ``identify_spacing`` stage: two drivers of a known spacing model, in two datasets.
+
+    ``positions[dataset]`` False blanks that dataset's positions (a log without them).
+    """
+    import json
+
+    import pandas as pd
+    import yaml
+    from conftest import REPO
+
+    rows = []
+    for i, (driver, source, prof, split) in enumerate([("AA", "a.mat", 1, "train"), ("AA", "a.mat", 2, "test"),
+                                                       ("BB", "b.mat", 1, "train"), ("BB", "b.mat", 3, "train")]):
+        v, p = leader(prof, n=900, seed=i)
+        vh, ph = SPACED.discretise(DT).free_run(v, p, 100.0, DT)
+        f = pd.DataFrame({"run_id": f"logdata{prof}_{driver}", "driver": driver, "source": source, "split": split,
+                          "time": np.arange(len(v)) * DT, "v_leader": v, "p_leader": p, "v_follower": vh,
+                          "p_follower": ph, "valid": True})
+        if not positions[source]:
+            f[["p_leader", "p_follower"]] = np.nan
+        rows.append(f)
+    (tmp_path / "data_processed").mkdir()
+    pd.concat(rows, ignore_index=True).to_parquet(tmp_path / "data_processed" / "runs.parquet")
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "transfer_function.json").write_text(json.dumps({"fitted": paper.EQ11}))
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["identify_spacing"].update(workers=1, n_starts=1)
+    params["identify_spacing"]["bootstrap"].update(resamples=3)
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params))
+    return tmp_path
+
+
+@pytest.mark.parametrize("positions", [{"a.mat": True, "b.mat": False}, {"a.mat": False, "b.mat": False}])
+def test_a_dataset_without_positions_keeps_the_velocity_only_model(tmp_path, positions, caplog):
+    import json
+
+    from test_bad_input import run_cli
+
+    work = _stage_workspace(tmp_path, positions)
+    res = run_cli(work, "identify_spacing")
+    assert res.returncode == 0, res.stderr
+    assert "Traceback" not in res.stderr
+    warned = [r.getMessage() for r in caplog.records if "no positions" in r.getMessage()]
+    assert len(warned) == sum(not v for v in positions.values())
+    assert sorted(line.split(": ")[1] for line in warned) == sorted(k for k, v in positions.items() if not v)
+    assert all("\n" not in line for line in warned)
+    metrics = json.loads((work / "reports" / "metrics" / "spacing.json").read_text())
+    assert sorted(metrics["velocity_only"]) == sorted(k for k, v in positions.items() if not v)
+    if all(not v for v in positions.values()):
+        assert metrics["fitted"] is False
+        return
+    pooled = metrics["pooled"]["model"]
+    assert all(np.isfinite(list(pooled.values())))
+    assert pooled["k_g"] == pytest.approx(SPACED.spacing.k_g, rel=0.05)   # dataset a alone still shows the gain
+    assert list(metrics["drivers"]) == ["AA"]

@@ -69,6 +69,35 @@ identify:
     Tw: [0.3, 10.0]
     Td: [0.05, 2.0]
 
+# Does the human answer to the gap? eq. (1) plus a response to the spacing error
+# gap - g0 - h v_H (pipeline/hv/spacing.py, docs/spacing.md); k_g = 0 is eq. (1).
+identify_spacing:
+  subset: train           # the pooled fit's runs (scored on the others): train | all
+  form: lag               # lag: k_g exp(-Td s)/(eq. 1's denominator) on the error; command: through all of eq. (1)
+  gap_weight: 0.05        # m/s of velocity residual per m of gap residual in the objective
+  fixed: {K: 1.0}         # held, not fitted: K = 1 (a gap-keeping driver matches the speed ahead; else K and h trade)
+  n_starts: 2             # starts of the pooled fit (the first at `initial`)
+  group_starts: 1         # starts of the per-group fits (from the pooled fit)
+  max_nfev: 200
+  bootstrap:              # intervals: refits on runs drawn with replacement, each from the pooled fit
+    resamples: 30
+    max_nfev: 60
+    tolerance: 1.0e-6     # ftol = xtol of a refit (1e-8 for the fits themselves): the same k_g to 4 digits, half the time
+    level: 0.95
+    drivers_up_to: 20     # per-driver bootstraps only up to this many drivers
+  workers: 2
+  backend: loky
+  initial: {K: 1.0, Tz: 6.96, gamma: 0.65, Tw: 4.76, Td: 0.512, k_g: 0.1, g0: 10.0, h: 1.5}
+  bounds:
+    K: [0.5, 1.5]
+    Tz: [0.0, 15.0]
+    gamma: [0.2, 4.0]
+    Tw: [0.3, 10.0]
+    Td: [0.05, 2.0]
+    k_g: [-0.5, 2.0]      # 1/s; negative (speeding up as the gap closes) is allowed, so the sign is measured
+    g0: [0.0, 60.0]       # m, positions as logged (the gap includes a vehicle length)
+    h: [0.0, 4.0]         # s
+
 discretise:
   pade_order: 2
   # the paper's eq. (11) is discretised too (models/arx.json `paper`); its values live in pipeline/paper.py

@@ -59,19 +59,20 @@ def test_lag_coefficients_are_the_continuous_lag_sampled():
 
 @pytest.mark.parametrize("form", ["lag", "command"])
 def test_free_run_equals_the_closed_loop_filter(form):
-    # Second implementation: the closed loop as one rational filter.  With D = 1 - q^-1,
-    # [D A + T q^-1 S + h D S] v = D B v_L + D S x,  x_k = p_L(k) - p_H(0) - g0 (k >= 0)
+    # Second implementation: the closed loop as one rational filter.  With D = 1 - q^-1 and the
+    # trapezoid D p_H = T/2 (1 + q^-1) v_H:  [D A + T/2 (1 + q^-1) S + h D S] v = D B v_L + D S x,
+    # x_k = p_L(k) - p_H(0) - g0 (k >= 0)
     m = HumanModel(SPACED.tf, SPACED.spacing, form)
     d = m.discretise(DT)
     v, p = leader(2, seed=4)
     vh, ph = d.free_run(v, p, 100.0, DT)
     A, B, S = np.r_[1.0, d.arx.c], np.r_[0.0, d.arx.b], np.r_[0.0, d.s]
     D = np.array([1.0, -1.0])
-    den = np.convolve(D, A) + DT * np.r_[0.0, S] + d.h * np.r_[np.convolve(D, S)]
+    den = np.convolve(D, A) + 0.5 * DT * np.convolve([1.0, 1.0], S) + d.h * np.convolve(D, S)
     x = p - 100.0 - d.g0
     ref = scipy.signal.lfilter(np.convolve(D, B), den, v) + scipy.signal.lfilter(np.convolve(D, S), den, x)
     np.testing.assert_allclose(vh, ref, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(ph, 100.0 + np.concatenate([[0.0], np.cumsum(vh[:-1]) * DT]), atol=1e-8)
+    np.testing.assert_allclose(ph, 100.0 + np.concatenate([[0.0], np.cumsum(0.5 * (vh[1:] + vh[:-1])) * DT]), atol=1e-8)
 
 
 def test_the_spacing_model_holds_the_gap_the_velocity_model_loses():
@@ -157,3 +158,36 @@ def test_a_dataset_without_positions_keeps_the_velocity_only_model(tmp_path, pos
     assert all(np.isfinite(list(pooled.values())))
     assert pooled["k_g"] == pytest.approx(SPACED.spacing.k_g, rel=0.05)   # dataset a alone still shows the gain
     assert list(metrics["drivers"]) == ["AA"]
+
+
+@pytest.mark.slow
+def test_identification_recovers_the_simulators_gains_within_their_intervals():
+    # Runs made by the driver simulator (per-run eq. (1) draws, distraction, disturbance, sensor noise) for two
+    # drivers of known spacing response: each driver's bootstrap interval holds its k_g, g0 and h
+    import pandas as pd
+    import yaml
+    from conftest import REPO
+
+    from pipeline.commands.make_default_data import driver_model
+    from pipeline.hv.simulator import simulate_run
+    from pipeline.study.spacing import SpacingSettings, fit_all
+
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    model = driver_model(params["simulator"])
+    truth = {"AA": Spacing(k_g=0.2, g0=10.0, h=1.4), "BB": Spacing(k_g=0.25, g0=18.0, h=0.9)}
+    rows, t = [], np.arange(0, 180.0, DT)
+    for d, sp in truth.items():
+        for i, prof in enumerate((1, 2, 3)):
+            log, _ = simulate_run(G1_LIKE_PROFILES[prof], model, np.random.default_rng([7, i, len(d) + ord(d[0])]),
+                                  spacing=sp)
+            col = {name: np.interp(t, log[:, 0], log[:, j]) for name, j in
+                   (("v_leader", 4), ("p_leader", 6), ("v_follower", 7), ("p_follower", 9))}
+            rows.append(pd.DataFrame({"run_id": f"logdata{prof}_{d}", "driver": d, "source": "sim.mat",
+                                      "split": "train" if i < 2 else "test", **col, "valid": True}))
+    params["identify_spacing"]["bootstrap"]["resamples"] = 10
+    fits = fit_all(pd.concat(rows, ignore_index=True), SpacingSettings.from_params(params))
+    for d, sp in truth.items():
+        iv = fits["drivers"][d]["interval"]
+        for name, want in sp.to_dict().items():
+            assert iv[name][0] <= want <= iv[name][1], (d, name, want, iv[name])
+    assert fits["pooled"]["interval"]["k_g"][0] > 0

@@ -112,7 +112,7 @@ class SpacingFit:
 
 
 def fit_spacing(traces, dt, bounds, initial, gap_weight, form="lag", n_starts=4, seed=0, pade_order=2,
-                max_nfev=200, fixed=None, tol=1e-8):
+                max_nfev=200, fixed=None, tol=1e-8, only=None):
     """Fit eq. (1) and the spacing response jointly by output-error least squares.
 
     Parameters
@@ -134,6 +134,9 @@ def fit_spacing(traces, dt, bounds, initial, gap_weight, form="lag", n_starts=4,
     tol : float
         ``ftol`` and ``xtol`` of :func:`scipy.optimize.least_squares` (its default 1e-8; a
         bootstrap refit from a nearby start needs less).
+    only : int, optional
+        Run only this start of the ``n_starts`` (the same point as in a full fit), so that
+        the starts can be tasks of their own; the caller keeps the best.
 
     Returns
     -------
@@ -176,7 +179,7 @@ def fit_spacing(traces, dt, bounds, initial, gap_weight, form="lag", n_starts=4,
     x0s = [np.clip([initial[n] for n in free], lo, hi)]
     x0s += [lo + rng.random(len(free)) * (hi - lo) for _ in range(max(0, n_starts - 1))]
     starts, best = [], None
-    for x0 in x0s:
+    for x0 in x0s if only is None else [x0s[only]]:
         sol = least_squares(fun, x0, jac=jac, bounds=(lo, hi), x_scale=hi - lo, max_nfev=max_nfev, method="trf",
                             ftol=tol, xtol=tol)
         r = rms(sol.fun)

@@ -19,8 +19,12 @@ exogenous spacing input with coefficients ``k_g b_i``:
 
 computed as eq. (3) with the command ``u_k = v^{N_a}_k + k_g e_k`` in place of
 the velocity of the vehicle ahead (one recursion, :func:`pipeline.hv.arx.recursion`).
-A free run integrates the HV's own position, ``p^H_{k+1} = p^H_k + T v^H_k``
-(eq. 13b), so the gap it answers to is the simulated one.
+A free run integrates the HV's own position by the trapezoid rule,
+``p^H_{k} = p^H_{k-1} + T (v^H_{k-1} + v^H_k) / 2``, so the gap it answers to is
+the simulated one.  (The trapezoid, not eq. (13b)'s forward step: a logged
+position is the integral of the logged velocity, and the forward step lags it by
+``T/2`` times the velocity change, about 1 m over a run, which the fit would
+otherwise absorb in the delay.)
 """
 
 import warnings
@@ -155,7 +159,7 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
     """Free run of eq. (3) with the spacing input, for one model or a batch of models and traces.
 
     ``v^H_k = recursion(c, b) + sum_i s_i e_{k-i}`` with ``e_k = p^{N_a}_k - p^H_k - g0 - h v^H_k``
-    and ``p^H_{k+1} = p^H_k + T v^H_k``.  Histories before the first sample are zero (the
+    and ``p^H_k = p^H_{k-1} + T (v^H_{k-1} + v^H_k) / 2``.  Histories before the first sample are zero (the
     run starts at rest), as in :meth:`pipeline.hv.arx.ARX.simulate`, which this equals
     bit for bit when ``s`` is zero.
 
@@ -196,13 +200,15 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
     p = zero + np.asarray(p_h0, dtype=float)
     v_out = np.empty((len(vl),) + zero.shape)
     p_out = np.empty_like(v_out)
+    half = 0.5 * dt
     for k in range(len(vl)):
         y = recursion(c, b, vh_hist, vl_hist, s, e_hist) if gain else recursion(c, b, vh_hist, vl_hist)
+        if k:
+            p = p + half * (vh_hist[0] + y)
         v_out[k] = y
         p_out[k] = p
         vh_hist = [y, vh_hist[0], vh_hist[1], vh_hist[2]]
         vl_hist = [vl[k], vl_hist[0], vl_hist[1], vl_hist[2]]
         if gain:
             e_hist = [pl[k] - p - g0 - h * y, e_hist[0], e_hist[1], e_hist[2]]
-        p = p + dt * y
     return v_out, p_out

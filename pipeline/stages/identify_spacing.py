@@ -36,7 +36,8 @@ def figure(runs, fits, s, velocity_only, out):
     r = test[0]
     g = runs[runs.run_id == r]
     tr = [GapTrace.from_frame(g)]
-    models = {f"{name} (velocity only)": HumanModel(tf) for name, tf in velocity_only.items()}
+    names = {"eq11": "eq. (11)", "fitted_tf": "fitted TF"}
+    models = {f"{names.get(name, name)}, velocity only": HumanModel(tf) for name, tf in velocity_only.items()}
     d = fits["driver"][r]
     models["spacing, pooled"] = HumanModel.from_dict(fits["pooled"]["model"], s.form)
     if d in fits["held_out"]:

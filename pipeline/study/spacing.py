@@ -88,10 +88,10 @@ def with_positions(runs):
 
 
 def fit_task(job):
-    """One fit (a task of :func:`fit_all`): ``(traces, settings, start, n_starts, max_nfev, tol)`` -> parameter dict."""
-    traces, s, start, n_starts, max_nfev, tol = job
+    """One fit (a task of :func:`fit_all`): ``(traces, settings, start, n_starts, max_nfev, tol[, only])``."""
+    traces, s, start, n_starts, max_nfev, tol, *only = job
     f = fit_spacing(traces, s.dt, s.bounds, start, s.gap_weight, s.form, n_starts=n_starts, seed=s.seed,
-                    pade_order=s.pade_order, max_nfev=max_nfev, fixed=s.fixed, tol=tol)
+                    pade_order=s.pade_order, max_nfev=max_nfev, fixed=s.fixed, tol=tol, only=only[0] if only else None)
     return {"model": f.model.to_dict(), "objective_rmse": f.rmse, "starts": f.starts}
 
 
@@ -117,7 +117,11 @@ def fit_all(runs, s):
     fit_ids = sorted(r for r in traces if split[r] == s.subset or s.subset == "all")
     if not fit_ids:
         raise ValueError(f"no runs with positions in subset {s.subset!r}")
-    pooled = _run([([traces[r] for r in fit_ids], s, s.initial, s.n_starts, s.max_nfev, 1e-8)], s, "spacing pooled")[0]
+    # the pooled fit's starts as tasks of their own; the best one is the pooled fit
+    tried = _run([([traces[r] for r in fit_ids], s, s.initial, s.n_starts, s.max_nfev, 1e-8, i)
+                  for i in range(s.n_starts)], s, "spacing pooled")
+    best = min(tried, key=lambda r: r["objective_rmse"])
+    pooled = {**best, "starts": [st for r in tried for st in r["starts"]]}
     start = pooled["model"]
 
     groups, held = run_groups(runs, s.kfold_above, s.folds)

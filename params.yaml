@@ -266,6 +266,11 @@ simulator:
   disturbance_sd: 0.4
   disturbance_tau: 3.0
   noise_sd: 0.05
+  # Each driver's response to the gap (pipeline/hv/spacing.py, form lag), each gain uniform in
+  # its range, anchored on G1's per-driver fits (identify_spacing on G1: k_g 0.16-0.29 1/s,
+  # h 0.8-1.9 s, g0 0-24 m); K then stays at tf.K.  null: the velocity-only human of eq. (1)
+  # (the shipped data before issue 22, reproduced to 1e-12 m).
+  spacing: {k_g: [0.15, 0.30], g0: [5.0, 20.0], h: [0.8, 1.9]}
   # `make-default-data --large`: the same driver model, 100 drivers x 3 scenarios (data.dataset: large)
   large: {drivers: 100, seed: 2025}
 

@@ -125,16 +125,18 @@ def test_identify_stage_writes_the_flags_and_warns(tmp_path, monkeypatch, caplog
     params = yaml.safe_load((REPO / "params.yaml").read_text())
     params["data"]["dataset"] = "default"
     params["identify"].update(n_starts=1, max_nfev=20, groups={"n_starts": 1})
-    params["identify"]["bounds"]["Td"] = [0.05, 0.2]   # the default drivers' delays are 0.4-1.0 s
+    # the default drivers answer the gap, and eq. (1) alone fits them with a delay at the 0.05 s floor
+    # of params.yaml (docs/spacing.md): a floor at 0.5 s is hit by every fit
+    params["identify"]["bounds"]["Td"] = [0.5, 2.0]
     ingest.main(params)
     average.main(params)
     with caplog.at_level("WARNING"):
         result = identify.main(params)
-    assert result["fitted_at_bound"] == {"Td": "upper"}
-    assert json.loads((tmp_path / "models/transfer_function.json").read_text())["fitted_at_bound"] == {"Td": "upper"}
-    assert all(f["at_bound"].get("Td") == "upper" for f in result["drivers"].values())
+    assert result["fitted_at_bound"] == {"Td": "lower"}
+    assert json.loads((tmp_path / "models/transfer_function.json").read_text())["fitted_at_bound"] == {"Td": "lower"}
+    assert all(f["at_bound"].get("Td") == "lower" for f in result["drivers"].values())
     lines = [r.getMessage() for r in caplog.records if "stopped on a bound" in r.getMessage()]
-    assert lines and lines[0].startswith("identify: pooled fit stopped on a bound: Td = 0.200 on its upper bound")
+    assert lines and lines[0].startswith("identify: pooled fit stopped on a bound: Td = 0.500 on its lower bound")
     assert all("\n" not in line for line in lines)
 
 

@@ -20,6 +20,7 @@ import scipy.io
 from pipeline.common import config
 from pipeline.common.atomic import atomic_path
 from pipeline.hv.simulator import G1_LIKE_PROFILES, DriverModel, simulate_run
+from pipeline.hv.spacing import Spacing
 from pipeline.hv.tf import HumanTF
 
 TARGET = Path("data_raw/default_drivers.mat")
@@ -35,17 +36,32 @@ def driver_model(p):
         disturbance_sd=p["disturbance_sd"], disturbance_tau=p["disturbance_tau"], noise_sd=p["noise_sd"])
 
 
+def driver_spacing(p, i):
+    """Driver ``i``'s response to the gap: each gain uniform in its ``simulator.spacing`` range.
+
+    Drawn from its own stream (``[seed, 22, i]``), so the runs' streams are those of
+    the velocity-only simulator; ``spacing: null`` gives no response (``None``).
+    """
+    ranges = p.get("spacing")
+    if not ranges:
+        return None
+    rng = np.random.default_rng(np.random.SeedSequence([p["seed"], 22, i]))
+    return Spacing(**{n: float(rng.uniform(*ranges[n])) for n in Spacing.NAMES})
+
+
 def simulate_dataset(p):
-    """``{variable name: log array}`` and ``{variable name: drawn HumanTF}`` for every run."""
+    """``{variable name: log array}``, ``{variable name: drawn HumanTF}`` and ``{driver: Spacing or None}``."""
     model = driver_model(p)
     ss = np.random.SeedSequence(p["seed"])
     logs, truth = {}, {}
+    spacing = {d: driver_spacing(p, i) for i, d in enumerate(p["drivers"])}
     names = [(s, d) for s in p["scenarios"] for d in p["drivers"]]
     for (s, d), child in zip(names, ss.spawn(len(names))):
-        log, drv = simulate_run(G1_LIKE_PROFILES[int(s)], model, np.random.default_rng(child), duration=p["duration"])
+        log, drv = simulate_run(G1_LIKE_PROFILES[int(s)], model, np.random.default_rng(child), duration=p["duration"],
+                                spacing=spacing[d])
         logs[f"logdata{s}_{d}"] = log
         truth[f"logdata{s}_{d}"] = drv
-    return logs, truth
+    return logs, truth, spacing
 
 
 def example_30hz(p):
@@ -54,7 +70,7 @@ def example_30hz(p):
 
     rng = np.random.default_rng(np.random.SeedSequence([p["seed"], 30]))
     log, _ = simulate_run(G1_LIKE_PROFILES[2], driver_model(p), rng, duration=p["duration"], log_dt=1 / 30,
-                          clock_jitter=0.002)
+                          clock_jitter=0.002, spacing=driver_spacing(p, len(p["drivers"])))
     return pd.DataFrame({"t_s": log[:, 0], "lead_kmh": log[:, 4] * 3.6, "own_kmh": log[:, 7] * 3.6})
 
 
@@ -67,12 +83,12 @@ def large_section(p):
 def main(params, target=TARGET, example=EXAMPLE, large=False):
     p = config.section(params, "simulator")
     if large:
-        logs, _ = simulate_dataset(large_section(p))
+        logs, _, _ = simulate_dataset(large_section(p))
         with atomic_path(LARGE if target == TARGET else target) as tmp:
             with open(tmp, "wb") as f:
                 scipy.io.savemat(f, logs, do_compression=True)
         return LARGE if target == TARGET else target
-    logs, _ = simulate_dataset(p)
+    logs, _, _ = simulate_dataset(p)
     with atomic_path(target) as tmp:
         with open(tmp, "wb") as f:
             scipy.io.savemat(f, logs, do_compression=True)

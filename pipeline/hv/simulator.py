@@ -15,7 +15,10 @@ response of eq. (1), made stochastic in four documented ways:
   (stationary std ``disturbance_sd``, time constant ``disturbance_tau``)
   added to the response, the part a GP should learn;
 * **sensor noise**: white noise of std ``noise_sd`` on the logged HV velocity,
-  and a logging clock that jitters by up to ``clock_jitter`` around ``log_dt``.
+  and a logging clock that jitters by up to ``clock_jitter`` around ``log_dt``;
+* **the gap** (optional, per driver): the response to the spacing error of
+  :mod:`pipeline.hv.spacing` (form ``lag``), seen with the same reaction delay;
+  without it the human follows the speed ahead only (eq. 1).
 
 The lead AV follows a piecewise-linear speed profile; the second AV tracks it
 through a first-order lag ``av_tau``.  The response is integrated on an
@@ -71,8 +74,43 @@ def _distraction_delay(model, rng, t):
         extra[(t >= start) & (t < start + dur)] = rng.uniform(*model.distraction_delay)
 
 
+def _answer_the_gap(spacing, drv, abcd, u, v2, delay, offset, start_positions, dt):
+    """The HV's velocity when it also answers the gap (:mod:`pipeline.hv.spacing`, form ``lag``).
+
+    The driver's delayed view of the spacing error ``e = gap - g0 - h v_H`` drives
+    ``k_g / (1 + 2 gamma Tw s + Tw^2 s^2)`` beside eq. (1)'s response to the delayed
+    speed ahead; the gap is the simulated one (AV2's position minus the HV's, both
+    integrated by the trapezoid rule, as logged).
+    """
+    A, B, C, D = abcd
+    lag = control.sample_system(control.tf2ss(control.tf([spacing.k_g], [drv.Tw**2, 2.0 * drv.gamma * drv.Tw, 1.0])),
+                                dt, method="zoh")
+    A2, B2, C2 = (np.asarray(m, dtype=float) for m in (lag.A, lag.B, lag.C))
+    n = len(u)
+    x, x2 = np.zeros(A.shape[0]), np.zeros(A2.shape[0])
+    vh, err = np.empty(n), np.empty(n)
+    p2 = start_positions[1] + np.concatenate([[0.0], np.cumsum(0.5 * (v2[1:] + v2[:-1]) * dt)])
+    ph = start_positions[2]
+    lag_steps = delay / dt
+    for k in range(n):
+        j = k - lag_steps[k]          # the error the driver sees now happened `delay` ago (>= 5 steps)
+        if j <= 0:
+            e_seen = err[0] if k > 0 else p2[0] - ph - spacing.g0
+        else:
+            j0 = int(j)
+            e_seen = err[j0] + (j - j0) * (err[j0 + 1] - err[j0])
+        v = (C @ x)[0] + D[0, 0] * u[k] + (C2 @ x2)[0]
+        vh[k] = max(v + offset[k], 0.0)
+        if k > 0:
+            ph += 0.5 * (vh[k] + vh[k - 1]) * dt
+        err[k] = p2[k] - ph - spacing.g0 - spacing.h * vh[k]
+        x = A @ x + B[:, 0] * u[k]
+        x2 = A2 @ x2 + B2[:, 0] * e_seen
+    return vh
+
+
 def simulate_run(knots, model, rng, duration=180.0, log_dt=0.1, clock_jitter=0.01,
-                 dt_internal=0.01, av_tau=0.5, start_positions=(160.46, 140.46, 100.46)):
+                 dt_internal=0.01, av_tau=0.5, start_positions=(160.46, 140.46, 100.46), spacing=None):
     """Simulate one logged run.
 
     Parameters
@@ -85,6 +123,9 @@ def simulate_run(knots, model, rng, duration=180.0, log_dt=0.1, clock_jitter=0.0
         Run length, logging period and its jitter, integration step, AV2 lag (s).
     start_positions : tuple of 3 float
         Initial positions of AV1, AV2, HV, m.
+    spacing : pipeline.hv.spacing.Spacing, optional
+        The driver's response to the gap (``lag`` form); none or ``k_g = 0``: eq. (1) alone,
+        the velocity-only human (the data this function made before the spacing response).
 
     Returns
     -------
@@ -103,15 +144,16 @@ def simulate_run(knots, model, rng, duration=180.0, log_dt=0.1, clock_jitter=0.0
         v2[k] = a2 * v2[k - 1] + (1.0 - a2) * v1[k - 1]
 
     drv = _draw_driver(model, rng)
+    if spacing is not None and spacing.k_g != 0.0:
+        # a driver who keeps a gap matches the speed ahead: the static gain stays at its nominal value
+        # (K != 1 would shift the kept gap by (1 - K) v / k_g, e.g. -13 m at 20 m/s for K = 1.1)
+        drv = HumanTF(K=model.tf.K, Tz=drv.Tz, gamma=drv.gamma, Tw=drv.Tw, Td=drv.Td)
     delay = drv.Td + _distraction_delay(model, rng, t)
     u = np.interp(t - delay, t, v2, left=v2[0])
     sysd = control.sample_system(control.tf2ss(drv.rational()), dt_internal, method="zoh")
     A, B, C, D = (np.asarray(m, dtype=float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
     x = np.zeros(A.shape[0])
     vh = np.empty(n)
-    for k in range(n):
-        vh[k] = (C @ x)[0] + D[0, 0] * u[k]
-        x = A @ x + B[:, 0] * u[k]
     # Ornstein-Uhlenbeck disturbance on the response
     phi = np.exp(-dt_internal / model.disturbance_tau)
     eps = rng.normal(0.0, model.disturbance_sd * np.sqrt(1 - phi**2), n)
@@ -120,7 +162,13 @@ def simulate_run(knots, model, rng, duration=180.0, log_dt=0.1, clock_jitter=0.0
     for k in range(1, n):
         ou[k] = phi * ou[k - 1] + eps[k]
     ramp = np.clip(t / 10.0, 0.0, 1.0)  # the driver starts at rest: no offset at t = 0
-    vh = np.maximum(vh + ramp * ou, 0.0)
+    if spacing is None or spacing.k_g == 0.0:
+        for k in range(n):
+            vh[k] = (C @ x)[0] + D[0, 0] * u[k]
+            x = A @ x + B[:, 0] * u[k]
+        vh = np.maximum(vh + ramp * ou, 0.0)
+    else:
+        vh = _answer_the_gap(spacing, drv, (A, B, C, D), u, v2, delay, ramp * ou, start_positions, dt_internal)
 
     # jittered logging clock
     steps = log_dt + rng.uniform(-clock_jitter, clock_jitter, int(duration / log_dt) + 10)

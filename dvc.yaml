@@ -147,6 +147,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
@@ -206,6 +207,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
       - pipeline/stages/discrepancy.py
@@ -259,6 +261,7 @@ stages:
         - pipeline/gp/variants.py
         - pipeline/hv/__init__.py
         - pipeline/hv/arx.py
+        - pipeline/hv/spacing.py
         - pipeline/hv/tf.py
         - pipeline/report/__init__.py
         - pipeline/report/figures.py
@@ -350,6 +353,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
@@ -445,6 +449,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
@@ -515,6 +520,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
@@ -555,12 +561,15 @@ stages:
       - montecarlo.scheduler
       - mpc.plant_gp
       - mpc.controller_gp
+      - sample_time
+      - discretise.pade_order
     outs:
       - models/plants
     deps:
       - data_processed/runs.parquet
       - data_processed/discrepancy.parquet
       - models/arx.json
+      - models/spacing.json
       - models/gp/sparse
       - models/gp/exact
       - pipeline/__init__.py
@@ -573,6 +582,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/scoring.py
       - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
       - pipeline/gp/export.py
@@ -586,12 +596,17 @@ stages:
       - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/identify.py
+      - pipeline/hv/identify_spacing.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
       - pipeline/stages/plant_models.py
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/gp_training.py
+      - pipeline/study/groups.py
+      - pipeline/study/spacing.py
 
   montecarlo:
     cmd: python -m pipeline montecarlo
@@ -667,6 +682,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
       - pipeline/montecarlo/backends.py
@@ -776,6 +792,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
       - pipeline/montecarlo/backends.py
@@ -881,6 +898,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
       - pipeline/montecarlo/backends.py
@@ -962,6 +980,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
       - pipeline/montecarlo/settings.py

@@ -297,13 +297,18 @@ montecarlo:
   hv_speed_limit: 35.0      # m/s: the road's limit the plant HV obeys (as the AVs, mpc.v); null = none (docs/montecarlo.md)
   plants:
     # model: own (the controller's ARX + the mpc.plant_gp GP) | leave_one_driver_out |
-    #        fitted_tf (pooled fitted TF + its own GP, controller keeps hv_model.arx_source)
+    #        fitted_tf (pooled fitted TF + its own GP, controller keeps hv_model.arx_source) |
+    #        own_gap, lodo_gap (humans who answer the gap: identify_spacing's pooled / each driver's spacing
+    #        model + a GP on its discrepancies; the controllers of own / leave_one_driver_out; docs/spacing.md)
     # correlation: AR(1) coefficient of the standardised draws; `estimated` = from the data
+    # The velocity-only plants (own ... fitted_tf) are the stress case: their human never answers the gap.
     own: {model: own, correlation: 0.0}
     own_correlated: {model: own, correlation: estimated}
     lodo: {model: leave_one_driver_out, correlation: 0.0}
     lodo_correlated: {model: leave_one_driver_out, correlation: estimated}
     fitted_tf: {model: fitted_tf, correlation: 0.0}
+    own_gap_correlated: {model: own_gap, correlation: estimated}
+    lodo_gap_correlated: {model: lodo_gap, correlation: estimated}
   mismatch_gp:              # GP variants trained by plant_models
     plant: exact
     controller: sparse

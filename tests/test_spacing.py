@@ -191,3 +191,64 @@ def test_identification_recovers_the_simulators_gains_within_their_intervals():
         for name, want in sp.to_dict().items():
             assert iv[name][0] <= want <= iv[name][1], (d, name, want, iv[name])
     assert fits["pooled"]["interval"]["k_g"][0] > 0
+
+
+def _drive_plant(spacing, steps=1500, accel=None):
+    """A plant of two AVs and an HV (no GP) stepped with given AV accelerations; HV velocities and gaps."""
+    from pipeline.mpc.plant import Plant
+
+    plant = Plant(EQ11.discretise(DT), None, DT, p_av=[0.0, -20.0], p_h=-40.0, v_av=[15.0, 15.0], spacing=spacing)
+    rng = np.random.default_rng(11)
+    acc = rng.normal(0.0, 0.5, (steps, 2)) if accel is None else accel
+    v, gap = [], []
+    for k in range(steps):
+        plant.step(acc[k][None, :])
+        v.append(plant.vh_actual[0])
+        gap.append(plant.p_av[0, -1] - plant.p_h[0])
+    return np.array(v), np.array(gap)
+
+
+def test_plant_with_zero_spacing_input_is_eq13_bit_for_bit():
+    from types import SimpleNamespace
+
+    v0, g0 = _drive_plant(None)
+    v1, g1 = _drive_plant(SimpleNamespace(s=np.zeros(4), g0=7.0, h=1.3))
+    assert v0.tolist() == v1.tolist() and g0.tolist() == g1.tolist()
+
+
+def test_plant_human_who_answers_the_gap_settles_at_g0_plus_h_v():
+    # AVs at a constant 15 m/s: the velocity-only HV (eq. 11, K = 1) keeps whatever gap its transient left;
+    # the gap-answering HV settles at g0 + h v whatever the start
+    d = HumanModel(EQ11, Spacing(k_g=0.2, g0=7.0, h=1.3)).discretise(DT)
+    still = np.zeros((6000, 2))
+    v, gap = _drive_plant(d, steps=6000, accel=still)
+    assert gap[-1] == pytest.approx(7.0 + 1.3 * 15.0, abs=0.05) and v[-1] == pytest.approx(15.0, abs=1e-3)
+    _, gap_vo = _drive_plant(None, steps=6000, accel=still)
+    assert abs(gap_vo[-1] - (7.0 + 1.3 * 15.0)) > 5.0
+
+
+def test_gp_data_of_the_spacing_model_with_zero_gain_is_eq10_bit_for_bit():
+    import pandas as pd
+
+    from pipeline.gp.discrepancy import discrepancy_frame
+
+    rows = []
+    for i, prof in enumerate((1, 2)):
+        v, p = leader(prof, n=600, seed=i)
+        vh = EQ11.discretise(DT).simulate(v) + np.random.default_rng(i).normal(0, 0.3, len(v))
+        rows.append(pd.DataFrame({"run_id": f"r{i}", "split": "train", "time": np.arange(len(v)) * DT, "v_leader": v,
+                                  "p_leader": p, "v_follower": vh, "p_follower": 100.0 + np.cumsum(vh) * DT,
+                                  "valid": True}))
+    table = pd.concat(rows, ignore_index=True)
+    d = HumanModel(EQ11, Spacing(k_g=0.0, g0=5.0, h=1.0)).discretise(DT)
+    ref = discrepancy_frame(table, d.arx, subsample=5)
+    got = discrepancy_frame(table, d.arx, subsample=5, free_run=lambda g: d.free_run(
+        g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]), DT)[0])
+    pd.testing.assert_frame_equal(got, ref, check_exact=True)
+    # with a gain, the discrepancy is that of the spacing model's own free run (the gap it simulates)
+    d2 = SPACED.discretise(DT)
+    got2 = discrepancy_frame(table, d2.arx, subsample=5, free_run=lambda g: d2.free_run(
+        g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]), DT)[0])
+    first = table[table.run_id == "r0"]
+    v2, _ = d2.free_run(first.v_leader.to_numpy(), first.p_leader.to_numpy(), 100.0 + first.v_follower.iloc[0] * DT, DT)
+    np.testing.assert_array_equal(got2[got2.run_id == "r0"].v_arx.to_numpy(), v2[1:])

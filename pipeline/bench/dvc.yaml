@@ -41,6 +41,7 @@ stages:
       - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_gp.py
@@ -78,6 +79,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
@@ -162,6 +164,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
       - pipeline/montecarlo/backends.py
@@ -256,6 +259,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
       - pipeline/montecarlo/backends.py

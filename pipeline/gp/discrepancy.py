@@ -12,7 +12,7 @@ INPUTS = ("vh_prev", "vl_prev")
 TARGET = "d"
 
 
-def discrepancy_frame(table, arx, subsample, offset=0):
+def discrepancy_frame(table, arx, subsample, offset=0, free_run=None):
     """Eq. (10) rows for every run of a tidy table.
 
     Parameters
@@ -26,6 +26,11 @@ def discrepancy_frame(table, arx, subsample, offset=0):
         set (the paper: 5, i.e. 20%); test runs are kept whole.
     offset : int
         Index of the first kept row within each train run.
+    free_run : callable, optional
+        ``free_run(rows) -> velocity``: the model's free run of one run's rows, for a model
+        that needs more than the leader velocity (the spacing model of
+        :mod:`pipeline.hv.spacing`, which also needs the positions); default
+        ``arx.simulate(v_leader)``.
 
     Returns
     -------
@@ -39,7 +44,7 @@ def discrepancy_frame(table, arx, subsample, offset=0):
     for run_id, g in table.groupby("run_id", sort=True):
         u, y = g.v_leader.to_numpy(), g.v_follower.to_numpy()
         valid = g.valid.to_numpy()
-        v_arx = arx.simulate(u)
+        v_arx = arx.simulate(u) if free_run is None else np.asarray(free_run(g), dtype=float)
         n = len(y)
         f = pd.DataFrame({
             "run_id": run_id, "split": g.split.iloc[0], "time": g.time.to_numpy()[1:],

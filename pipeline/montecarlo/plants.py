@@ -1,7 +1,10 @@
 """The Monte-Carlo plants' HV models: which ARX and GP a rollout's human follows, per plant and fold.
 
 A ``montecarlo.plants`` entry names a model kind (``own``: the controller's ARX with its GP;
-``fitted_tf`` and ``leave_one_driver_out``: written by the ``plant_models`` stage to ``models/plants/``)
+``fitted_tf`` and ``leave_one_driver_out``: written by the ``plant_models`` stage to ``models/plants/``;
+``own_gap`` and ``lodo_gap``: humans who answer the gap, the pooled and each driver's spacing model
+of ``identify_spacing`` with a GP trained on that model's discrepancies, against the velocity-only
+controllers of ``own`` and ``leave_one_driver_out``)
 and an AR(1) correlation of the human's deviation; :func:`plant_folds` turns it into
 ``(fold, controller model, plant model)`` triples that a worker loads by path (:class:`HVModel`).
 """
@@ -18,7 +21,7 @@ from pipeline.hv.arx import ARX
 from pipeline.montecarlo.settings import speed_limit
 from pipeline.study.artifacts import PLANTS
 
-MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf")
+MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap")
 
 
 KEEP = object()   # "use the settings' value" where None has a meaning of its own
@@ -38,15 +41,33 @@ class HVModel:
     b: tuple
     gp_dir: str = None
     grid: str = None
+    s: tuple = None       # the spacing input of a human who answers the gap (pipeline/hv/spacing.py)
+    g0: float = None
+    h: float = None
 
     def arx(self):
         return ARX(c=np.array(self.c), b=np.array(self.b))
 
+    def spacing(self):
+        """The plant's spacing input (an object with ``s``, ``g0``, ``h``), or ``None`` (eq. 13)."""
+        return None if self.s is None else SpacingInput(np.array(self.s), self.g0, self.h)
+
+
+@dataclass(frozen=True)
+class SpacingInput:
+    """What :class:`pipeline.mpc.plant.Plant` needs of a spacing model: coefficients, g0, h."""
+
+    s: np.ndarray
+    g0: float
+    h: float
+
 
 def _model(name, arx_dict, gp_dir, grid=None):
+    sp = {"s": tuple(map(float, arx_dict["s"])), "g0": float(arx_dict["g0"]), "h": float(arx_dict["h"])} \
+        if "s" in arx_dict else {}
     return HVModel(name, tuple(map(float, arx_dict["c"])), tuple(map(float, arx_dict["b"])),
                    None if gp_dir is None else str(Path(gp_dir).resolve()),
-                   None if grid is None else str(Path(grid).resolve()))
+                   None if grid is None else str(Path(grid).resolve()), **sp)
 
 
 def _stored(name, form):
@@ -76,6 +97,15 @@ def plant_folds(mc, plant):
             raise PipelineError("montecarlo: leave_one_driver_out needs two drivers or more; the dataset has "
                                 f"{len(drivers)} (remove the plant from montecarlo.plants)")
         return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo/{d}/plant", form)) for d in drivers]
+    if kind == "own_gap":
+        return [(None, own_ctrl, _stored("own_gap", form))]
+    if kind == "lodo_gap":
+        drivers = json.loads((PLANTS / "summary.json").read_text())["drivers"]
+        gap_drivers = [d for d in drivers if (PLANTS / f"lodo_gap/{d}" / "arx.json").exists()]
+        if len(drivers) < 2 or not gap_drivers:
+            raise PipelineError("montecarlo: lodo_gap needs two drivers or more with positions (identify_spacing); "
+                                "remove the plant from montecarlo.plants")
+        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo_gap/{d}", form)) for d in gap_drivers]
     raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
 
 

@@ -116,7 +116,7 @@ def run_task(task):
     rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
     out = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
                    task.duration, task.spacing, rngs, task.correlation, task.include_noise, task.exclude_start,
-                   task.plant_options, task.calibrate)
+                   task.plant_options, task.calibrate, gap_response=pm.spacing())
     return TaskResult(np.asarray(task.indices), out[0], out[1].astype(np.float32), time.perf_counter() - t0,
                       resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid(),
                       out[2] if task.calibrate else None)

@@ -16,6 +16,11 @@ position integrates that velocity.  It is the model of the MPC's horizon
 must not be fed the compensated velocity: with ``1 + sum(c) ~ 1e-4`` that loop
 integrates the GP's bias (see :mod:`pipeline.gp.evaluate`).  Histories start at zero.
 
+A HV that answers the gap (``spacing``, the Monte-Carlo gap plants): the ARX recursion also
+takes the spacing input of :mod:`pipeline.hv.spacing`, computed from the *actual* gap to the
+last AV and the actual velocity, so that a deviation which closes the gap is answered by the
+human's own dynamics; the GP and the draws are added as above.
+
 Stochastic HV (the Monte-Carlo plants): given one random generator per rollout
 the plant adds to the GP mean a draw of the GP's predictive distribution at
 the same state, ``sqrt(Sigma + sigma^2) z_k`` (latent variance plus the
@@ -44,6 +49,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.hv.arx import recursion
 from pipeline.mpc.measurement import Measurements
 
 
@@ -108,6 +114,10 @@ class Plant:
     include_noise : bool
         Draw from the predictive of a measurement (latent + noise) or the latent variance only.
     options : PlantOptions
+    spacing : object with ``s``, ``g0``, ``h``, optional
+        The HV answers the gap (:class:`pipeline.hv.spacing.DiscreteHuman`): eq. (3)'s recursion
+        takes the exogenous input ``sum s_i e_{k-i}``, ``e_k = p_last_AV - p_H - g0 - h v~_k``,
+        the actual gap and velocity (a sensor's view: what the human sees).  ``None``: eq. (13).
 
     Attributes
     ----------
@@ -122,7 +132,7 @@ class Plant:
     """
 
     def __init__(self, arx, gp, T, p_av, p_h, v_av=None, batch=None, rngs=None, correlation=0.0,
-                 include_noise=True, options=PlantOptions()):
+                 include_noise=True, options=PlantOptions(), spacing=None):
         p_av = np.asarray(p_av, dtype=float)
         if batch is None:
             batch = len(rngs) if rngs is not None else (p_av.shape[0] if p_av.ndim == 2 else 1)
@@ -138,6 +148,8 @@ class Plant:
         self.vl_hist = np.zeros((B, 4))
         self.actual_hist = np.zeros((B, 5))     # v~_k, ..., v~_{k-4}
         self.options = options
+        self.spacing = spacing
+        self.e_hist = np.zeros((B, 4))          # spacing errors e_{k-1}, ..., e_{k-4}
         self.rngs, self.correlation, self.include_noise = rngs, float(correlation), include_noise
         self.z = None
         self._draws, self._next = None, DRAW_BLOCK
@@ -186,7 +198,14 @@ class Plant:
         drive = vl_past if o.av_delay == 0 else [self.vl_hist[:, 0], self.vl_hist[:, 1], self.vl_hist[:, 2],
                                                  self.vl_hist[:, 3]]
         h = self.vh_hist
-        vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive)
+        if self.spacing is None:
+            vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive)
+        else:
+            sp, e = self.spacing, self.e_hist
+            e_now = self.p_av[:, -1] - self.p_h - sp.g0 - sp.h * self.vh_actual
+            e_past = [e_now, e[:, 0], e[:, 1], e[:, 2]] if o.av_delay == 0 else [e[:, 0], e[:, 1], e[:, 2], e[:, 3]]
+            vh_next = recursion(self.arx.c, self.arx.b, [h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive, sp.s, e_past)
+            self.e_hist = np.column_stack([e_now, e[:, :3]])
         if o.position_update == "previous":
             self.p_h = self.p_h + self.T * self.vh_actual
         self.p_av = self.p_av + self.T * self.v_av

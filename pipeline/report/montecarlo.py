@@ -46,11 +46,20 @@ def intro(mc, settings):
             "below Delta. " + plant_gp_text(mc.get("plant_gp")), ""]
 
 
+GAP_MODELS = ("own_gap", "lodo_gap")
+
+
 def plants_text(mc, plants):
-    """The plants as ``name`` (model, correlation), ``; ``-separated: which driver each plant simulates and how
-    persistent its deviation is."""
-    return "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)})"
+    """The plants as ``name`` (model, correlation, which human), ``; ``-separated: which driver each plant
+    simulates, how persistent its deviation is and whether it answers the gap."""
+    text = "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)}, "
+                     f"{'answers the gap' if d['model'] in GAP_MODELS else 'velocity only'})"
                      for name, d in plants.items())
+    if any(d["model"] in GAP_MODELS for d in plants.values()):
+        text += (". A human who *answers the gap* is the spacing model of the section above (identified from the "
+                 "data, with a GP on its own discrepancies); a *velocity-only* human follows eq. (13) and never "
+                 "answers the gap: those plants stay as the stress case")
+    return text
 
 
 def scenario_row(plant, controller, m):

@@ -68,5 +68,6 @@ def section_spacing(sp, spm):
         table(["run", "driver"] + [label for _, label in present], run_rows), "",
         *note,
         figure(config.SPACING_FIGURE, f"free-run gap on {spm.get('figure_run')}"), "",
-        "The closed-loop and Monte-Carlo tables below use the velocity-only human of eq. (13) (the stress case).",
+        "The closed-loop tables below (Tables 1-3, the published protocol) use the velocity-only human of eq. (13); "
+        "the Monte-Carlo tables name each plant's human (velocity only, or answering the gap).",
     ])

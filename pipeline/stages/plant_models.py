@@ -13,6 +13,11 @@
     starts at the hyperparameters of the study's ``models/gp/<controller>`` (trained
     on the train runs by ``train_gp``) and takes ``mismatch_gp.kfold_iterations``
     optimiser steps.
+``own_gap/`` and ``lodo_gap/<driver>``
+    humans who answer the gap: the pooled spacing model of ``identify_spacing`` with a GP
+    trained on its discrepancies (eq. 10, the model's free run with its own position) of the
+    train runs, and each driver's spacing model with a GP on that driver's runs; ``arx.json``
+    also holds the spacing input (``s``, ``g0``, ``h``).  Not written when no run has positions.
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
@@ -45,7 +50,7 @@ from dataclasses import dataclass, replace
 import pandas as pd
 
 from pipeline.common import config
-from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, plant_gp_form
+from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, load_spacing, plant_gp_form
 from pipeline.common.atomic import Staged
 from pipeline.common.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
@@ -57,15 +62,34 @@ from pipeline.common.pool import map_unordered
 from pipeline.common.peak import trim
 from pipeline.common.progress import progress
 from pipeline.study.gp_training import planned
+from pipeline.study.spacing import with_positions
 
 log = logging.getLogger(__name__)
 
 
-def discrepancies(runs, arx, params, all_splits):
-    """The eq. (10) discrepancy table of ``runs`` against ``arx`` (every split as training with ``all_splits``)."""
+def hv_model(source, params):
+    """``(arx, free_run, spacing)`` of a job's source: an ``hv_model.arx_source`` value or ``spacing:...``.
+
+    A spacing source (:func:`pipeline.study.artifacts.load_spacing`) gives its ARX, the free run
+    that integrates the HV's position from the run's first logged one, and the discrete model.
+    """
+    if not str(source).startswith("spacing:"):
+        return load_arx(source), None, None
+    dt = params["sample_time"]
+    model = load_spacing(source, dt, config.section(params, "discretise", "pade_order"))
+
+    def free_run(g):
+        return model.free_run(g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]), dt)[0]
+
+    return model.arx, free_run, model
+
+
+def discrepancies(runs, source, params, all_splits):
+    """The eq. (10) discrepancy table of ``runs`` against the model ``source`` (every split as training with ``all_splits``)."""
     table = runs.assign(split="train") if all_splits else runs
+    arx, free_run, _ = hv_model(source, params)
     return discrepancy_frame(table, arx, subsample=config.section(params, "gp_data", "subsample"),
-                             offset=config.section(params, "gp_data", "offset"))
+                             offset=config.section(params, "gp_data", "offset"), free_run=free_run)
 
 
 def tabulated(gp, form):
@@ -139,7 +163,7 @@ def train_job(job):
     torch.set_num_threads(1)
     blas = threadpool_limits(limits=1, user_api="blas")
     try:
-        frame = discrepancies(job.runs, load_arx(job.source), params, job.all_splits)
+        frame = discrepancies(job.runs, job.source, params, job.all_splits)
         gp, est = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
         out = {"gp": gp, "estimate": est}
         form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
@@ -152,6 +176,14 @@ def train_job(job):
         blas.restore_original_limits()
         torch.set_num_threads(threads)
         trim()
+
+
+def spacing_drivers():
+    """The drivers with a spacing model in ``models/spacing.json``, or ``None`` when none was identified."""
+    if not config.SPACING_JSON.exists():
+        return None
+    data = json.loads(config.SPACING_JSON.read_text())
+    return set(data["drivers"]) if data.get("fitted") else None
 
 
 def check_parallel(sizes, workers, params):
@@ -181,12 +213,19 @@ def main(params):
             if held[d][0] == d:   # one controller per fold, trained once and filed under each of its drivers
                 jobs.append(Job(f"lodo/{d}/controller", runs[~runs.driver.isin(held[d])], f"without:{d}",
                                 variants["controller"], True))
+    gap_drivers = spacing_drivers()
+    if gap_drivers is not None:   # humans who answer the gap: the pooled spacing model and each driver's
+        placed = with_positions(runs)[0]   # (a run without positions has no gap to answer)
+        jobs.append(Job("own_gap", placed, "spacing:pooled", variants["plant"], False))
+        if len(drivers) > 1:
+            jobs += [Job(f"lodo_gap/{d}", placed[placed.driver == d], f"spacing:driver:{d}", variants["plant"], True)
+                     for d in drivers if d in gap_drivers]
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     residuals = {"lodo": {}}
     form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
     # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
     # not kept (with many drivers they would hold the data once per fold)
-    sizes = {j.name: planned(j.variant, discrepancies(j.runs, load_arx(j.source), params, j.all_splits),
+    sizes = {j.name: planned(j.variant, discrepancies(j.runs, j.source, params, j.all_splits),
                              config.section(params, "gp", j.variant), config.section(params, "resources", "memory_gb"),
                              params["seed"], f"plant_models {j.name}", timed=False,
                              level=None)[3]
@@ -216,9 +255,15 @@ def main(params):
             name, source, variant = job.name, job.source, job.variant
             result = done[name]
             gp, est = result["gp"], result["estimate"]
-            entry = arx_entry(arx_data, source)
             directory = PLANTS / name
-            out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
+            if source.startswith("spacing:"):
+                model = hv_model(source, params)[2]
+                entry = {"c": list(model.arx.c), "b": list(model.arx.b)}
+                out.json(directory / "arx.json", {"source": source, **entry, "s": list(model.s), "g0": model.g0,
+                                                  "h": model.h})
+            else:
+                entry = arx_entry(arx_data, source)
+                out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
                                        "n_available": est.n_available,

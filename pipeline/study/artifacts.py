@@ -33,6 +33,30 @@ def load_arx(source):
     return ARX.from_dict(arx_entry(json.loads(config.ARX_JSON.read_text()), source))
 
 
+def load_spacing(source, dt, pade_order=2):
+    """A spacing model of ``models/spacing.json`` (:class:`pipeline.hv.spacing.DiscreteHuman`).
+
+    ``source``: ``spacing:pooled`` or ``spacing:driver:NAME`` (that driver's fit on all its runs).
+    """
+    from pipeline.hv.spacing import HumanModel
+
+    if not config.SPACING_JSON.exists():
+        raise PipelineError(f"{config.SPACING_JSON}: missing; run `dvc repro identify_spacing` first")
+    data = json.loads(config.SPACING_JSON.read_text())
+    if not data.get("fitted"):
+        raise PipelineError(f"{config.SPACING_JSON}: no spacing response was identified (no run has positions); "
+                            "remove the gap plants from montecarlo.plants")
+    _, _, name = str(source).partition(":")
+    if name == "pooled":
+        fit = data["pooled"]
+    elif name.startswith("driver:") and name[7:] in data["drivers"]:
+        fit = data["drivers"][name[7:]]
+    else:
+        raise PipelineError(f"spacing model {source!r}: {config.SPACING_JSON} has spacing:pooled and "
+                            + ", ".join(f"spacing:driver:{d}" for d in sorted(data["drivers"])))
+    return HumanModel.from_dict(fit["model"], data["form"]).discretise(dt, pade_order)
+
+
 def load_gp(variant):
     """The exported GP ``models/gp/<variant>``."""
     path = config.GP_MODELS / variant

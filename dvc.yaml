@@ -556,6 +556,7 @@ stages:
       - hv_model.arx_source
       - montecarlo.mismatch_gp
       - montecarlo.plant_gp
+      - montecarlo.plants
       - montecarlo.workers
       - montecarlo.backend
       - montecarlo.scheduler

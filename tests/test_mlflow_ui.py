@@ -49,6 +49,11 @@ def small_params(params):
     params["gp"]["sparse"].update(num_inducing=10, iterations=20)
     params["gp"]["svgp"].update(num_inducing=10, epochs=15)
     params["gp"]["latency_repeats"] = 5
+    # the UI needs the GP runs: no gap plants to train, and a spacing fit (upstream of plant_models) kept small
+    params["montecarlo"]["plants"] = {k: v for k, v in params["montecarlo"]["plants"].items()
+                                      if v["model"] not in ("own_gap", "lodo_gap")}
+    params["identify_spacing"].update(n_starts=1, max_nfev=30)
+    params["identify_spacing"]["bootstrap"].update(resamples=2, drivers_up_to=0)
     return params
 
 

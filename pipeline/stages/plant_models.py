@@ -17,7 +17,8 @@
     humans who answer the gap: the pooled spacing model of ``identify_spacing`` with a GP
     trained on its discrepancies (eq. 10, the model's free run with its own position) of the
     train runs, and each driver's spacing model with a GP on that driver's runs; ``arx.json``
-    also holds the spacing input (``s``, ``g0``, ``h``).  Not written when no run has positions.
+    also holds the spacing input (``s``, ``g0``, ``h``).  Written when a ``montecarlo.plants``
+    entry uses them and some run has positions.
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
@@ -214,10 +215,12 @@ def main(params):
                 jobs.append(Job(f"lodo/{d}/controller", runs[~runs.driver.isin(held[d])], f"without:{d}",
                                 variants["controller"], True))
     gap_drivers = spacing_drivers()
+    used = {p.get("model") for p in mc["plants"].values()}   # the gap plants are trained when a plant uses them
     if gap_drivers is not None:   # humans who answer the gap: the pooled spacing model and each driver's
         placed = with_positions(runs)[0]   # (a run without positions has no gap to answer)
-        jobs.append(Job("own_gap", placed, "spacing:pooled", variants["plant"], False))
-        if len(drivers) > 1:
+        if "own_gap" in used:
+            jobs.append(Job("own_gap", placed, "spacing:pooled", variants["plant"], False))
+        if "lodo_gap" in used and len(drivers) > 1:
             jobs += [Job(f"lodo_gap/{d}", placed[placed.driver == d], f"spacing:driver:{d}", variants["plant"], True)
                      for d in drivers if d in gap_drivers]
     summary = {"drivers": drivers, "models": {}, "grids": {}}

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from pipeline.common.scoring import rms
+from pipeline.common.scoring import rms, rmse
 from pipeline.hv.spacing import HumanModel, free_run
 
 NAMES = HumanModel.NAMES
@@ -90,8 +90,8 @@ def scores(model, traces, dt, pade_order=2):
     out = []
     for j, k in enumerate(batch.lengths):
         ok = batch.mask[:k, j]
-        out.append({"velocity_rmse": rms((v[:k, j, 0] - batch.vf[:k, j])[ok]),
-                    "gap_rmse": rms((batch.pf[:k, j] - p[:k, j, 0])[ok])})
+        out.append({"velocity_rmse": rmse(v[:k, j, 0], batch.vf[:k, j], ok),
+                    "gap_rmse": rmse(batch.pf[:k, j], p[:k, j, 0], ok)})
     return out
 
 

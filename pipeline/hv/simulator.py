@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
+from pipeline.hv.spacing import error
 from pipeline.hv.tf import HumanTF
 
 
@@ -95,7 +96,7 @@ def _answer_the_gap(spacing, drv, abcd, u, v2, delay, offset, start_positions, d
     for k in range(n):
         j = k - lag_steps[k]          # the error the driver sees now happened `delay` ago (>= 5 steps)
         if j <= 0:
-            e_seen = err[0] if k > 0 else p2[0] - ph - spacing.g0
+            e_seen = err[0] if k > 0 else error(p2[0] - ph, 0.0, spacing.g0, spacing.h)
         else:
             j0 = int(j)
             e_seen = err[j0] + (j - j0) * (err[j0 + 1] - err[j0])
@@ -103,7 +104,7 @@ def _answer_the_gap(spacing, drv, abcd, u, v2, delay, offset, start_positions, d
         vh[k] = max(v + offset[k], 0.0)
         if k > 0:
             ph += 0.5 * (vh[k] + vh[k - 1]) * dt
-        err[k] = p2[k] - ph - spacing.g0 - spacing.h * vh[k]
+        err[k] = error(p2[k] - ph, vh[k], spacing.g0, spacing.h)
         x = A @ x + B[:, 0] * u[k]
         x2 = A2 @ x2 + B2[:, 0] * e_seen
     return vh

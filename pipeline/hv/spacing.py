@@ -37,6 +37,17 @@ from pipeline.hv.arx import ARX, ORDER, recursion
 from pipeline.hv.tf import HumanTF
 
 
+def error(gap, v_h, g0, h):
+    """The spacing error ``e = gap - g0 - h v_H`` (m): the one formula the free run, the plant and the simulator use.
+
+    Examples
+    --------
+    >>> error(25.0, 10.0, g0=5.0, h=1.5)
+    5.0
+    """
+    return gap - g0 - h * v_h
+
+
 @dataclass(frozen=True)
 class Spacing:
     """The spacing response's parameters.
@@ -49,13 +60,6 @@ class Spacing:
         Gap at standstill, m (positions as logged: it includes the vehicle length).
     h : float
         Time headway, s.
-
-    Examples
-    --------
-    >>> Spacing(k_g=0.2, g0=5.0, h=1.5).command(10.0, 25.0, 10.0)
-    11.0
-    >>> Spacing().command(10.0, 25.0, 10.0)   # no gain: the velocity of the vehicle ahead, eq. (1)
-    10.0
     """
 
     k_g: float = 0.0
@@ -63,16 +67,6 @@ class Spacing:
     h: float = 0.0
 
     NAMES = ("k_g", "g0", "h")
-
-    def error(self, gap, v_h):
-        """Spacing error ``gap - g0 - h v_H``, m."""
-        return gap - self.g0 - self.h * v_h
-
-    def command(self, v_leader, gap, v_h):
-        """The driver's command ``u = v_L + k_g e``; ``v_L`` itself when ``k_g = 0``."""
-        if self.k_g == 0.0:
-            return v_leader
-        return v_leader + self.k_g * self.error(gap, v_h)
 
     def to_dict(self):
         return {n: float(getattr(self, n)) for n in self.NAMES}
@@ -123,9 +117,6 @@ class HumanModel:
                 raise ValueError("the spacing lag's discrete poles differ from eq. (1)'s")
             s = lag.b
         return DiscreteHuman(arx=arx, s=tuple(float(x) for x in s), g0=self.spacing.g0, h=self.spacing.h)
-
-    def as_array(self):
-        return np.concatenate([self.tf.as_array(), [getattr(self.spacing, n) for n in Spacing.NAMES]])
 
     @classmethod
     def from_array(cls, x, form="lag"):
@@ -210,5 +201,5 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
         vh_hist = [y, vh_hist[0], vh_hist[1], vh_hist[2]]
         vl_hist = [vl[k], vl_hist[0], vl_hist[1], vl_hist[2]]
         if gain:
-            e_hist = [pl[k] - p - g0 - h * y, e_hist[0], e_hist[1], e_hist[2]]
+            e_hist = [error(pl[k] - p, y, g0, h), e_hist[0], e_hist[1], e_hist[2]]
     return v_out, p_out

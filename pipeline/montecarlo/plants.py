@@ -18,6 +18,7 @@ import numpy as np
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
+from pipeline.hv.spacing import DiscreteHuman
 from pipeline.montecarlo.settings import speed_limit
 from pipeline.study.artifacts import PLANTS
 
@@ -49,17 +50,8 @@ class HVModel:
         return ARX(c=np.array(self.c), b=np.array(self.b))
 
     def spacing(self):
-        """The plant's spacing input (an object with ``s``, ``g0``, ``h``), or ``None`` (eq. 13)."""
-        return None if self.s is None else SpacingInput(np.array(self.s), self.g0, self.h)
-
-
-@dataclass(frozen=True)
-class SpacingInput:
-    """What :class:`pipeline.mpc.plant.Plant` needs of a spacing model: coefficients, g0, h."""
-
-    s: np.ndarray
-    g0: float
-    h: float
+        """The plant HV's spacing model (:class:`pipeline.hv.spacing.DiscreteHuman`), or ``None`` (eq. 13)."""
+        return None if self.s is None else DiscreteHuman(self.arx(), self.s, self.g0, self.h)
 
 
 def _model(name, arx_dict, gp_dir, grid=None):

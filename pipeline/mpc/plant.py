@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.hv.arx import recursion
+from pipeline.hv.spacing import error as spacing_error
 from pipeline.mpc.measurement import Measurements
 
 
@@ -202,7 +203,7 @@ class Plant:
             vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive)
         else:
             sp, e = self.spacing, self.e_hist
-            e_now = self.p_av[:, -1] - self.p_h - sp.g0 - sp.h * self.vh_actual
+            e_now = spacing_error(self.p_av[:, -1] - self.p_h, self.vh_actual, sp.g0, sp.h)
             e_past = [e_now, e[:, 0], e[:, 1], e[:, 2]] if o.av_delay == 0 else [e[:, 0], e[:, 1], e[:, 2], e[:, 3]]
             vh_next = recursion(self.arx.c, self.arx.b, [h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive, sp.s, e_past)
             self.e_hist = np.column_stack([e_now, e[:, :3]])

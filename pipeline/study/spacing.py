@@ -110,7 +110,8 @@ def _run(jobs, s, desc):
 
 
 def fit_all(runs, s):
-    """Every fit of the module doc; ``{"pooled", "drivers", "datasets", "leave_one_driver_out", "held_out"}``."""
+    """Every fit of the module doc: ``pooled``, ``drivers``, ``datasets``, ``leave_one_driver_out``, ``held_out``,
+    and each run's ``split`` and ``driver``."""
     traces = {r: GapTrace.from_frame(g) for r, g in runs.groupby("run_id")}
     split = runs.groupby("run_id").split.first()
     driver = runs.groupby("run_id").driver.first()
@@ -172,11 +173,10 @@ def _entry(r, ids, s):
 
 
 def held_out_scores(runs, fits, velocity_only, s):
-    """Per run: free-run velocity and gap RMSE of each model that did not see the run.
+    """Per run: free-run velocity and gap RMSE of each model, with ``seen``: whether it was fitted to the run.
 
     ``velocity_only`` is ``{"eq11": HumanTF, "fitted_tf": HumanTF}``; the spacing models are
-    the pooled fit (runs outside ``subset``), the driver's own ``subset`` runs' fit and the
-    leave-one-driver-out fit.
+    the pooled fit, the driver's own ``subset`` runs' fit and the leave-one-driver-out fit.
     """
     traces = {r: GapTrace.from_frame(g) for r, g in runs.groupby("run_id")}
     out = {}

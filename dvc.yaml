@@ -586,6 +586,7 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
+      - pipeline/gp/evaluate.py
       - pipeline/gp/export.py
       - pipeline/gp/grid.py
       - pipeline/gp/memory.py
@@ -939,6 +940,9 @@ stages:
     cmd: python -m pipeline report
     params:
       - data.dataset
+      - sample_time
+      - discretise.pade_order
+      - mpc.N
       - gp.variants
       - montecarlo.plants
       - montecarlo.scenarios
@@ -949,6 +953,7 @@ stages:
     deps:
       - models/spacing.json
       - reports/metrics/spacing.json
+      - models/plants
       - reports/data_quality.json
       - models/transfer_function.json
       - models/arx.json

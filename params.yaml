@@ -225,6 +225,12 @@ mpc:
       residual_measured: true
       deviation_noise: true
       residual_tail: true
+    gp_ar1_gap:             # gp_ar1 whose prediction (21d) includes the identified spacing response: its human
+      kind: gp              # answers the gap (models/plants/own_gap/controller, lodo_gap/<d>/controller; docs/spacing.md)
+      residual_rho: estimated
+      residual_measured: true
+      deviation_noise: true
+      spacing_prediction: true
   run_scenarios: [constant, braking]   # the matrix of the mpc stage: add a name here and under scenarios
   scenarios:                           # piecewise-constant lead reference: [[t_start s, speed m/s], ...]
     constant: [[0.0, 20.0]]
@@ -291,7 +297,7 @@ montecarlo:
     halvings: 2
     margin: 8.0             # lengthscales of grid beyond the GP's support points (the GP's prior outside; exact if < 8)
   scenarios: [constant, braking]
-  controllers: [nominal, gp, gp_ar1, gp_ar1_tail, csm]
+  controllers: [nominal, gp, gp_ar1, gp_ar1_tail, gp_ar1_gap, csm]
   calibration: true         # count how the GP-MPCs' predicted HV positions met the realised ones
   include_noise: true       # draws from the predictive of a measurement (latent + noise variance)
   hv_speed_limit: 35.0      # m/s: the road's limit the plant HV obeys (as the AVs, mpc.v); null = none (docs/montecarlo.md)
@@ -319,10 +325,13 @@ montecarlo:
   bootstrap_resamples: 2000
   sweep:                    # the safety-efficiency trade-off of GP-MPC over p_def
     p_def: [0.5, 0.8, 0.9, 0.95, 0.99]
-    controllers: [gp, gp_ar1, gp_ar1_tail]
-    scenario: braking
-    plant: own_correlated
     rollouts: 100
+    runs:                   # where to sweep: a scenario, a plant of montecarlo.plants, the controllers swept there
+      - {scenario: braking, plant: own_correlated, controllers: [gp, gp_ar1, gp_ar1_tail]}   # velocity only: the stress case
+      - {scenario: braking, plant: own_gap_correlated, controllers: [gp_ar1, gp_ar1_gap]}    # humans who answer the gap
+      - {scenario: braking, plant: lodo_gap_correlated, controllers: [gp_ar1, gp_ar1_gap]}
+      - {scenario: constant, plant: own_gap_correlated, controllers: [gp_ar1]}
+      - {scenario: constant, plant: lodo_gap_correlated, controllers: [gp_ar1]}
   compare:                  # stage montecarlo_profiles
     rollouts: 200
     like_for_like: {profile: like_for_like, scenario: braking, plant: own}   # nominal and GP-MPC sharing one cost

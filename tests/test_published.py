@@ -98,7 +98,7 @@ def test_change_terms_against_a_hand_computed_cost_on_a_two_step_horizon():
     f = ca.Function("f", [ctrl._nlp["x"], ctrl._nlp["p"]], [ctrl._nlp["f"]])
     for a in (a1, a2):
         x = np.concatenate([a.T.ravel(), np.zeros(ctrl.nx - 4)])
-        p = np.concatenate([v0, [0.0, -20.0, -40.0], np.zeros(9), np.full(2, vref), np.zeros(2), np.zeros(4)])
+        p = np.concatenate([v0, [0.0, -20.0, -40.0], np.zeros(9), np.full(2, vref), np.zeros(5), np.zeros(2), np.zeros(4)])
         assert float(f(x, p)) == pytest.approx(hand_cost(s, v0, vref, a), rel=1e-12)
 
 

@@ -38,11 +38,17 @@ def test_report_has_every_section_and_the_paper_numbers(work):
     g = mc["results"]["braking"]["own"]["gp"]["p_step_gap_ok"]
     assert f"{g['value']:.3f} [{g['ci_low']:.3f}, {g['ci_high']:.3f}]" in text
     sweep = json.loads((tmp / "reports/metrics/montecarlo_sweep.json").read_text())
-    for name, pts in sweep["curves"].items():    # every sweep point whose interval misses p_def is named as such
-        line = next(x for x in text.splitlines() if x.startswith(f"- `{name}`: P(step) at or above p_def"))
-        for k, v in pts.items():
-            q = v["p_step_gap_ok"]
-            assert (f"{k} ({q['value']:.3f} [" in line.split("below at")[-1]) == (q["ci_high"] < float(k)), (name, k)
+    for res in sweep["runs"]:     # every sweep point whose interval misses p_def is named as such
+        plant = res["plant"]
+        block = text.split(f"#### {res['scenario']}, plant `{plant}`")[1].split("####")[0]
+        for name, pts in res["curves"].items():
+            line = next(x for x in block.splitlines() if x.startswith(f"- `{name}`: P(step) at or above p_def"))
+            for k, v in pts.items():
+                q = v["p_step_gap_ok"]
+                assert (f"{k} ({q['value']:.3f} [" in line.split("below at")[-1]) == (q["ci_high"] < float(k)), \
+                    (res["scenario"], plant, name, k)
+        holds = any(all(v["p_step_gap_ok"]["meets_p_def"] for v in pts.values()) for pts in res["curves"].values())
+        assert ("the chance constraint holds at every p_def swept" in block) == holds
     assert "## MPC benchmark" not in text and "## Monte-Carlo throughput" not in text   # in benchmarks.md
 
 

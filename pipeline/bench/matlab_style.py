@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 from pipeline.mpc.nlp import Controller
+from pipeline.mpc.observer import PredictionStart
 
 
 class _GPCallback(ca.Callback):
@@ -47,7 +48,7 @@ class ReferenceController(Controller):
         self._mean_cb = _GPCallback("gp_mean", lambda a: gp.mean(a)[0])
         self._var_cb = _GPCallback("gp_var", lambda a: gp.predict(a)[1][0])
         super().__init__("gp", dataclasses.replace(settings, variance="symbolic", solver="ipopt"), arx=arx, gp=gp)
-        self._observer = None   # given the measurements as another controller's prediction used them
+        self._start = PredictionStart(None, False)   # given the measurements as another controller's prediction used them
 
     def gp_mean(self, a):
         return self._mean_cb(a)

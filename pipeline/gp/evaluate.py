@@ -73,3 +73,25 @@ def summarise(per_run):
     out = {f"{k}_mean": float(np.mean([r[k] for r in per_run.values()])) for k in keys}
     out["improvement_pct"] = 100.0 * (out["rmse_arx_mean"] - out["rmse_arx_gp_mean"]) / out["rmse_arx_mean"]
     return out
+
+
+def holdout_one_step(frame, gp):
+    """Eq. (9b) one-step scores of every test run of a discrepancy ``frame`` (:func:`one_step`), and their means.
+
+    For a model whose free run is not the ARX's (the spacing model's, ``v_arx`` of the frame), the same
+    protocol as :func:`score_run` without the velocity-only free runs.
+
+    Returns
+    -------
+    dict
+        ``runs``: ``{run_id: {rmse_model, rmse_model_gp, coverage_2sigma, samples}}``; ``mean`` of each score.
+    """
+    per = {}
+    for run_id, rows in frame[frame.split == "test"].groupby("run_id", sort=True):
+        y, ok = rows.v_follower.to_numpy(), rows.valid.to_numpy()
+        pred, var = one_step(rows, gp)
+        per[run_id] = {"rmse_model": rmse(rows.v_arx, y, ok), "rmse_model_gp": rmse(pred, y, ok),
+                       "coverage_2sigma": float(np.mean(np.abs(y - pred)[ok] <= 2.0 * np.sqrt(var[ok]))),
+                       "samples": int(ok.sum())}
+    keys = ("rmse_model", "rmse_model_gp", "coverage_2sigma")
+    return {"runs": per, "mean": {k: float(np.mean([r[k] for r in per.values()])) for k in keys} if per else {}}

@@ -145,6 +145,29 @@ class DiscreteHuman:
         """:func:`free_run` of this model."""
         return free_run(self.arx.c, self.arx.b, self.s, self.g0, self.h, v_leader, p_leader, p_h0, dt)
 
+    def error_step(self, steps):
+        """The HV velocity's answer to a spacing error of 1 m held from step 0 on (m/s per m) at steps 0..``steps - 1``.
+
+        The open-loop step response of the spacing input alone (the vehicle ahead at rest, the error not fed
+        back): how much of the gap response a prediction over ``steps`` samples can see.
+
+        Examples
+        --------
+        >>> m = HumanModel(HumanTF(K=1.0, Tz=1.0, gamma=0.8, Tw=1.0, Td=0.3), Spacing(0.2, 5.0, 1.5)).discretise(0.1)
+        >>> r = m.error_step(2000)
+        >>> bool(abs(r[-1] - 0.2) < 1e-3)     # the steady state is k_g
+        True
+        """
+        y = [0.0] * ORDER
+        zero, one = (0.0,) * ORDER, (1.0,) * ORDER
+        out = np.empty(int(steps))
+        for k in range(int(steps)):
+            e = [1.0 if k - i >= 0 else 0.0 for i in range(1, ORDER + 1)] if k < ORDER else one
+            v = recursion(self.arx.c, zero, y, zero, self.s, e)
+            y = [v, y[0], y[1], y[2]]
+            out[k] = v
+        return out
+
 
 def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
     """Free run of eq. (3) with the spacing input, for one model or a batch of models and traces.

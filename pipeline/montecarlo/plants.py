@@ -101,6 +101,17 @@ def plant_folds(mc, plant):
     raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
 
 
+def gap_controller(fold):
+    """The model of a controller whose prediction answers the gap (``spacing_prediction: true``) in ``fold``:
+    ``own_gap/controller`` (no fold) or ``lodo_gap/<fold>/controller`` (the other drivers' spacing model)."""
+    name = "own_gap/controller" if fold is None else f"lodo_gap/{fold}/controller"
+    if not (PLANTS / name / "arx.json").exists():
+        raise PipelineError(f"{PLANTS / name}: missing; a controller with spacing_prediction needs the gap plants "
+                            f"({'own_gap' if fold is None else 'lodo_gap'}) in montecarlo.plants and "
+                            "`dvc repro plant_models`")
+    return _stored(name, "exact")
+
+
 def plant_correlation(plant):
     """The AR(1) coefficient of a plant definition (``estimated``: from ``models/plants/noise.json``)."""
     rho = plant.get("correlation", 0.0)

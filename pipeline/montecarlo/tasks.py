@@ -111,7 +111,8 @@ def run_task(task):
     if key not in _CONTROLLERS:
         m = task.controller_model
         _CONTROLLERS[key] = make_controller(task.controller, task.settings, arx=m.arx(),
-                                            gp=_gp(m, grid=False) if task.controller == "gp" else None)
+                                            gp=_gp(m, grid=False) if task.controller == "gp" else None,
+                                            spacing=m.spacing())
     pm = task.plant_model
     rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
     out = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
@@ -151,7 +152,8 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     hv_speed_limit : float or None, optional
         The plant HV's speed limit instead of ``montecarlo.hv_speed_limit`` (``None``: no limit).
 
-    Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).
+    Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).  A variant
+    with ``spacing_prediction`` gets the fold's gap-predicting model (:func:`pipeline.montecarlo.plants.gap_controller`).
     """
     cl = mc.closed_loop
     plant = mc.plant(plant_name)
@@ -163,6 +165,8 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     tasks = []
     for f, (fold, cm, pm) in enumerate(folds):
         kind, variant = cl.variant(controller, fold)
+        if variant.pop("spacing_prediction", False):   # the controller's human answers the gap too
+            cm = plants.gap_controller(fold)
         s = cl.settings(kind=kind, profile=profile, **{**variant, **overrides})
         idx = [i for i in range(count) if i % len(folds) == f]
         for part in chunked(idx, chunk or mc.chunk):

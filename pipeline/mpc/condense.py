@@ -6,7 +6,14 @@ eliminating the states every quantity of the horizon is an affine function of
 * the decision variables ``x``: the AV accelerations ``acc[i, n]``, stored AV by
   AV (``x[n N + i]``, the order of :class:`pipeline.mpc.nlp.Controller`), and
 * the measurement ``m = [v_av, p_av, p_h, vh_hist, vl_hist, v_ref]``
-  (:meth:`Measurements.vector`).
+  (:meth:`Measurements.vector`), followed, for a prediction that answers the gap, by the measured
+  spacing errors ``e_k..e_{k-4}`` and a constant 1 (:meth:`Measurements.with_spacing`).
+
+With a spacing model (:mod:`pipeline.hv.spacing`) the HV prediction (21d) is eq. (3) with its
+exogenous spacing input: stage ``i``'s spacing error is ``p^{N_a}_i - mu_i - g_0 - h v^H_i`` with
+the nominal predicted position and velocity (the GP's mean corrects the position, (21e), as in
+the velocity-only prediction, but is not fed back through the spacing response), which keeps the
+prediction affine in the controls.
 
 The controller that solves it (DAQP, and the SQP of the GP-MPC) is :mod:`pipeline.mpc.qp`.
 """
@@ -14,6 +21,8 @@ The controller that solves it (DAQP, and the SQP of the GP-MPC) is :mod:`pipelin
 import numpy as np
 from scipy.stats import norm
 
+from pipeline.hv.arx import recursion
+from pipeline.hv.spacing import error as spacing_error
 from pipeline.mpc.settings import KINDS
 
 SOFT = 8   # DAQP's constraint sense of a soft constraint
@@ -28,6 +37,10 @@ class Problem:
     s : Settings
     arx : ARX, optional
         The HV model of (21d); unused by ``csm``.
+    lengthscale : pair of float
+        The GP's lengthscales (the units of ``Ra``).
+    spacing : DiscreteHuman, optional
+        A human who answers the gap: (21d) takes the spacing input (module doc); unused by ``csm``.
 
     Attributes
     ----------
@@ -47,7 +60,7 @@ class Problem:
         ``[x, m] @ Ra``, in the GP's lengthscale units when a GP is given (see ``QPController``).
     """
 
-    def __init__(self, kind, s, arx=None, lengthscale=(1.0, 1.0)):
+    def __init__(self, kind, s, arx=None, lengthscale=(1.0, 1.0), spacing=None):
         if kind not in KINDS:
             raise ValueError(f"unknown controller {kind!r}; use one of {', '.join(KINDS)}")
         if kind != "csm" and arx is None:
@@ -57,6 +70,10 @@ class Problem:
         nx = N * na
         off = {"v0": 0, "p0": na, "ph0": 2 * na, "vh": 2 * na + 1, "vl": 2 * na + 6, "vref": 2 * na + 10}
         nm = 2 * na + 10 + N
+        self.spacing = spacing if kind != "csm" else None
+        if self.spacing is not None:
+            off.update(e=nm, one=nm + 5)
+            nm += 6
         E = np.eye(nx + nm)
 
         def acc(n, i):
@@ -77,12 +94,21 @@ class Problem:
 
         # HV, eq. (21d), and its position (21e)/(22a) without the GP term
         vh = {-j: meas("vh", j) for j in range(5)}
-        if kind != "csm":
-            for i in range(1, N + 1):
-                vh[i] = arx.step([vh[i - j] for j in range(1, 5)], [vl(i - j) for j in range(1, 5)])
         mu = [meas("ph0")]
-        for i in range(N):
-            mu.append(mu[i] + T * (vl(i) if kind == "csm" else vh[i]))
+        if self.spacing is not None:   # the spacing error of stage i needs the position of stage i
+            sp = self.spacing
+            e = {-j: meas("e", j) for j in range(4)}
+            for i in range(1, N + 1):
+                vh[i] = recursion(arx.c, arx.b, [vh[i - j] for j in range(1, 5)], [vl(i - j) for j in range(1, 5)],
+                                  sp.s, [e[i - j] for j in range(1, 5)])
+                mu.append(mu[i - 1] + T * vh[i - 1])
+                e[i] = spacing_error(p[i][na - 1] - mu[i], vh[i], sp.g0 * meas("one"), sp.h)
+        else:
+            if kind != "csm":
+                for i in range(1, N + 1):
+                    vh[i] = arx.step([vh[i - j] for j in range(1, 5)], [vl(i - j) for j in range(1, 5)])
+            for i in range(N):
+                mu.append(mu[i] + T * (vl(i) if kind == "csm" else vh[i]))
         if kind != "csm":
             ls = np.asarray(lengthscale, dtype=float)
             self.Ra = np.ascontiguousarray(np.array([[vh[j - 1] / ls[0], vl(j - 1) / ls[1]] for j in range(N)])

@@ -26,15 +26,18 @@ from pipeline.mpc.scenario import reference_speed
 
 
 
-def make_controller(kind, settings, arx=None, gp=None):
-    """The controller that ``settings.solver`` names: the QP engine (``qp``) or the CasADi reference."""
+def make_controller(kind, settings, arx=None, gp=None, spacing=None):
+    """The controller that ``settings.solver`` names: the QP engine (``qp``) or the CasADi reference.
+
+    ``spacing`` (a :class:`pipeline.hv.spacing.DiscreteHuman` whose ARX is ``arx``): the prediction's
+    human answers the gap."""
     if settings.solver == "qp":
         from pipeline.mpc.qp import QPController
 
-        return QPController(kind, settings, arx=arx, gp=gp)
+        return QPController(kind, settings, arx=arx, gp=gp, spacing=spacing)
     from pipeline.mpc.nlp import Controller
 
-    return Controller(kind, settings, arx=arx, gp=gp)
+    return Controller(kind, settings, arx=arx, gp=gp, spacing=spacing)
 
 
 BATCH_KEYS = ("iterations", "slack_sum", "slack_max", "success", "margin", "fallback", "status")

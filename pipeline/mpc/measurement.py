@@ -19,6 +19,7 @@ class Measurement:
     vh_hist: np.ndarray
     vl_hist: np.ndarray
     v_ref: np.ndarray
+    e_hist: np.ndarray = None   # spacing errors e_k..e_{k-4} (a controller that predicts the gap response)
 
 
 class Measurements:
@@ -29,13 +30,18 @@ class Measurements:
     ``vl_hist`` (B, 4); ``v_ref`` (B, N).  From a plant, ``vh_hist`` are the HV velocities a sensor
     measures (the actual, GP-corrected ones); a controller whose prediction starts from its own ARX
     filter replaces them by its states (:meth:`with_vh`) and keeps them as :attr:`measured`.
+    A controller whose prediction answers the gap appends the spacing errors it measured
+    (:meth:`with_spacing`): ``e_hist`` (B, 5) and a constant 1, after ``v_ref``.
     """
 
-    def __init__(self, v_av, p_av, p_h, vh_hist, vl_hist, v_ref):
+    def __init__(self, v_av, p_av, p_h, vh_hist, vl_hist, v_ref, e_hist=None):
         p_h = np.asarray(p_h, dtype=float)
         self.vector = np.concatenate([v_av, p_av, p_h[:, None], vh_hist, vl_hist, v_ref], axis=1)
         self.n_av = np.shape(v_av)[1]
+        self.n_ref = np.shape(v_ref)[1]
         self._measured = None
+        if e_hist is not None:
+            self.vector = np.concatenate([self.vector, e_hist, np.ones((len(self.vector), 1))], axis=1)
 
     def __len__(self):
         return len(self.vector)
@@ -48,12 +54,26 @@ class Measurements:
     p_h = property(lambda self: self.vector[:, 2 * self.n_av])
     vh_hist = property(lambda self: self._cols(2 * self.n_av + 1, 2 * self.n_av + 6))
     vl_hist = property(lambda self: self._cols(2 * self.n_av + 6, 2 * self.n_av + 10))
-    v_ref = property(lambda self: self._cols(2 * self.n_av + 10, None))
+    v_ref = property(lambda self: self._cols(2 * self.n_av + 10, 2 * self.n_av + 10 + self.n_ref))
+
+    @property
+    def e_hist(self):
+        """The spacing errors ``e_k, ..., e_{k-4}`` (B, 5) appended by :meth:`with_spacing`, or ``None``."""
+        start = 2 * self.n_av + 10 + self.n_ref
+        return self._cols(start, start + 5) if self.vector.shape[1] > start else None
 
     def row(self, b):
         """Rollout ``b`` as a :class:`Measurement` (copies)."""
+        e = self.e_hist
         return Measurement(v_av=self.v_av[b].copy(), p_av=self.p_av[b].copy(), p_h=float(self.p_h[b]),
-                           vh_hist=self.vh_hist[b].copy(), vl_hist=self.vl_hist[b].copy(), v_ref=self.v_ref[b].copy())
+                           vh_hist=self.vh_hist[b].copy(), vl_hist=self.vl_hist[b].copy(), v_ref=self.v_ref[b].copy(),
+                           e_hist=None if e is None else e[b].copy())
+
+    def _copy(self, vector):
+        out = object.__new__(Measurements)
+        out.vector, out.n_av, out.n_ref = vector, self.n_av, self.n_ref
+        out._measured = self._measured
+        return out
 
     @property
     def measured(self):
@@ -62,21 +82,26 @@ class Measurements:
 
     def with_vh(self, vh, measured=None):
         """A copy whose ``vh_hist`` is ``vh`` (the prediction's start states), keeping the measured velocities."""
-        out = object.__new__(Measurements)
-        out.vector, out.n_av = self.vector.copy(), self.n_av
+        out = self._copy(self.vector.copy())
         out.vector[:, 2 * self.n_av + 1:2 * self.n_av + 6] = vh
         out._measured = np.array(self.measured if measured is None else measured, copy=True)
         return out
 
+    def with_spacing(self, e_hist):
+        """A copy with the spacing errors ``e_hist`` (B, 5) = ``e_k..e_{k-4}`` and a constant 1 appended."""
+        if self.e_hist is not None:
+            raise ValueError("the measurements already hold spacing errors")
+        return self._copy(np.concatenate([self.vector, e_hist, np.ones((len(self.vector), 1))], axis=1))
+
     def subset(self, rows):
         """The measurements of the rollouts ``rows`` (an index array)."""
-        out = object.__new__(Measurements)
-        out.vector, out.n_av = self.vector[rows], self.n_av
+        out = self._copy(self.vector[rows])
         out._measured = None if self._measured is None else self._measured[rows]
         return out
 
     @classmethod
     def stack(cls, rows):
         """The batch of single :class:`Measurement` ``rows``."""
-        return cls(**{k: np.array([getattr(r, k) for r in rows], dtype=float)
-                      for k in ("v_av", "p_av", "p_h", "vh_hist", "vl_hist", "v_ref")})
+        keys = ("v_av", "p_av", "p_h", "vh_hist", "vl_hist", "v_ref") + (("e_hist",) if rows[0].e_hist is not None
+                                                                        else ())
+        return cls(**{k: np.array([getattr(r, k) for r in rows], dtype=float) for k in keys})

@@ -36,7 +36,9 @@ import numpy as np
 
 from pipeline.mpc import chance
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
-from pipeline.mpc.observer import ARXObserver
+from pipeline.hv.arx import recursion
+from pipeline.hv.spacing import error as spacing_error
+from pipeline.mpc.observer import PredictionStart
 from pipeline.mpc.measurement import Measurement, Measurements  # noqa: F401  (Measurement: re-exported)
 from pipeline.mpc.settings import KINDS, Settings, tightening  # noqa: F401  (Settings: re-exported)
 
@@ -59,12 +61,14 @@ class Controller:
         The HV nominal model (eq. 3); unused by ``csm``.
     gp : PortableGP, optional
         The discrepancy GP (required by ``gp``).
+    spacing : DiscreteHuman, optional
+        The HV answers the gap in the prediction (21d), as in :mod:`pipeline.mpc.condense`.
     """
 
     #: symbol type of the problem; the benchmark's reference formulation uses MX
     SYM = ca.SX
 
-    def __init__(self, kind, settings, arx=None, gp=None):
+    def __init__(self, kind, settings, arx=None, gp=None, spacing=None):
         if kind not in KINDS:
             raise ValueError(f"unknown controller {kind!r}; use one of {', '.join(KINDS)}")
         if kind == "gp" and gp is None:
@@ -73,7 +77,8 @@ class Controller:
             raise ValueError("Controller is the CasADi reference (solver sqp or ipopt); "
                              "solver 'qp' is pipeline.mpc.qp.QPController")
         self.kind, self.s, self.arx, self.gp = kind, settings, arx, gp
-        self._observer = ARXObserver(arx) if kind != "csm" and settings.prediction_start == "arx" else None
+        self.spacing = spacing if kind != "csm" else None
+        self._start = PredictionStart(arx if kind != "csm" else None, settings.prediction_start == "arx", self.spacing)
         self._build()
         self.reset(1)
 
@@ -91,6 +96,7 @@ class Controller:
         vh_hist = S.sym("vh_hist", 5)      # v^H_k, ..., v^H_{k-4}
         vl_hist = S.sym("vl_hist", 4)      # v^{Na}_{k-1}, ..., v^{Na}_{k-4}
         v_ref = S.sym("v_ref", N)
+        e_hist = S.sym("e_hist", 5)        # spacing errors e_k, ..., e_{k-4} (a prediction that answers the gap)
         var_plan = S.sym("var_plan", N)    # Sigma^d along the shifted plan ("plan" mode)
         chance_p = S.sym("chance", 2 * N)  # margin and mean shift of a correlated chance constraint (pipeline.mpc.chance)
 
@@ -128,8 +134,18 @@ class Controller:
             self._var_fn = None
         else:                    # eq. (21d)-(21f)
             vh = {0: vh_hist[0], -1: vh_hist[1], -2: vh_hist[2], -3: vh_hist[3], -4: vh_hist[4]}
-            for i in range(1, N + 1):
-                vh[i] = self.arx.step([vh[i - j] for j in range(1, 5)], [vl_at(i - j) for j in range(1, 5)])
+            if self.spacing is None:
+                for i in range(1, N + 1):
+                    vh[i] = self.arx.step([vh[i - j] for j in range(1, 5)], [vl_at(i - j) for j in range(1, 5)])
+            else:   # the nominal position of stage i gives its spacing error (pipeline.mpc.condense)
+                sp, c, b = self.spacing, self.arx.c, self.arx.b
+                e = {-j: e_hist[j] for j in range(4)}
+                pos = ph0
+                for i in range(1, N + 1):
+                    vh[i] = recursion(c, b, [vh[i - j] for j in range(1, 5)], [vl_at(i - j) for j in range(1, 5)],
+                                      sp.s, [e[i - j] for j in range(1, 5)])
+                    pos = pos + T * vh[i - 1]
+                    e[i] = spacing_error(p[i][na - 1] - pos, vh[i], sp.g0, sp.h)
             mu, var = [ph0], [0]
             var_terms = []
             for i in range(N):
@@ -153,7 +169,8 @@ class Controller:
                     margin = [s.delta + s.delta_ext + tightening(s.p_def, var[i] + 1e-12, sqrt=ca.sqrt)
                               for i in range(1, N + 1)]
                 # Sigma^d along a given plan, for "plan" mode and for reporting
-                self._var_fn = ca.Function("var_d", [acc, v0, vh_hist, vl_hist], [ca.vertcat(*var_terms)])
+                self._var_fn = ca.Function("var_d", [acc, v0, p0, ph0, vh_hist, vl_hist, e_hist],
+                                           [ca.vertcat(*var_terms)])
             else:
                 margin = [s.delta for _ in range(N)]
                 self._var_fn = None
@@ -174,7 +191,7 @@ class Controller:
         self._g_shapes = [(N, na)] + ([(N, na - 1)] if na > 1 else []) + [(N, 1)]
         self._x_shapes = [(N, na), (N, max(na - 1, 0)), (N, 1)]
         x = ca.vertcat(ca.vec(acc), ca.vec(s_av), ca.vec(s_hv))
-        P = ca.vertcat(v0, p0, ph0, vh_hist, vl_hist, v_ref, var_plan, chance_p)
+        P = ca.vertcat(v0, p0, ph0, vh_hist, vl_hist, v_ref, e_hist, var_plan, chance_p)
         n_g_v = N * na
         self.lbg = np.concatenate([np.full(n_g_v, s.v_min), np.zeros(g.shape[0] - n_g_v)])
         self.ubg = np.concatenate([np.full(n_g_v, s.v_max), np.full(g.shape[0] - n_g_v, np.inf)])
@@ -244,8 +261,7 @@ class Controller:
         self.plan = None
         self.chance = None
         self.effective = None
-        if self._observer is not None:
-            self._observer.reset(self.batch)
+        self._start.reset(self.batch)
 
     @property
     def _prev(self):
@@ -257,14 +273,16 @@ class Controller:
 
     def _params(self, m, var_plan, chance_mv=None):
         ch = np.zeros(2 * self.s.N) if chance_mv is None else np.concatenate(chance_mv)
-        return np.concatenate([m.v_av, m.p_av, [m.p_h], m.vh_hist, m.vl_hist, m.v_ref, var_plan, ch])
+        e = np.zeros(5) if m.e_hist is None else m.e_hist
+        return np.concatenate([m.v_av, m.p_av, [m.p_h], m.vh_hist, m.vl_hist, m.v_ref, e, var_plan, ch])
 
     def plan_variance(self, m, x0):
         """``Sigma^d`` along the plan ``x0`` (``plan`` mode), zeros for the other kinds and modes."""
         s = self.s
         if self.kind == "gp" and s.variance == "plan":
             acc_guess = np.asarray(x0)[: s.N * s.n_av].reshape(s.n_av, s.N).T
-            return np.asarray(self._var_fn(acc_guess, m.v_av, m.vh_hist, m.vl_hist)).ravel()
+            e = np.zeros(5) if m.e_hist is None else m.e_hist
+            return np.asarray(self._var_fn(acc_guess, m.v_av, m.p_av, m.p_h, m.vh_hist, m.vl_hist, e)).ravel()
         return np.zeros(s.N)
 
     def chance_of(self, m, measured, var_plan):
@@ -279,7 +297,7 @@ class Controller:
             if s.prediction_start == "arx":
                 model = vh[0]
             else:
-                model = self.arx.step([vh[1], vh[2], vh[3], vh[4]], [vl[0], vl[1], vl[2], vl[3]])
+                model = self._start.one_step(np.asarray(vh), np.asarray(vl), m.e_hist)
             mean, var = self.gp.predict([[vh[1], vl[0]]])
             sd = chance.stage_sd(var[0], self.gp.noise, s.deviation_noise)
             z_now = (measured[0] - model - mean[0]) / max(sd, 1e-9)
@@ -297,8 +315,7 @@ class Controller:
             m = Measurements.stack([m])
         if len(m) != self.batch:
             raise ValueError(f"{len(m)} measurements for a batch of {self.batch}; call reset({len(m)}) first")
-        if self._observer is not None:
-            m = m.with_vh(self._observer.update(m.vl_hist), measured=m.vh_hist)
+        m = self._start.prepare(m)      # the controller's own ARX states, the measured spacing errors
         self.effective = m
         out, plans, chances = [], [], []
         for b in range(len(m)):

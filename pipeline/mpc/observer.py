@@ -8,9 +8,18 @@ internal states.  With ``prediction_start: arx`` the horizon's HV prediction
 measures (the published code's convention).  For the controller's own plant the
 filter reproduces the plant's ARX states exactly (the same recursion on the same
 inputs).
+
+A controller whose prediction includes the human's spacing response (:mod:`pipeline.hv.spacing`)
+also measures the spacing error ``e_k = p^{N_a}_k - p^H_k - g_0 - h v~_k`` at every step (the gap
+and the HV's actual velocity, as the human sees them) and keeps the last ones
+(:class:`SpacingHistory`); its ARX filter then runs eq. (3) with that exogenous input, which
+reproduces the states of a plant that answers the gap with the same model.
 """
 
 import numpy as np
+
+from pipeline.hv.arx import recursion
+from pipeline.hv.spacing import error as spacing_error
 
 
 class ARXObserver:
@@ -25,18 +34,93 @@ class ARXObserver:
     (0.0, 1.0)
     """
 
-    def __init__(self, arx):
-        self.arx = arx
+    def __init__(self, arx, spacing=None):
+        self.arx, self.spacing = arx, spacing
         self.reset(1)
 
     def reset(self, batch):
         self.states = np.zeros((int(batch), 5))
 
-    def update(self, vl_hist):
-        """Advance to the current step given ``vl_hist`` (B, 4) = ``v^{N_a}_{k-1..k-4}``; the states
-        ``v^H_k, ..., v^H_{k-4}`` (B, 5).  Call once per step, from the first step of a rollout on."""
+    def update(self, vl_hist, e_past=None):
+        """Advance to the current step given ``vl_hist`` (B, 4) = ``v^{N_a}_{k-1..k-4}`` (and, with a
+        spacing model, ``e_past`` (B, 4) = ``e_{k-1..k-4}``); the states ``v^H_k, ..., v^H_{k-4}`` (B, 5).
+        Call once per step, from the first step of a rollout on."""
         h = self.states
-        new = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], [vl_hist[:, 0], vl_hist[:, 1], vl_hist[:, 2],
-                                                                    vl_hist[:, 3]])
-        self.states = np.column_stack([new, h[:, :4]])
+        if len(h) == 1:   # one rollout (the mpc stage, the benchmark): the same recursion on floats, ten times faster
+            vh, vl = h[0, :4].tolist(), vl_hist[0].tolist()
+            e = None if self.spacing is None else e_past[0].tolist()
+        else:
+            vh = [h[:, 0], h[:, 1], h[:, 2], h[:, 3]]
+            vl = [vl_hist[:, 0], vl_hist[:, 1], vl_hist[:, 2], vl_hist[:, 3]]
+            e = None if self.spacing is None else [e_past[:, 0], e_past[:, 1], e_past[:, 2], e_past[:, 3]]
+        if self.spacing is None:
+            new = self.arx.step(vh, vl)
+        else:
+            new = recursion(self.arx.c, self.arx.b, vh, vl, self.spacing.s, e)
+        self.states = np.column_stack([np.reshape(new, -1), h[:, :4]])
         return self.states
+
+
+class SpacingHistory:
+    """The spacing errors ``e_k, ..., e_{k-4}`` a controller measured, ``B`` rollouts (zeros before the first step).
+
+    ``spacing`` has ``g0`` and ``h`` (:class:`pipeline.hv.spacing.DiscreteHuman`).
+    """
+
+    def __init__(self, spacing):
+        self.spacing = spacing
+        self.reset(1)
+
+    def reset(self, batch):
+        self.e = np.zeros((int(batch), 5))
+
+    def update(self, m):
+        """Measure ``e_k`` from ``m`` (the gap to the last AV and the HV's measured velocity); the history (B, 5)."""
+        sp = self.spacing
+        e_now = spacing_error(m.p_av[:, -1] - m.p_h, m.measured[:, 0], sp.g0, sp.h)
+        self.e = np.column_stack([e_now, self.e[:, :4]])
+        return self.e
+
+
+class PredictionStart:
+    """Where a controller's horizon starts (21d): :class:`ARXObserver` states or the measured velocities,
+    plus the measured spacing errors for a prediction that answers the gap.
+
+    Parameters
+    ----------
+    arx : ARX or None
+        The controller's eq. (3) model (``None``: CSM, nothing to track).
+    own_states : bool
+        ``prediction_start == "arx"``.
+    spacing : DiscreteHuman, optional
+    """
+
+    def __init__(self, arx, own_states, spacing=None):
+        self.spacing = spacing if arx is not None else None
+        self.arx = arx
+        self.observer = ARXObserver(arx, self.spacing) if arx is not None and own_states else None
+        self.history = SpacingHistory(self.spacing) if self.spacing is not None else None
+
+    def reset(self, batch):
+        for part in (self.observer, self.history):
+            if part is not None:
+                part.reset(batch)
+
+    def prepare(self, m):
+        """The measurements as the prediction uses them (:class:`Measurements`); call once per step."""
+        e = self.history.update(m) if self.history is not None else None
+        if self.observer is not None:
+            m = m.with_vh(self.observer.update(m.vl_hist, None if e is None else e[:, 1:]), measured=m.vh_hist)
+        if e is not None:
+            m = m.with_spacing(e)
+        return m
+
+    def one_step(self, vh, vl, e=None):
+        """One step of eq. (3) from measured velocities: ``vh`` (..., 5) = ``v^H_k..v^H_{k-4}``, ``vl`` (..., 4),
+        and with a spacing model ``e`` (..., 5) = ``e_k..e_{k-4}``: the model's ``v^H_k``."""
+        vh_past = [vh[..., 1], vh[..., 2], vh[..., 3], vh[..., 4]]
+        vl_past = [vl[..., 0], vl[..., 1], vl[..., 2], vl[..., 3]]
+        if self.spacing is None:
+            return self.arx.step(vh_past, vl_past)
+        return recursion(self.arx.c, self.arx.b, vh_past, vl_past, self.spacing.s,
+                         [e[..., 1], e[..., 2], e[..., 3], e[..., 4]])

@@ -57,7 +57,7 @@ from pipeline.mpc.linearise import (
     soft_violation,
     solved,
 )
-from pipeline.mpc.observer import ARXObserver
+from pipeline.mpc.observer import PredictionStart
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
 LINE_SEARCH = 12   # halvings of an SQP step at most
@@ -77,6 +77,8 @@ class QPController:
         The HV nominal model (eq. 3); unused by ``csm``.
     gp : PortableGP, optional
         The discrepancy GP (required by ``gp``; SE kernel, the latent variance from ``A`` or ``L``).
+    spacing : DiscreteHuman, optional
+        The HV answers the gap in the prediction (21d) (:mod:`pipeline.mpc.condense`); its ARX is ``arx``.
 
     Examples
     --------
@@ -88,15 +90,17 @@ class QPController:
     ((1, 2), True)
     """
 
-    def __init__(self, kind, settings, arx=None, gp=None):
+    def __init__(self, kind, settings, arx=None, gp=None, spacing=None):
         if settings.solver != "qp":
             raise ValueError("QPController needs settings.solver = 'qp' (use Controller for sqp/ipopt)")
         if kind == "gp" and gp is None:
             raise ValueError("the gp controller needs a GP")
         self.kind, self.s, self.arx, self.gp = kind, settings, arx, gp
-        self.problem = P = Problem(kind, settings, arx, lengthscale=gp.lengthscale if kind == "gp" else (1.0, 1.0))
+        self.spacing = spacing if kind != "csm" else None
+        self.problem = P = Problem(kind, settings, arx, lengthscale=gp.lengthscale if kind == "gp" else (1.0, 1.0),
+                                   spacing=self.spacing)
         # (21d) from the controller's own ARX filter of the last AV, or from the measured HV velocities
-        self._observer = ARXObserver(arx) if kind != "csm" and settings.prediction_start == "arx" else None
+        self._start = PredictionStart(arx if kind != "csm" else None, settings.prediction_start == "arx", self.spacing)
         self._gw = np.ones(settings.N)      # stage weights of the GP terms: the measured start holds stage 0's
         if settings.prediction_start == "measured":
             self._gw[0] = 0.0
@@ -125,8 +129,7 @@ class QPController:
         self._plan_of = None
         self.effective = None       # the last step's measurements as the prediction uses them
         self.chance = None          # the last step's (margin, shift, z_now) of a correlated chance constraint
-        if self._observer is not None:
-            self._observer.reset(self.batch)
+        self._start.reset(self.batch)
 
     @property
     def plan(self):
@@ -142,7 +145,8 @@ class QPController:
             # CasADi: imported only when a step needs it
             from pipeline.mpc.nlp import Controller
 
-            self._reference = Controller(self.kind, replace(self.s, solver="ipopt"), arx=self.arx, gp=self.gp)
+            self._reference = Controller(self.kind, replace(self.s, solver="ipopt"), arx=self.arx, gp=self.gp,
+                                         spacing=self.spacing)
         return self._reference
 
     # -- one step of every rollout ---------------------------------------------
@@ -167,8 +171,7 @@ class QPController:
         B = len(m)
         if B != self.batch:
             self.reset(B)
-        if self._observer is not None:   # the prediction starts from the controller's own ARX states
-            m = m.with_vh(self._observer.update(m.vl_hist), measured=m.vh_hist)
+        m = self._start.prepare(m)      # the controller's own ARX states, the measured spacing errors
         self.effective = m
         mv = m.vector
         self._plan_of = self._prev
@@ -271,7 +274,7 @@ class QPController:
         if s.prediction_start == "arx":      # the model's velocity at k: the ARX state plus the GP at its input
             model, a_prev = vh[:, 0], np.column_stack([vh[:, 1], vl[:, 0]])
         else:                               # one step of eq. (3) from the measured velocities
-            model = self.arx.step([vh[:, 1], vh[:, 2], vh[:, 3], vh[:, 4]], [vl[:, 0], vl[:, 1], vl[:, 2], vl[:, 3]])
+            model = self._start.one_step(vh, vl, m.e_hist)
             a_prev = np.column_stack([vh[:, 1], vl[:, 0]])
         mean, _, _, var = se_gp(a_prev / self.gp.lengthscale, self._Zs, self._w, self.gp.mean_constant, self._A,
                                 self._prior, True)

@@ -23,7 +23,8 @@ def section_montecarlo(mc, sweep, settings, mcp):
         parts += scenario_table(mc, scenario, settings.plants, settings.controllers)
         answers += scenario_answers(res, scenario, settings.plants, settings.controllers, p_def)
     parts += chance_constraint_section(mc, mcp, answers)
-    parts += tradeoff_section(sweep)
+    parts += knowing_the_gap_section(res, settings)
+    parts += tradeoff_section(sweep, settings.plants)
     return "\n".join(parts)
 
 
@@ -145,7 +146,8 @@ def chance_constraint_text(p_def):
             "includes the observation noise (`pipeline/mpc/chance.py`); `gp_ar1_tail` is `gp_ar1` whose last "
             "predicted stage also holds the gap the measured deviation is still expected to close after the horizon "
             "(`residual_tail`), so the AVs start earlier to keep ahead of a persistently faster human: the column "
-            "*AVs at v_max* counts the rollouts in which the AVs ran up to their speed limit doing so. Per plant:")
+            "*AVs at v_max* counts the rollouts in which the AVs ran up to their speed limit doing so; `gp_ar1_gap` "
+            "is `gp_ar1` whose prediction includes the human's identified spacing response (below). Per plant:")
 
 
 def calibration_text(cal, p_def):
@@ -177,10 +179,11 @@ def sweep_row(label, v):
             ci(v["collision_rate"], 1, pct=True)]
 
 
-def sweep_rows(sweep):
-    """The sweep table's rows: every p_def point of every swept controller, then the unswept reference controllers."""
-    rows = [sweep_row(f"{name}, p_def {k}", v) for name, pts in sweep.get("curves").items() for k, v in pts.items()]
-    return rows + [sweep_row(c, v) for c, v in sweep.get("others").items()]
+def sweep_rows(res):
+    """The sweep table's rows under one plant (``res``: its ``curves`` and ``others``): every p_def point of every
+    swept controller, then the unswept reference controllers."""
+    rows = [sweep_row(f"{name}, p_def {k}", v) for name, pts in res["curves"].items() for k, v in pts.items()]
+    return rows + [sweep_row(c, v) for c, v in res["others"].items()]
 
 
 def sweep_track(name, pts):
@@ -200,23 +203,71 @@ def sweep_track(name, pts):
     return line + "."
 
 
-def sweep_tracks(sweep):
-    """One :func:`sweep_track` bullet per swept controller: does its delivered P(step) track p_def?"""
-    return [sweep_track(name, pts) for name, pts in sweep.get("curves").items()]
+def sweep_tracks(res):
+    """One :func:`sweep_track` bullet per controller swept under one plant: does its delivered P(step) track p_def?"""
+    return [sweep_track(name, pts) for name, pts in res["curves"].items()]
 
 
-def tradeoff_section(sweep):
-    """The subsection on the safety-efficiency trade-off over p_def: the sweep table, the tracking bullets and the
-    trade-off figure."""
-    rows = sweep_rows(sweep)
-    tracks = sweep_tracks(sweep)
-    return ["### Safety-efficiency trade-off over p_def", "",
-            f"{sweep.get('scenario')} scenario, plant `{sweep.get('plant')}`, {sweep.get('rollouts')} rollouts per "
-            "point (nominal and CSM: the main run's rollouts). Left panel: does the delivered P(step) track p_def; "
-            "right: what it costs in distance.", "",
-            table(SWEEP_HEADER, rows), "",
-            "Does P(step) track p_def?", "", *tracks, "",
-            figure(config.FIGURES / "montecarlo_sweep" / "tradeoff.png", "trade-off")]
+def human_of(plants, plant):
+    """``answers the gap`` or ``never answers the gap``: the human of ``plant`` (a ``montecarlo.plants`` entry)."""
+    return "answers the gap" if plants[plant]["model"] in GAP_MODELS else "never answers the gap"
+
+
+def knowing_the_gap_section(res, settings, with_gap="gp_ar1_gap", without="gp_ar1"):
+    """Does a prediction that includes the spacing response help? ``with_gap`` against ``without`` (the same
+    controller with the velocity-only prediction), per scenario and plant; empty unless both ran."""
+    if with_gap not in settings.controllers or without not in settings.controllers:
+        return []
+    rows, dists, dps = [], [], []
+    for scenario in settings.scenarios:
+        for plant in settings.plants:
+            a, b = res[scenario][plant][without], res[scenario][plant][with_gap]
+            rel = 100.0 * (b["distance_av1"]["value"] / a["distance_av1"]["value"] - 1.0)
+            dists.append(abs(rel))
+            dps.append(abs(b["p_step_gap_ok"]["value"] - a["p_step_gap_ok"]["value"]))
+            rows.append([scenario, f"`{plant}` ({human_of(settings.plants, plant)})", ci(a["p_step_gap_ok"], 3),
+                         ci(b["p_step_gap_ok"], 3), ci(a["collision_rate"], 1, pct=True),
+                         ci(b["collision_rate"], 1, pct=True), fmt(a["distance_av1"]["value"], 1),
+                         fmt(b["distance_av1"]["value"], 1), f"{rel:+.2f} %", at_v_max(a), at_v_max(b)])
+    return ["### Does knowing the spacing response help?", "",
+            f"`{with_gap}` is `{without}` whose prediction (21d) includes the identified spacing response "
+            "(the pooled spacing model facing a plant without folds, the other drivers' spacing model facing a "
+            "leave-one-driver-out driver; section *Does the human answer to the gap?*). Across every scenario and "
+            f"plant its P(step) differs from `{without}`'s by at most {fmt(max(dps), 3)} and its AV1 distance by at most "
+            f"{fmt(max(dists), 2)} %.", "",
+            table(["scenario", "plant", f"P(step) {without}", f"P(step) {with_gap}", f"collisions {without}",
+                   f"collisions {with_gap}", f"AV1 distance m {without}", f"{with_gap}", "difference",
+                   f"AVs at v_max {without}", f"{with_gap}"], rows), ""]
+
+
+def sweep_answer(plant, res, plants):
+    """One sentence: under ``plant``, does the best swept controller hold P(step) >= p_def at every sweep point?"""
+    holds = {name: all(v["p_step_gap_ok"]["meets_p_def"] for v in pts.values()) for name, pts in res["curves"].items()}
+    ok = [name for name, h in holds.items() if h]
+    human = human_of(plants, plant)
+    if ok:
+        return (f"**Under `{plant}` (a human who {human}) the chance constraint holds at every p_def swept**: "
+                f"{', '.join(f'`{n}`' for n in ok)} deliver P(step) at or above p_def at each point (within the "
+                "interval).")
+    return (f"**Under `{plant}` (a human who {human}) no swept controller holds P(step) >= p_def at every point**; "
+            "the bullets say where each falls short.")
+
+
+def tradeoff_section(sweep, plants):
+    """The subsection on the safety-efficiency trade-off over p_def, one block per sweep run (scenario and plant): the
+    one-sentence answer, the sweep table, the tracking bullets and the trade-off figure."""
+    parts = ["### Safety-efficiency trade-off over p_def", "",
+             f"{sweep.get('rollouts')} rollouts per point (nominal and CSM: the main run's rollouts), under the "
+             "velocity-only human (the stress case) and the humans who answer the gap, side by side. Left panel of "
+             "each figure: does the delivered P(step) track p_def; right: what it costs in distance.", ""]
+    for res in sweep.get("runs"):
+        scenario, plant = res["scenario"], res["plant"]
+        parts += [f"#### {scenario}, plant `{plant}`", "", sweep_answer(plant, res, plants), "",
+                  table(SWEEP_HEADER, sweep_rows(res)), "",
+                  "Does P(step) track p_def?", "", *sweep_tracks(res), "",
+                  figure(config.FIGURES / "montecarlo_sweep" / f"tradeoff_{scenario}_{plant}.png",
+                         f"trade-off, {scenario}, {plant}"), ""]
+    return parts
 
 
 def at_limit_text(m):

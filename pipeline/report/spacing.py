@@ -30,8 +30,47 @@ def answer(m):
             f"interval [{fmt(lo, 3)}, {fmt(hi, 3)}] ({level} resamples of the runs) includes 0.")
 
 
-def section_spacing(sp, spm):
-    """``sp``: models/spacing.json, ``spm``: reports/metrics/spacing.json (:class:`pipeline.report.format.Metrics`)."""
+def horizon_text(sp, dt, N, pade_order=2):
+    """How much of the pooled model's gap response a prediction of ``N`` steps sees (:meth:`DiscreteHuman.error_step`)."""
+    from pipeline.hv.spacing import HumanModel
+
+    model = HumanModel.from_dict(sp.get("pooled")["model"], sp.get("form")).discretise(dt, pade_order)
+    three = int(round(3.0 / dt))
+    r = 10.0 * model.error_step(max(N, three) + 1)
+    return (f"Within the MPC's horizon (N T = {fmt(N * dt, 1)} s) the pooled model's answer to a spacing error of 10 m "
+            f"held from the start is {fmt(r[N], 3)} m/s of HV velocity ({fmt(r[three], 2)} m/s after 3 s): the "
+            "reaction delay and the lag leave a prediction of one horizon little of it to see (the controller that "
+            "predicts it, `gp_ar1_gap`, is in the Monte-Carlo tables).")
+
+
+def gp_on_top(plants, gp):
+    """The GP on top of the pooled spacing model against the one on eq. (11), one step ahead on the test runs.
+
+    ``plants``: models/plants/summary.json (``spacing_one_step``, written when a gap plant is trained);
+    ``gp``: reports/metrics/gp.json (:class:`Metrics`).  Empty when no gap plant was trained."""
+    one = plants.data.get("spacing_one_step") or {} if plants is not None else {}
+    rows = []
+    for name, r in one.items():
+        if not r.get("mean"):      # no test run with positions
+            continue
+        v, m = r["gp"], r["mean"]
+        rows.append([f"`{name}` ({v})", fmt(m["rmse_model"], 3), fmt(m["rmse_model_gp"], 3), fmt(m["coverage_2sigma"], 3),
+                     fmt(gp.get(v, "rmse_arx_mean"), 3), fmt(gp.get(v, "rmse_arx_gp_mean"), 3),
+                     fmt(gp.get(v, "coverage_2sigma_mean"), 3)])
+    if not rows:
+        return []
+    return ["The GP on top of each model (eq. 10 with the model's free run as the nominal velocity; the spacing "
+            "model's GPs are the Monte-Carlo gap plant's and the gap-predicting controller's, trained by "
+            "`plant_models` on the train runs), one-step hold-out RMSE (m/s) and 2-sigma coverage on the test runs "
+            "(eq. 9b, the protocol of the ARX+GP table below):", "",
+            table(["GP", "spacing model alone (free run)", "spacing model + GP", "coverage",
+                   "eq. (11) alone (free run)", "eq. (11) + GP", "coverage"], rows), ""]
+
+
+def section_spacing(sp, spm, dt=None, N=None, pade_order=2, plants=None, gp=None):
+    """``sp``: models/spacing.json, ``spm``: reports/metrics/spacing.json (:class:`pipeline.report.format.Metrics`);
+    ``dt`` and ``N`` (sample time and MPC horizon) add :func:`horizon_text`; ``plants`` (models/plants/summary.json)
+    and ``gp`` (reports/metrics/gp.json) add :func:`gp_on_top`."""
     head = ["## Does the human answer to the gap?", ""]
     skipped = spm.get("velocity_only")
     note = ([f"Datasets without positions keep the velocity-only model: "
@@ -68,6 +107,8 @@ def section_spacing(sp, spm):
         table(["run", "driver"] + [label for _, label in present], run_rows), "",
         *note,
         figure(config.SPACING_FIGURE, f"free-run gap on {spm.get('figure_run')}"), "",
+        *gp_on_top(plants, gp),
+        *([horizon_text(sp, dt, N, pade_order), ""] if dt is not None else []),
         "The closed-loop tables below (Tables 1-3, the published protocol) use the velocity-only human of eq. (13); "
         "the Monte-Carlo tables name each plant's human (velocity only, or answering the gap).",
     ])

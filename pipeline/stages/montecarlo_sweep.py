@@ -1,7 +1,7 @@
-"""Stage ``montecarlo_sweep``: GP-MPC over ``sweep.p_def`` on one scenario and plant,
-beside the nominal and CSM points of ``montecarlo``: the safety-efficiency
-trade-off (``reports/metrics/montecarlo_sweep.json``, ``tradeoff.png``); one
-MLflow parent run with a child per controller x p_def.
+"""Stage ``montecarlo_sweep``: GP-MPC over ``sweep.p_def`` at each entry of ``sweep.runs`` (a scenario, a plant and
+the controllers swept there), beside the nominal and CSM points of ``montecarlo``: the safety-efficiency trade-off
+under a human who never answers the gap and under one who does (``reports/metrics/montecarlo_sweep.json``,
+``tradeoff_<scenario>_<plant>.png``); one MLflow parent run with a child per scenario x plant x controller x p_def.
 """
 
 import json
@@ -30,36 +30,52 @@ def main(params):
     mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
     sw = mc["sweep"]
-    scenario, plant = sw["scenario"], sw["plant"]
+    swept = sweep_runs(sw)
     main_metrics = json.loads(config.MONTECARLO_METRICS.read_text())["results"]
-    try:
-        others = {c: main_metrics[scenario][plant][c] for c in ("nominal", "csm") if c in mc["controllers"]}
-    except KeyError:
-        raise PipelineError(f"{config.MONTECARLO_METRICS}: no {scenario}/{plant} results; montecarlo.sweep must "
-                            "name a scenario and plant of montecarlo.scenarios / montecarlo.plants") from None
-    names = sw["controllers"]
-    tasks = [t for name in names for p_def in sw["p_def"]
+    others = {}
+    for scenario, plant, _ in swept:
+        try:
+            others[scenario, plant] = {c: main_metrics[scenario][plant][c] for c in ("nominal", "csm")
+                                       if c in mc["controllers"]}
+        except KeyError:
+            raise PipelineError(f"{config.MONTECARLO_METRICS}: no {scenario}/{plant} results; montecarlo.sweep.runs "
+                                "must name scenarios and plants of montecarlo.scenarios / montecarlo.plants") from None
+    tasks = [t for scenario, plant, names in swept for name in names for p_def in sw["p_def"]
              for t in make_tasks(settings, scenario, plant, name, sw["rollouts"], p_def)]
-    path = config.FIGURES / "montecarlo_sweep" / "tradeoff.png"
+    fig_dir = config.FIGURES / "montecarlo_sweep"
+    paths = {(scenario, plant): fig_dir / f"tradeoff_{scenario}_{plant}.png" for scenario, plant, _ in swept}
     with Staged() as out:
         c = run_collect(tasks, out.path(config.MONTECARLO_SWEEP_ROWS), settings.closed_loop.steps, settings.workers,
                         settings.backend, budget=settings.budget(), desc="p_def sweep", scheduler=settings.scheduler)
-        curves = {name: {f"{p_def:g}": summarise_group(g, settings)
-                         for p_def, g in c.frame[c.frame.controller == name].groupby("p_def", sort=True)}
-                  for name in names}
-        metrics = {"scenario": scenario, "plant": plant, "rollouts": sw["rollouts"], "gp": curves.get("gp", {}),
-                   "curves": curves, "others": others, "wall_seconds": c.seconds,
+        runs = []
+        for scenario, plant, names in swept:
+            rows = c.frame[(c.frame.scenario == scenario) & (c.frame.plant == plant)]
+            curves = {name: {f"{p_def:g}": summarise_group(g, settings)
+                             for p_def, g in rows[rows.controller == name].groupby("p_def", sort=True)}
+                      for name in names}
+            runs.append({"scenario": scenario, "plant": plant, "curves": curves, "others": others[scenario, plant]})
+            plots.save(plots.tradeoff(curves, others[scenario, plant], title=f"{scenario}, plant {plant}: p_def sweep"),
+                       out.path(paths[scenario, plant]))
+        metrics = {"rollouts": sw["rollouts"], "p_def": list(sw["p_def"]), "runs": runs, "wall_seconds": c.seconds,
                    "rollouts_per_second": len(c.frame) / c.seconds, "memory": c.memory}
-        plots.save(plots.tradeoff(curves, others, title=f"{scenario}, plant {plant}: p_def sweep"), out.path(path))
         out.json(config.MONTECARLO_SWEEP_METRICS, metrics)
-    kids = [child for name, by_p in curves.items() for p_def, m in by_p.items()
-            for child in children({scenario: {plant: {f"{name}@p_def={p_def}": m}}}, "montecarlo_sweep")]
+    kids = [child for r in runs for name, by_p in r["curves"].items() for p_def, m in by_p.items()
+            for child in children({r["scenario"]: {r["plant"]: {f"{name}@p_def={p_def}": m}}}, "montecarlo_sweep")]
     mlruns.log_run(experiment=EXPERIMENT, run_name="montecarlo-sweep",
                      params={"sweep": sw, "dataset": config.section(params, "data", "dataset")},
                      metrics={"rollouts_total": len(c.frame), "rollouts_per_second": metrics["rollouts_per_second"],
                               "wall_seconds": c.seconds},
-                     artifacts=[config.MONTECARLO_SWEEP_METRICS, path], tags={"stage": "montecarlo_sweep"},
+                     artifacts=[config.MONTECARLO_SWEEP_METRICS, *paths.values()], tags={"stage": "montecarlo_sweep"},
                      source=SOURCE, entry_point="montecarlo_sweep", start_time=started, children=kids,
-                     view=mc_view("sweep", "p_def sweep: one row per controller x p_def",
-                                  "tags.stage = 'montecarlo_sweep' and tags.configuration = 'true'", "controller"))
+                     view=mc_view("sweep", "p_def sweep: one row per scenario x plant x controller x p_def",
+                                  "tags.stage = 'montecarlo_sweep' and tags.configuration = 'true'", "plant"))
     return metrics
+
+
+def sweep_runs(sw):
+    """``[(scenario, plant, [controllers])]`` of ``montecarlo.sweep.runs``: where to sweep and what."""
+    try:
+        return [(r["scenario"], r["plant"], list(r["controllers"])) for r in sw["runs"]]
+    except (KeyError, TypeError):
+        raise PipelineError("params.yaml: montecarlo.sweep.runs must be a list of {scenario, plant, controllers}") \
+            from None

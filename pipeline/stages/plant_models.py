@@ -19,6 +19,15 @@
     train runs, and each driver's spacing model with a GP on that driver's runs; ``arx.json``
     also holds the spacing input (``s``, ``g0``, ``h``).  Written when a ``montecarlo.plants``
     entry uses them and some run has positions.
+``own_gap/controller`` and ``lodo_gap/<driver>/controller``
+    the models of a controller whose prediction answers the gap (an ``mpc.variants`` entry with
+    ``spacing_prediction: true``): the pooled spacing model with a ``mismatch_gp.controller`` GP on
+    its discrepancies of the train runs, and, facing driver d, the spacing model fitted to the other
+    drivers (``identify_spacing``'s leave-one-driver-out fit) with a GP on their runs.
+``summary.json``
+    the models, their training sets, the grids' errors and, for the pooled spacing model's GPs,
+    their one-step hold-out scores on the test runs (``spacing_one_step``, eq. 9b as ``train_gp``
+    scores the ARX+GP).
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
@@ -55,6 +64,7 @@ from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, load_
 from pipeline.common.atomic import Staged
 from pipeline.common.errors import PipelineError
 from pipeline.gp.discrepancy import discrepancy_frame
+from pipeline.gp.evaluate import holdout_one_step
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate_within
 from pipeline.gp.residuals import ar1, standardised_residuals
@@ -168,6 +178,8 @@ def train_job(job):
         gp, est = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
         out = {"gp": gp, "estimate": est}
         form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
+        if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model
+            out["holdout"] = holdout_one_step(frame, gp)
         if name.endswith("/controller"):
             out["ar1"] = ar1(list(standardised_residuals(frame, gp).values()))
         elif form["form"] == "grid":
@@ -220,9 +232,12 @@ def main(params):
         placed = with_positions(runs)[0]   # (a run without positions has no gap to answer)
         if "own_gap" in used:
             jobs.append(Job("own_gap", placed, "spacing:pooled", variants["plant"], False))
+            jobs.append(Job("own_gap/controller", placed, "spacing:pooled", variants["controller"], False))
         if "lodo_gap" in used and len(drivers) > 1:
             jobs += [Job(f"lodo_gap/{d}", placed[placed.driver == d], f"spacing:driver:{d}", variants["plant"], True)
                      for d in drivers if d in gap_drivers]
+            jobs += [Job(f"lodo_gap/{d}/controller", placed[~placed.driver.isin(held[d])], f"spacing:without:{d}",
+                         variants["controller"], True) for d in drivers if d in gap_drivers and held[d][0] == d]
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     residuals = {"lodo": {}}
     form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
@@ -246,8 +261,9 @@ def main(params):
     warm = None
     if steps and any(len(h) > 1 for h in held.values()):
         warm = (load_gp(variants["controller"]), int(steps))
-    tasks = [replace(jobs[k], params=params, warm=warm if jobs[k].name.endswith("/controller")
-                     and len(held[jobs[k].name.split("/")[1]]) > 1 else None) for k in order]
+    tasks = [replace(jobs[k], params=params, warm=warm if jobs[k].name.startswith("lodo/")
+                     and jobs[k].name.endswith("/controller") and len(held[jobs[k].name.split("/")[1]]) > 1 else None)
+             for k in order]
     with Staged() as out:
         done = {}
         for n, result in progress(map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
@@ -261,30 +277,36 @@ def main(params):
             directory = PLANTS / name
             if source.startswith("spacing:"):
                 model = hv_model(source, params)[2]
-                entry = {"c": list(model.arx.c), "b": list(model.arx.b)}
-                out.json(directory / "arx.json", {"source": source, **entry, "s": list(model.s), "g0": model.g0,
-                                                  "h": model.h})
+                arx_json = {"source": source, "c": list(model.arx.c), "b": list(model.arx.b), "s": list(model.s),
+                            "g0": model.g0, "h": model.h}
             else:
                 entry = arx_entry(arx_data, source)
-                out.json(directory / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]})
+                arx_json = {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]}
+            out.json(directory / "arx.json", arx_json)
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
                                        "n_available": est.n_available,
                                        "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise}
+            if "holdout" in result:   # the spacing model + GP, one step ahead on the test runs (eq. 9b)
+                summary.setdefault("spacing_one_step", {})[name] = {"gp": variant, **result["holdout"]}
             if "grid" in result:
                 grid, err = result["grid"]
                 grid.save(out.path(directory / "grid.npz"))
                 summary["grids"][name] = err.to_dict()
-            if name.endswith("/controller"):   # the fold's controller learnt its residual model from its drivers
+            if name == "own_gap/controller":    # the gap-predicting controller's residual model
+                residuals.setdefault("gap", {"lodo": {}})["pooled"] = result["ar1"]
+            elif name.endswith("/controller"):   # the fold's controller learnt its residual model from its drivers
+                family, d = name.split("/")[:2]           # lodo or lodo_gap, and the fold's first driver
                 fold_ar1 = result["ar1"]
-                for other in held[name.split("/")[1]][1:]:   # the fold's other drivers get the same controller
-                    twin = PLANTS / f"lodo/{other}/controller"
-                    out.json(twin / "arx.json", {"source": f"without:{other}", "c": entry["c"], "b": entry["b"],
-                                                 "tf": entry["tf"]})
-                    gp.save_to(out.path(twin / "portable.npz"), out.path(twin / "portable.json"))
-                    summary["models"][f"lodo/{other}/controller"] = {**summary["models"][name], "same_as": name}
-                    residuals["lodo"][other] = fold_ar1
-                residuals["lodo"][name.split("/")[1]] = fold_ar1
+                into = residuals["lodo"] if family == "lodo" else residuals.setdefault("gap", {"lodo": {}})["lodo"]
+                prefix = "without:" if family == "lodo" else "spacing:without:"
+                for other in held[d][1:]:   # the fold's other drivers get the same controller
+                    twin = f"{family}/{other}/controller"
+                    out.json(PLANTS / twin / "arx.json", {**arx_json, "source": f"{prefix}{other}"})
+                    gp.save_to(out.path(PLANTS / twin / "portable.npz"), out.path(PLANTS / twin / "portable.json"))
+                    summary["models"][twin] = {**summary["models"][name], "same_as": name}
+                    into[other] = fold_ar1
+                into[d] = fold_ar1
         plant_gp = config.section(params, "mpc", "plant_gp")
         own_gp = load_gp(plant_gp)
         source = config.section(params, "hv_model", "arx_source")

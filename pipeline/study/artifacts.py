@@ -36,7 +36,8 @@ def load_arx(source):
 def load_spacing(source, dt, pade_order=2):
     """A spacing model of ``models/spacing.json`` (:class:`pipeline.hv.spacing.DiscreteHuman`).
 
-    ``source``: ``spacing:pooled`` or ``spacing:driver:NAME`` (that driver's fit on all its runs).
+    ``source``: ``spacing:pooled``, ``spacing:driver:NAME`` (that driver's fit on all its runs) or
+    ``spacing:without:NAME`` (the leave-one-driver-out fit of NAME's fold: the other drivers' runs).
     """
     from pipeline.hv.spacing import HumanModel
 
@@ -51,9 +52,12 @@ def load_spacing(source, dt, pade_order=2):
         fit = data["pooled"]
     elif name.startswith("driver:") and name[7:] in data["drivers"]:
         fit = data["drivers"][name[7:]]
+    elif name.startswith("without:") and name[8:] in data.get("leave_one_driver_out", {}):
+        fit = data["leave_one_driver_out"][name[8:]]
     else:
-        raise PipelineError(f"spacing model {source!r}: {config.SPACING_JSON} has spacing:pooled and "
-                            + ", ".join(f"spacing:driver:{d}" for d in sorted(data["drivers"])))
+        raise PipelineError(f"spacing model {source!r}: {config.SPACING_JSON} has spacing:pooled, "
+                            + ", ".join(f"spacing:driver:{d}" for d in sorted(data["drivers"]))
+                            + "".join(f", spacing:without:{d}" for d in sorted(data.get("leave_one_driver_out", {}))))
     return HumanModel.from_dict(fit["model"], data["form"]).discretise(dt, pade_order)
 
 

@@ -128,7 +128,8 @@ class ClosedLoop:
 
         A variant's ``residual_rho: estimated`` is the AR(1) coefficient of the controller's own residual model
         (``models/plants/residuals.json``): pooled, or, for the leave-one-driver-out fold of ``fold``, the fit on
-        the other drivers' runs only.
+        the other drivers' runs only; for a variant with ``spacing_prediction`` (kept in the overrides: it names
+        the controller's model, not a setting) the residuals of its spacing model's GP (``gap``).
         """
         if name in KINDS:
             return name, {}
@@ -145,7 +146,12 @@ class ClosedLoop:
                 raise PipelineError(f"{path}: missing; run `dvc repro plant_models` (mpc.variants.{name} estimates "
                                     "its rho)")
             res = json.loads(path.read_text())
-            fit = res["lodo"].get(fold) if fold is not None else res["pooled"]
+            if v.get("spacing_prediction"):
+                if "gap" not in res:
+                    raise PipelineError(f"{path}: no residual model of a gap-predicting controller (mpc.variants."
+                                        f"{name}); run `dvc repro plant_models` with a gap plant in montecarlo.plants")
+                res = res["gap"]
+            fit = res["lodo"].get(fold) if fold is not None else res.get("pooled")
             if fit is None:
                 raise PipelineError(f"{path}: no residual model of the fold {fold!r}")
             v["residual_rho"] = float(fit["rho"])

@@ -394,8 +394,10 @@ class QPController:
 
 
 def _convexified(H, C, h_min):
-    """``H + C`` if positive definite (Weyl's bound, else a Cholesky test), otherwise ``H + C + tau I`` with
-    the smallest eigenvalue lifted to ``0.1 h_min``; ``None`` when ``C`` is zero."""
+    """``H + C`` if positive definite (Weyl's bound, else a Cholesky test), otherwise ``H + C`` with its
+    eigenvalues below ``0.1 h_min`` raised to it (the directions of positive curvature keep their Newton step;
+    a shift of the whole spectrum would shorten every step and make the iteration linear); ``None`` when ``C``
+    is zero."""
     norm_c = np.sqrt(np.sum(C * C))
     if norm_c == 0.0:
         return None
@@ -406,8 +408,8 @@ def _convexified(H, C, h_min):
         np.linalg.cholesky(W)
         return W
     except np.linalg.LinAlgError:
-        lam_min = np.linalg.eigvalsh(W)[0]
-        return W + (0.1 * h_min - lam_min) * np.eye(len(W))
+        lam, V = np.linalg.eigh(W)
+        return (V * np.maximum(lam, 0.1 * h_min)) @ V.T
 
 
 def _inverse_from_cholesky(L):

@@ -176,6 +176,9 @@ class Problem:
         self.soft_b = slice(nx + N * na, nx + ng)
         self.AsoftT = np.ascontiguousarray(self.Ax[self.soft].T)
         self.delta_margin = np.full((1, 1), s.delta)
+        self.WmR = self.Wm          # m @ WmR = [f, offsets, the GP inputs' measurement terms]: one product per step
         if kind != "csm":
             self.RaX, self.RaM = np.ascontiguousarray(self.Ra[:nx]), np.ascontiguousarray(self.Ra[nx:])
+            self.WmR = np.ascontiguousarray(np.concatenate([self.Wm, self.RaM], axis=1))
+        self.nfo = 2 * nx + ng      # columns of f and the offsets in m @ WmR
         self.h_min = float(np.linalg.eigvalsh(self.H)[0])

@@ -153,6 +153,20 @@ def solved(x, g, grad, ax, rows_used, lo_used, base, Ax_hv, mu, lin_ax, lin_grad
 
 
 @njit(cache=True)
+def check(x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_grad, lin_hess, curved, tol, tol_r, nx):
+    """:func:`linearise` at the QP solutions ``x`` and :func:`solved` there, in one call (the SQP's test after each QP).
+
+    ``A`` (B, ng, nx) and ``lo`` (B, nx + ng) are the QP's rows and DAQP's lower bounds, the HV rows from ``hv0``.
+    Returns ``(done, ax, g, grad, hess, rows, cb)``."""
+    N = Ax_hv.shape[0]
+    ax = rows_times(x, RaX)
+    g, grad, hess, rows, cb = linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw)
+    done = solved(x, g, grad, ax, A[:, hv0:hv0 + N], lo[:, nx + hv0:nx + hv0 + N], base, Ax_hv, mu, lin_ax, lin_grad,
+                  lin_hess, curved, RaX, T, tol, tol_r)
+    return done, ax, g, grad, hess, rows, cb
+
+
+@njit(cache=True)
 def curvature(hess, mu, RaX, T):
     """``sum_i mu_i nabla^2_x (-c_i) = T sum_j kappa_j RaX_j hess_j RaX_j^T`` (B, nx, nx), ``kappa_j = sum_{i>=j} mu_i``."""
     B, N = mu.shape

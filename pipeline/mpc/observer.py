@@ -57,8 +57,11 @@ class ARXObserver:
             new = self.arx.step(vh, vl)
         else:
             new = recursion(self.arx.c, self.arx.b, vh, vl, self.spacing.s, e)
-        self.states = np.column_stack([np.reshape(new, -1), h[:, :4]])
-        return self.states
+        states = np.empty_like(h)
+        states[:, 0] = new
+        states[:, 1:] = h[:, :4]
+        self.states = states
+        return states
 
 
 class SpacingHistory:

@@ -49,13 +49,13 @@ from pipeline.gp.kernels import se_gp
 from pipeline.mpc import chance
 from pipeline.mpc.condense import Problem
 from pipeline.mpc.linearise import (
+    check,
     curvature,
     first_qp,
     linearise,
     merit,
     rows_times,
     soft_violation,
-    solved,
 )
 from pipeline.mpc.observer import PredictionStart
 
@@ -175,9 +175,10 @@ class QPController:
         self.effective = m
         mv = m.vector
         self._plan_of = self._prev
-        fo = rows_times(mv, P.Wm)
+        fo = rows_times(mv, P.WmR)
         f = fo[:, :P.nx]
-        offs = fo[:, P.nx:]
+        offs = fo[:, P.nx:P.nfo]
+        self._aM = np.ascontiguousarray(fo[:, P.nfo:])   # the GP inputs' measurement terms (GP-MPC)
         lo = P.lo0 - offs
         hi = P.hi0 - offs
         x = np.empty((B, P.nx))
@@ -219,7 +220,7 @@ class QPController:
         if self._A_buf is None:
             self._A_buf = np.repeat(P.Ax[None], B, axis=0)
         A = self._A_buf
-        aM = rows_times(mv, P.RaM)
+        aM = self._aM
         ax = rows_times(self.plan, P.RaX)
         grad, hess, var_d, margin, base = first_qp(ax, aM, offs, self._Zs, self._w, self.gp.mean_constant, self._A,
                                                    self._prior, P.RaX, self._Ax_hv, s.T, self._gw, P.z,
@@ -312,13 +313,11 @@ class QPController:
             else:
                 def sub(arr):
                     return arr[todo]
-            xt = sub(x)
-            ax = rows_times(xt, P.RaX)
-            g, grad, hess, rows, cb = linearise(ax, sub(aM), self._Zs, self._w, self.gp.mean_constant, P.RaX,
-                                                self._Ax_hv, s.T, self._gw)
-            done = solved(xt, g, grad, ax, sub(A)[:, P.hv], sub(lo)[:, hvb], sub(base), self._Ax_hv, sub(mu),
-                          sub(lin["ax"]), sub(lin["grad"]), sub(lin["hess"]), sub(lin["curved"]), P.RaX, s.T,
-                          s.qp_tol, self._tol_r) & sub(full)
+            done, ax, g, grad, hess, rows, cb = check(sub(x), sub(aM), self._Zs, self._w, self.gp.mean_constant, P.RaX,
+                                                      self._Ax_hv, s.T, self._gw, sub(A), P.hv.start, sub(lo), sub(base),
+                                                      sub(mu), sub(lin["ax"]), sub(lin["grad"]), sub(lin["hess"]),
+                                                      sub(lin["curved"]), s.qp_tol, self._tol_r, P.nx)
+            done &= sub(full)
             if done.all():
                 done_all[todo] = True
                 break

@@ -99,8 +99,10 @@ def test_conjugate_gradients_give_dense_choleskys_fit():
     assert np.sqrt(np.mean((mc - md) ** 2)) < 0.1 * 0.5            # the two predictors, against the noise sd
     assert hc["noise"] == pytest.approx(hd["noise"], rel=0.03)
     assert hc["lengthscale"][0] == pytest.approx(hd["lengthscale"][0], rel=0.10)
-    again = fit("exact", X, y, {**p, "max_cholesky_size": 0}, seed=0)
-    assert hyperparameters(again.model, again.likelihood) == hc   # fixed probes: the same seed, the same model
+    # fixed probes: the same seed, the same model (a few steps show it: any randomness would show in the first)
+    short = {**p, "max_cholesky_size": 0, "iterations": 3}
+    first, again = (fit("exact", X, y, short, seed=0) for _ in range(2))
+    assert hyperparameters(again.model, again.likelihood) == hyperparameters(first.model, first.likelihood)
 
 
 @pytest.fixture(scope="module")

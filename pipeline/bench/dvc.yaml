@@ -56,6 +56,7 @@ stages:
       - sample_time
       - hv_model.arx_source
       - mpc
+      - montecarlo.controllers
     metrics:
       - reports/metrics/bench_mpc.json:
           cache: false
@@ -63,6 +64,7 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/plants
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/bench/__init__.py
@@ -73,14 +75,19 @@ stages:
       - pipeline/common/atomic.py
       - pipeline/common/config.py
       - pipeline/common/errors.py
+      - pipeline/common/peak.py
       - pipeline/common/progress.py
       - pipeline/gp/__init__.py
       - pipeline/gp/kernels.py
+      - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
+      - pipeline/montecarlo/__init__.py
+      - pipeline/montecarlo/plants.py
+      - pipeline/montecarlo/settings.py
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py

@@ -59,7 +59,11 @@ def section_bench(bench):
         f"p99 <= {t.get('gp_p99_ms')} ms ({'met' if t.get('gp_p99_met') else 'missed'}); nominal and CSM median <= "
         f"{t.get('nominal_median_ms')} ms ({'met' if t.get('nominal_median_met') and t.get('csm_median_met') else 'missed'}); "
         f"median control difference <= {t.get('control_difference_median')} m/s^2 "
-        f"({'met' if t.get('control_difference_met') else 'missed'})."])
+        f"({'met' if t.get('control_difference_met') else 'missed'})"
+        + (f"; every GP-MPC of the Monte Carlo ({', '.join(t.get('every_gp_controller'))}) median "
+           f"{'met' if t.get('every_gp_controller_median_met') else 'missed'}, p99 "
+           f"{'met' if t.get('every_gp_controller_p99_met') else 'missed'}" if "every_gp_controller" in t else "")
+        + "."])
 
 
 def section_throughput(bench, scale):

@@ -9,6 +9,10 @@ exact GP shares the caches, is reported too).  On the same recorded states
 the CasADi IPOPT controller is solved from the same plan and its first
 control compared with the QP engine's (largest and median difference).
 
+The Monte Carlo's variants of the GP-MPC (the ``mpc.variants`` in ``montecarlo.controllers``: ``gp_ar1``,
+``gp_ar1_tail``, ``gp_ar1_gap``, each with its own models) are timed the same way on their own closed loops
+against the same plant.
+
 References, timed in the same run: the CasADi ``sqp`` and ``ipopt`` paths of
 the GP-MPC (closed loops), the GP-MPC with the variance in the decision
 variables (``variance: symbolic``), the published code's formulation
@@ -30,6 +34,8 @@ from pipeline.common.progress import progress
 from pipeline.mpc.engine import make_controller, run_one
 from pipeline.mpc.measurement import Measurements
 from pipeline.mpc.plant import Plant
+from pipeline.gp.portable import PortableGP
+from pipeline.montecarlo.plants import gap_controller
 from pipeline.study.artifacts import load_gp
 from pipeline.study.control import ClosedLoop
 
@@ -82,10 +88,13 @@ def main(params):
            "machine": {"python": platform.python_version(), "processor": platform.processor() or platform.machine()},
            "controllers": {}}
 
-    def closed_loop(kind, keep=False, **overrides):
+    def closed_loop(kind, keep=False, model=None, **overrides):
         s = cl.settings(kind=kind, profile=PROFILE, **overrides)
         t0 = time.perf_counter()
-        ctrl = make_controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
+        if model is None:
+            ctrl = make_controller(kind, s, arx=arx, gp=sparse if kind == "gp" else None)
+        else:   # a Monte-Carlo variant's own models (pipeline.montecarlo.plants.HVModel)
+            ctrl = make_controller(kind, s, arx=model.arx(), gp=PortableGP.load(model.gp_dir), spacing=model.spacing())
         build = time.perf_counter() - t0
         p_av, p_h = cl.initial_state(s.n_av)
         rec = run_one(ctrl, Plant(arx, plant_gp, s.T, p_av, p_h, options=cl.plant_options(PROFILE)), segments,
@@ -104,6 +113,14 @@ def main(params):
         replay = replay_times(ctrl, rec["measurements"], b["repeats"])
         out["controllers"][kind] = {**_summary(replay), **outcome, "in_loop": _summary(rec["solve_s"]),
                                     **control_differences(kind, cl, rec, arx, sparse)}
+    # the Monte Carlo's other controllers (mpc.variants named in montecarlo.controllers), on the same plant
+    variants = [v for v in config.section(params, "montecarlo", "controllers") if v in p.get("variants", {})]
+    for name in variants:
+        kind, overrides = cl.variant(name)
+        model = gap_controller(None) if overrides.pop("spacing_prediction", False) else None
+        ctrl, rec, outcome = closed_loop(kind, keep=True, model=model, solver="qp", **overrides)
+        replay = replay_times(ctrl, rec["measurements"], b["repeats"])
+        out["controllers"][name] = {**_summary(replay), **outcome, "in_loop": _summary(rec["solve_s"])}
     for name, kind, overrides in (("gp_sqp", "gp", {"solver": "sqp"}), ("gp_ipopt", "gp", {"solver": "ipopt"}),
                                   ("gp_symbolic_variance", "gp", {"solver": "sqp", "variance": "symbolic"}),
                                   ("nominal_ipopt", "nominal", {"solver": "ipopt"})):
@@ -138,7 +155,11 @@ def main(params):
                       "nominal_median_met": c["nominal"]["median_ms"] <= TARGETS["nominal_median_ms"],
                       "csm_median_met": c["csm"]["median_ms"] <= TARGETS["csm_median_ms"],
                       "control_difference_met": all(c[k]["median_abs_control_difference_to_ipopt"]
-                                                    <= TARGETS["control_difference_median"] for k in ("gp", "nominal", "csm"))}
+                                                    <= TARGETS["control_difference_median"] for k in ("gp", "nominal", "csm")),
+                      "every_gp_controller": ["gp"] + variants,
+                      "every_gp_controller_median_met": all(c[k]["median_ms"] <= TARGETS["gp_median_ms"]
+                                                            for k in ["gp"] + variants),
+                      "every_gp_controller_p99_met": all(c[k]["p99_ms"] <= TARGETS["gp_p99_ms"] for k in ["gp"] + variants)}
     write_json(config.BENCH_MPC, out)
     print(f"bench-mpc: controller call median (p99) gp {gp_med:.3f} ({c['gp']['p99_ms']:.3f}) ms, nominal "
           f"{c['nominal']['median_ms']:.3f} ms, csm {c['csm']['median_ms']:.3f} ms; reference "

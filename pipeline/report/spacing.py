@@ -39,7 +39,7 @@ def horizon_text(sp, dt, N, pade_order=2):
     r = 10.0 * model.error_step(max(N, three) + 1)
     return (f"Within the MPC's horizon (N T = {fmt(N * dt, 1)} s) the pooled model's answer to a spacing error of 10 m "
             f"held from the start is {fmt(r[N], 3)} m/s of HV velocity ({fmt(r[three], 2)} m/s after 3 s): the "
-            "reaction delay and the lag leave one horizon little of a *new* error's answer to see (a few centimetres "
+            "reaction delay and the lag leave one horizon little of a *new* error's answer to see (centimetres at most "
             "of position). What a controller that knows the response (`gp_ar1_gap` in the Monte-Carlo tables) gains "
             "comes from where its prediction starts, its own filter of the human carrying the answer to the gaps "
             "already driven, and from its GP, which learns the spacing model's smaller discrepancies (the table above).")

@@ -566,6 +566,9 @@ stages:
       - discretise.pade_order
     outs:
       - models/plants
+    metrics:
+      - reports/metrics/plant_models.json:
+          cache: false
     deps:
       - data_processed/runs.parquet
       - data_processed/discrepancy.parquet
@@ -953,7 +956,7 @@ stages:
     deps:
       - models/spacing.json
       - reports/metrics/spacing.json
-      - models/plants
+      - reports/metrics/plant_models.json
       - reports/data_quality.json
       - models/transfer_function.json
       - models/arx.json

@@ -236,3 +236,21 @@ def test_grid_spacing_is_halved_until_the_interpolation_error_is_within_toleranc
     assert err.spacing == 0.5 and err.mean_max_abs == half.mean_max_abs and err.mean_max_abs <= tol
     assert tabulate_within(exact, spacing=1.0, tolerance=None)[1].spacing == 1.0
     assert tabulate_within(exact, spacing=1.0, tolerance=0.0, halvings=1)[1].spacing == 0.5   # at most `halvings`
+
+
+def test_compiled_positive_definite_test_agrees_with_lapack():
+    from pipeline.mpc.linearise import positive_definite
+
+    rng = np.random.default_rng(11)
+    verdicts = []
+    for _ in range(200):
+        M = rng.normal(size=(20, 20))
+        W = M @ M.T + rng.uniform(-3.0, 3.0) * np.eye(20)     # some definite, some not
+        try:
+            np.linalg.cholesky(W)
+            lapack = True
+        except np.linalg.LinAlgError:
+            lapack = False
+        verdicts.append(lapack)
+        assert positive_definite(W) == lapack
+    assert 0 < sum(verdicts) < len(verdicts)     # both kinds were met

@@ -76,6 +76,7 @@ def test_benchmark_report_tabulates_the_benchmark_metrics(work):
     ("report", "reports/metrics/montecarlo_sweep.json", None),
     ("report", "reports/metrics/mpc_profiles.json", ("ladder",)),
     ("report", "reports/metrics/replay.json", None),
+    ("report", "reports/metrics/plant_models.json", None),
     ("bench_report", "reports/metrics/bench_mpc.json", None),
     ("bench_report", "reports/metrics/bench_montecarlo.json", ("workers",)),
     ("bench_report", "reports/metrics/bench_scale.json", ("peak_rss_main_mb",))])

@@ -255,6 +255,26 @@ def merit(X, aM, f, lo, base, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1
 
 
 @njit(cache=True)
+def positive_definite(W):
+    """Whether the symmetric ``W`` is positive definite: a Cholesky factorisation that meets no pivot <= 0."""
+    n = W.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = W[j, j]
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = np.sqrt(d)
+        for i in range(j + 1, n):
+            v = W[i, j]
+            for k in range(j):
+                v -= L[i, k] * L[j, k]
+            L[i, j] = v / L[j, j]
+    return True
+
+
+@njit(cache=True)
 def rows_times(X, W):
     """``X @ W`` computed row by row in a fixed order, so a row's result does not depend on the other rows
     (BLAS picks its kernels by shape, which can change the last bits with the batch size)."""

@@ -54,6 +54,7 @@ from pipeline.mpc.linearise import (
     first_qp,
     linearise,
     merit,
+    positive_definite,
     rows_times,
     soft_violation,
 )
@@ -305,6 +306,7 @@ class QPController:
         hvb = P.hvb
         done_all = np.zeros(len(x), dtype=bool)
         full = np.ones(len(x), dtype=bool)       # the last step was the QP's own solution (the KKT test applies)
+        phi_at = np.full(len(x), np.nan)         # the exact-penalty objective at x, once a line search computed it
         todo = np.flatnonzero(ok)
         while todo.size:
             if todo.size == len(x):
@@ -343,9 +345,14 @@ class QPController:
                 if status[b] <= 0:
                     ok[b] = False
                 mu[b] = np.maximum(-lam[hvb], 0.0)
-            # line search on the exact-penalty objective
+            # line search on the exact-penalty objective (its value at the current point is known once a line search
+            # ended there: the objective does not depend on the linearisation)
             x_old = x[tg]
-            phi0 = self._merit(x_old, tg, f, lo, base, aM)
+            known = ~np.isnan(phi_at[tg])
+            if known.all():
+                phi0 = phi_at[tg]
+            else:
+                phi0 = self._merit(x_old, tg, f, lo, base, aM)
             alpha = np.ones(len(tg))
             trial = xq
             phi = self._merit(trial, tg, f, lo, base, aM)
@@ -358,6 +365,7 @@ class QPController:
                 phi[worse] = self._merit(trial[worse], tg[worse], f, lo, base, aM)
                 worse = phi > phi0 + 1e-12 * np.abs(phi0)
             x[tg] = trial
+            phi_at[tg] = phi
             full[tg] = alpha == 1.0
             lin["ax"][tg], lin["grad"][tg], lin["hess"][tg], lin["curved"][tg] = ax[go], grad[go], hess[go], curved
             todo = tg[ok[tg]]
@@ -393,22 +401,16 @@ class QPController:
 
 
 def _convexified(H, C, h_min):
-    """``H + C`` if positive definite (Weyl's bound, else a Cholesky test), otherwise ``H + C`` with its
-    eigenvalues below ``0.1 h_min`` raised to it (the directions of positive curvature keep their Newton step;
-    a shift of the whole spectrum would shorten every step and make the iteration linear); ``None`` when ``C``
-    is zero."""
-    norm_c = np.sqrt(np.sum(C * C))
-    if norm_c == 0.0:
+    """``H + C`` if positive definite (a compiled Cholesky test), otherwise ``H + C`` with its eigenvalues below
+    ``0.1 h_min`` raised to it (the directions of positive curvature keep their Newton step; a shift of the whole
+    spectrum would shorten every step and make the iteration linear); ``None`` when ``C`` is zero."""
+    if not C.any():
         return None
     W = H + C
-    if norm_c < 0.9 * h_min:
+    if positive_definite(W):
         return W
-    try:
-        np.linalg.cholesky(W)
-        return W
-    except np.linalg.LinAlgError:
-        lam, V = np.linalg.eigh(W)
-        return (V * np.maximum(lam, 0.1 * h_min)) @ V.T
+    lam, V = np.linalg.eigh(W)
+    return (V * np.maximum(lam, 0.1 * h_min)) @ V.T
 
 
 def _inverse_from_cholesky(L):

@@ -48,7 +48,7 @@ def horizon_text(sp, dt, N, pade_order=2):
 def gp_on_top(plants, gp):
     """The GP on top of the pooled spacing model against the one on eq. (11), one step ahead on the test runs.
 
-    ``plants``: models/plants/summary.json (``spacing_one_step``, written when a gap plant is trained);
+    ``plants``: reports/metrics/plant_models.json (``spacing_one_step``, written when a gap plant is trained);
     ``gp``: reports/metrics/gp.json (:class:`Metrics`).  Empty when no gap plant was trained."""
     one = plants.data.get("spacing_one_step") or {} if plants is not None else {}
     rows = []
@@ -71,7 +71,7 @@ def gp_on_top(plants, gp):
 
 def section_spacing(sp, spm, dt=None, N=None, pade_order=2, plants=None, gp=None):
     """``sp``: models/spacing.json, ``spm``: reports/metrics/spacing.json (:class:`pipeline.report.format.Metrics`);
-    ``dt`` and ``N`` (sample time and MPC horizon) add :func:`horizon_text`; ``plants`` (models/plants/summary.json)
+    ``dt`` and ``N`` (sample time and MPC horizon) add :func:`horizon_text`; ``plants`` (reports/metrics/plant_models.json)
     and ``gp`` (reports/metrics/gp.json) add :func:`gp_on_top`."""
     head = ["## Does the human answer to the gap?", ""]
     skipped = spm.get("velocity_only")

@@ -25,9 +25,11 @@
     its discrepancies of the train runs, and, facing driver d, the spacing model fitted to the other
     drivers (``identify_spacing``'s leave-one-driver-out fit) with a GP on their runs.
 ``summary.json``
-    the models, their training sets, the grids' errors and, for the pooled spacing model's GPs,
-    their one-step hold-out scores on the test runs (``spacing_one_step``, eq. 9b as ``train_gp``
-    scores the ARX+GP).
+    the models, their training sets and the grids' errors.
+``reports/metrics/plant_models.json``
+    the stage's metrics: for the pooled spacing model's GPs, their one-step hold-out scores on the
+    test runs (``spacing_one_step``, eq. 9b as ``train_gp`` scores the ARX+GP), and the models'
+    training-set sizes and noise.
 ``own/``
     the controller's own HV model as the plant (``hv_model.arx_source`` and the
     ``mpc.plant_gp`` GP, referenced by ``gp_dir``).
@@ -239,6 +241,7 @@ def main(params):
             jobs += [Job(f"lodo_gap/{d}/controller", placed[~placed.driver.isin(held[d])], f"spacing:without:{d}",
                          variants["controller"], True) for d in drivers if d in gap_drivers and held[d][0] == d]
     summary = {"drivers": drivers, "models": {}, "grids": {}}
+    metrics = {}
     residuals = {"lodo": {}}
     form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
     # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
@@ -288,7 +291,7 @@ def main(params):
                                        "n_available": est.n_available,
                                        "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise}
             if "holdout" in result:   # the spacing model + GP, one step ahead on the test runs (eq. 9b)
-                summary.setdefault("spacing_one_step", {})[name] = {"gp": variant, **result["holdout"]}
+                metrics.setdefault("spacing_one_step", {})[name] = {"gp": variant, **result["holdout"]}
             if "grid" in result:
                 grid, err = result["grid"]
                 grid.save(out.path(directory / "grid.npz"))
@@ -333,4 +336,5 @@ def main(params):
         out.json(PLANTS / "residuals.json", residuals)
         out.json(PLANTS / "noise.json", summary["correlation"])
         out.json(PLANTS / "summary.json", summary)
+        out.json(config.PLANT_METRICS, {**metrics, "models": summary["models"], "correlation": summary["correlation"]})
     return summary

@@ -15,7 +15,6 @@ from pipeline.report.gp import section_gp
 from pipeline.report.identification import section_data, section_drivers, section_tf
 from pipeline.report.montecarlo import section_montecarlo
 from pipeline.report.spacing import section_spacing
-from pipeline.study.artifacts import PLANTS
 
 REPORT = config.REPORTS / "report.md"
 
@@ -36,7 +35,7 @@ def main(params):
         "`benchmarks.md` (`dvc repro pipeline/bench/dvc.yaml`).", "",
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_spacing(sp, spm, params["sample_time"], config.section(params, "mpc", "N"),
-                        config.section(params, "discretise", "pade_order"), Metrics(PLANTS / "summary.json"), gp), "",
+                        config.section(params, "discretise", "pade_order"), Metrics(config.PLANT_METRICS), gp), "",
         section_gp(gp, variants), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
         section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp), "",

@@ -24,6 +24,7 @@ of eq. (21)-(22) as printed (profile ``printed``), whatever ``mpc.profile`` sele
 
 import platform
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -53,7 +54,8 @@ def _summary(seconds):
 
 def replay_times(ctrl, measurements, repeats):
     """Per-step wall time (s) of ``ctrl.solve`` on the recorded ``measurements`` in order, median over repeats."""
-    batches = [Measurements.stack([m]) for m in measurements]
+    # as the plant gave them: a controller that measures spacing errors appends its own
+    batches = [Measurements.stack([replace(m, e_hist=None)]) for m in measurements]
     times = np.empty((repeats, len(batches)))
     for r in range(repeats):
         ctrl.reset(1)

@@ -23,7 +23,7 @@ def section_montecarlo(mc, sweep, settings, mcp):
         parts += scenario_table(mc, scenario, settings.plants, settings.controllers)
         answers += scenario_answers(res, scenario, settings.plants, settings.controllers, p_def)
     parts += chance_constraint_section(mc, mcp, answers)
-    parts += knowing_the_gap_section(res, settings, mc.get("calibration")["per"])
+    parts += knowing_the_gap_section(res, settings, p_def, mc.get("calibration")["per"])
     parts += tradeoff_section(sweep, settings.plants)
     return "\n".join(parts)
 
@@ -213,7 +213,7 @@ def human_of(plants, plant):
     return "answers the gap" if plants[plant]["model"] in GAP_MODELS else "never answers the gap"
 
 
-def knowing_the_gap_section(res, settings, cal=None, with_gap="gp_ar1_gap", without="gp_ar1"):
+def knowing_the_gap_section(res, settings, p_def, cal=None, with_gap="gp_ar1_gap", without="gp_ar1"):
     """Does a prediction that includes the spacing response help? ``with_gap`` against ``without`` (the same
     controller with the velocity-only prediction), per scenario and plant, with the RMSE of the HV position each
     predicts at the horizon's end from the calibration counts ``cal`` when kept; empty unless both ran."""
@@ -236,7 +236,7 @@ def knowing_the_gap_section(res, settings, cal=None, with_gap="gp_ar1_gap", with
                          ci(b["collision_rate"], 1, pct=True), fmt(a["distance_av1"]["value"], 1),
                          fmt(b["distance_av1"]["value"], 1), f"{rel:+.2f} %",
                          rmse_end(scenario, plant, without), rmse_end(scenario, plant, with_gap)])
-    answer = knowing_answer(res, settings, cal, with_gap, without)
+    answer = knowing_answer(res, settings, p_def, cal, with_gap, without)
     return ["### Does knowing the spacing response help?", "", answer, "",
             f"`{with_gap}` is `{without}` whose prediction (21d) includes the identified spacing response "
             "(the pooled spacing model facing a plant without folds, the other drivers' spacing model facing a "
@@ -250,11 +250,10 @@ def knowing_the_gap_section(res, settings, cal=None, with_gap="gp_ar1_gap", with
             "the rollouts' steps: how well each knows the human it faces.)", ""]
 
 
-def knowing_answer(res, settings, cal, with_gap, without):
+def knowing_answer(res, settings, p_def, cal, with_gap, without):
     """The one-sentence answer of :func:`knowing_the_gap_section`: under the plants whose human answers the gap, is the
     gap-predicting controller's prediction closer and does its P(step) still meet p_def; under the velocity-only
     plants, what believing in a gap response costs in P(step)."""
-    p_def = settings.closed_loop.base["p_def"]
     gap = [(sc, pl) for sc in settings.scenarios for pl in settings.plants
            if settings.plants[pl]["model"] in GAP_MODELS]
     vel = [(sc, pl) for sc in settings.scenarios for pl in settings.plants if (sc, pl) not in gap]

@@ -222,6 +222,8 @@ stages:
         - seed
         - gp.experiment
         - gp.latency_repeats
+        - gp.health
+        - gp.selection
         - resources.memory_gb
         - gp.${item}
         - gp_data.subsample
@@ -253,6 +255,8 @@ stages:
         - pipeline/gp/discrepancy.py
         - pipeline/gp/evaluate.py
         - pipeline/gp/export.py
+        - pipeline/gp/grouped.py
+        - pipeline/gp/health.py
         - pipeline/gp/memory.py
         - pipeline/gp/models.py
         - pipeline/gp/portable.py
@@ -283,6 +287,8 @@ stages:
     metrics:
       - reports/metrics/gp.json:
           cache: false
+      - reports/metrics/gp_choice.json:
+          cache: false
     deps:
       - reports/metrics/gp
       - pipeline/__init__.py
@@ -293,8 +299,17 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/grouped.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
+      - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
       - pipeline/stages/gp_metrics.py
+      - pipeline/study/__init__.py
+      - pipeline/study/artifacts.py
 
   mpc:
     matrix:
@@ -340,6 +355,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/cli.py
@@ -436,6 +453,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/cli.py
@@ -553,6 +572,7 @@ stages:
       - gp_data
       - gp.exact
       - gp.sparse
+      - gp.health
       - hv_model.arx_source
       - montecarlo.mismatch_gp
       - montecarlo.plant_gp
@@ -576,6 +596,8 @@ stages:
       - models/spacing.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/cli.py
@@ -592,6 +614,7 @@ stages:
       - pipeline/gp/evaluate.py
       - pipeline/gp/export.py
       - pipeline/gp/grid.py
+      - pipeline/gp/health.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
@@ -612,6 +635,40 @@ stages:
       - pipeline/study/gp_training.py
       - pipeline/study/groups.py
       - pipeline/study/spacing.py
+
+  population:
+    cmd: python -m pipeline population
+    metrics:
+      - reports/metrics/population.json:
+          cache: false
+    plots:
+      - reports/figures/population:
+          cache: false
+    deps:
+      - models/transfer_function.json
+      - models/spacing.json
+      - models/plants/residuals.json
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/cli.py
+      - pipeline/common/__init__.py
+      - pipeline/common/atomic.py
+      - pipeline/common/config.py
+      - pipeline/common/errors.py
+      - pipeline/common/progress.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/portable.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/spacing.py
+      - pipeline/hv/tf.py
+      - pipeline/report/__init__.py
+      - pipeline/report/figures.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/population.py
+      - pipeline/study/__init__.py
+      - pipeline/study/artifacts.py
+      - pipeline/study/population.py
 
   montecarlo:
     cmd: python -m pipeline montecarlo
@@ -669,6 +726,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - models/plants
       - pipeline/__init__.py
       - pipeline/__main__.py
@@ -778,6 +837,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - models/plants
       - reports/metrics/montecarlo.json
       - pipeline/__init__.py
@@ -884,6 +945,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - models/plants
       - reports/metrics/montecarlo.json
       - pipeline/__init__.py
@@ -962,6 +1025,9 @@ stages:
       - models/arx.json
       - reports/metrics/identify.json
       - reports/metrics/gp.json
+      - reports/metrics/gp_choice.json
+      - reports/metrics/population.json
+      - reports/figures/population
       - reports/metrics/mpc.json
       - reports/metrics/montecarlo.json
       - reports/metrics/montecarlo_sweep.json
@@ -1004,9 +1070,11 @@ stages:
       - pipeline/report/gp.py
       - pipeline/report/identification.py
       - pipeline/report/montecarlo.py
+      - pipeline/report/population.py
       - pipeline/report/spacing.py
       - pipeline/stages/__init__.py
       - pipeline/stages/report.py
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/population.py

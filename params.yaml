@@ -115,6 +115,18 @@ gp:
   experiment: hv-discrepancy   # MLflow experiment name
   variants: [exact, sparse, svgp]
   latency_repeats: 300
+  # A fitted GP is checked for a degenerate optimum (pipeline/gp/health.py, docs/gp-and-mlflow.md): an
+  # outputscale beyond max_outputscale_ratio x var(target) (the ridge where it trades against the constant
+  # mean), a lengthscale below min_lengthscale_ratio x the inputs' resolution (the median distance between
+  # consecutive training inputs), a noise below min_noise_ratio x var(target). A flagged fit is trained again
+  # with its hyperparameters held to those bounds (refit); a fit still degenerate, or one whose hold-out RMSE
+  # is above the ARX's, is flagged in the metrics, its health.json and its MLflow run (tag gp_health).
+  health: {max_outputscale_ratio: 10.0, min_lengthscale_ratio: 1.0, min_noise_ratio: 0.01, refit: true}
+  # Each variant is also scored on drivers it was not conditioned on: folds of whole training drivers, each
+  # predicted by the variant conditioned on the other folds with its fitted hyperparameters (pipeline/gp/grouped.py;
+  # one fold per driver up to `folds` drivers). gp_metrics writes the best sound variant to
+  # reports/metrics/gp_choice.json: what `auto` in mpc.controller_gp / mpc.plant_gp / montecarlo.mismatch_gp uses.
+  selection: {folds: 10}
   exact:
     ard: false            # the paper's isotropic SE kernel; true = one lengthscale per input
     optimizer: lbfgs      # adam | lbfgs (L-BFGS, strong Wolfe line search, 20 evaluations per step)
@@ -315,6 +327,10 @@ montecarlo:
     fitted_tf: {model: fitted_tf, correlation: 0.0}
     own_gap_correlated: {model: own_gap, correlation: estimated}
     lodo_gap_correlated: {model: lodo_gap, correlation: estimated}
+    # population: each rollout draws a driver at random and meets that driver's own fit (drivers: lodo_gap, the
+    # spacing model + GP, or lodo, velocity only) against the controller of the fold that held the driver out;
+    # P(step) and the collision rate also get intervals over the drivers drawn (docs/montecarlo.md)
+    population: {model: population, drivers: lodo_gap, correlation: estimated}
   mismatch_gp:              # GP variants trained by plant_models
     plant: exact
     controller: sparse

@@ -31,6 +31,7 @@ STAGES = {
     "mpc_metrics": "pipeline.stages.mpc_metrics",
     "bench_mpc": "pipeline.stages.bench_mpc",
     "plant_models": "pipeline.stages.plant_models",
+    "population": "pipeline.stages.population",
     "montecarlo": "pipeline.stages.montecarlo",
     "montecarlo_sweep": "pipeline.stages.montecarlo_sweep",
     "bench_montecarlo": "pipeline.stages.bench_montecarlo",
@@ -58,6 +59,7 @@ HELP = {
     "mpc_metrics": "gather the closed-loop runs beside the paper's Tables 1-3 -> reports/metrics/mpc.json",
     "bench_mpc": "per-step controller wall time vs the published code's formulation -> reports/metrics/bench_mpc.json",
     "plant_models": "HV models of the Monte-Carlo mismatch plants (fitted TF, leave one driver out) -> models/plants/",
+    "population": "the drivers' fitted parameters as a distribution -> reports/metrics/population.json",
     "montecarlo": "seeded closed-loop rollouts against stochastic and mismatched HVs -> reports/metrics/montecarlo.json",
     "montecarlo_sweep": "GP-MPC over montecarlo.sweep.p_def: the safety-efficiency trade-off -> "
                         "reports/metrics/montecarlo_sweep.json",

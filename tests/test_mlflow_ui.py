@@ -256,7 +256,7 @@ def test_ui_command_lands_a_browser_on_the_gp_runs(study, tmp_path):
         assert "Send your first trace" not in text
         for variant in VARIANTS:
             assert f"gp-{variant}" in text, text[:3000]
-        for column in ("rmse_arx_gp_mean", "Duration", "Dataset", "Source", "Models", "discrepancy"):
+        for column in ("rmse_arx_gp_mean", "Duration", "Dataset", "Source", "Models", "discrepancy", "degenerate"):
             assert column in text, column
         charts = next(u for k, u in urls.items() if "GP variants" in k and k.endswith("as charts"))
         text = render(browser, charts, tmp_path)
@@ -268,6 +268,10 @@ def test_ui_command_lands_a_browser_on_the_gp_runs(study, tmp_path):
         for variant in VARIANTS:
             assert f"gp-{variant}" in text
         assert "Duration:" in text and "rmse_arx_mean" in text
+        # each run's fit verdict (pipeline/gp/health.py) and its score on other drivers, side by side
+        health = [r.data.tags.get("gp_health") for r in latest_runs(study)[1].values()]
+        assert all(health) and "gp_health" in text and all(h in text for h in set(health)), health
+        assert "grouped_rmse" in text and "degenerate" in text
     finally:
         proc.terminate()
         try:

@@ -29,13 +29,26 @@ def test_report_has_every_section_and_the_paper_numbers(work):
                     "### Does the chance constraint hold for correlated and unseen drivers?", "**Calibration**",
                     "## What the controller measures: where the HV prediction starts",
                     "## The published closed loop and what the paper's tables compared", "**Tightening units**",
-                    "**What the HV's speed limit changes**", "Does P(step) track p_def?"):
+                    "**What the HV's speed limit changes**", "Does P(step) track p_def?",
+                    "## The drivers as a population", "**Safety over drivers**"):
         assert heading in text
     gp = json.loads((tmp / "reports/metrics/gp.json").read_text())
     assert f"{gp['exact']['rmse_arx_gp_mean']:.3f}" in text
+    block = text.split("## ARX+GP hold-out accuracy")[1].split("\n## ")[0]
+    for v, d in gp.items():     # each variant's fit verdict and its score on other drivers, from its metrics
+        row = next(x for x in block.splitlines() if x.startswith(f"| {v} |"))
+        assert row.endswith(f"| {d['grouped']['rmse']:.3f} |") and ("degenerate" in row) == d["health"]["degenerate"]
+    choice = json.loads((tmp / "reports/metrics/gp_choice.json").read_text())
+    assert f"picks **{choice['variant']}**" in block
     assert "508.62" in text and "23.07" in text and "1.88" in text
     mc = json.loads((tmp / "reports/metrics/montecarlo.json").read_text())
     g = mc["results"]["braking"]["own"]["gp"]["p_step_gap_ok"]
+    pop = json.loads((tmp / "reports/metrics/population.json").read_text())
+    pblock = text.split("## The drivers as a population")[1].split("\n## ")[0]
+    for k, v in pop["summary"].items():     # each parameter's mean over the drivers, from the population metrics
+        assert any(x.startswith(f"| {k} |") and f"| {v['mean']:.3f} |" in x for x in pblock.splitlines()), k
+    over = mc["results"]["braking"]["population"]["gp"]["over_drivers"]["p_step_gap_ok"]
+    assert f"[{over['ci_low']:.3f}, {over['ci_high']:.3f}]" in pblock
     assert f"{g['value']:.3f} [{g['ci_low']:.3f}, {g['ci_high']:.3f}]" in text
     sweep = json.loads((tmp / "reports/metrics/montecarlo_sweep.json").read_text())
     for res in sweep["runs"]:     # every sweep point whose interval misses p_def is named as such

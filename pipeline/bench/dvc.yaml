@@ -33,6 +33,7 @@ stages:
       - pipeline/gp/discrepancy.py
       - pipeline/gp/evaluate.py
       - pipeline/gp/export.py
+      - pipeline/gp/health.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
@@ -64,6 +65,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - models/plants
       - pipeline/__init__.py
       - pipeline/__main__.py
@@ -153,6 +156,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - models/plants
       - pipeline/__init__.py
       - pipeline/__main__.py
@@ -248,6 +253,8 @@ stages:
       - models/arx.json
       - models/gp/sparse
       - models/gp/exact
+      - models/gp/svgp
+      - reports/metrics/gp_choice.json
       - models/plants
       - pipeline/__init__.py
       - pipeline/__main__.py

@@ -203,12 +203,24 @@ def max_points_within(budget, d=2, path="cholesky"):
     return n
 
 
+#: the inverse golden ratio: run r's place in its stretches, frac((r + 1) GOLDEN), spreads the runs' places evenly
+GOLDEN = (5 ** 0.5 - 1) / 2
+
+
 def stratified_subset(run_ids, max_points):
     """Indices of at most ``max_points`` rows, the same share of every run, evenly spaced within each run.
 
     Deterministic (no random numbers): a run with ``n_r`` of the ``N`` rows keeps
     ``round(max_points n_r / N)`` of them (largest remainders, so the total is
-    exactly ``max_points``): the middle row of each of that many equal stretches.
+    exactly ``max_points``): one row of each of that many equal stretches, at the
+    same place within every stretch of a run and at a different place in each run
+    (run ``r``'s place is the fractional part of ``(r + 1)`` times the golden ratio's
+    inverse).  The places differ because runs of one scenario share their time axis:
+    rows at the same times of every run (the stretches' middles, as before issue 23)
+    put twins of each driver's rows in the other drivers' runs, which a GP fitted to
+    the subset learns to interpolate and then fails between them (measured on the
+    100-driver set: a leave-drivers-out RMSE of 0.69 m/s on the subset's rows against
+    2.3 on all the held-out drivers' rows).
 
     Parameters
     ----------
@@ -225,7 +237,7 @@ def stratified_subset(run_ids, max_points):
     Examples
     --------
     >>> stratified_subset(["a"] * 6 + ["b"] * 3, 3).tolist()
-    [1, 4, 7]
+    [1, 4, 6]
     """
     run_ids = np.asarray(run_ids)
     n = len(run_ids)
@@ -241,7 +253,8 @@ def stratified_subset(run_ids, max_points):
     for r, k in enumerate(keep):
         rows = np.flatnonzero(inverse == r)
         if k:
-            picked.append(rows[((np.arange(k) + 0.5) * len(rows) / k).astype(int)])   # the centres of k equal bins
+            place = ((r + 1) * GOLDEN) % 1.0                  # where in each of the k equal stretches, per run
+            picked.append(rows[np.minimum(((np.arange(k) + place) * len(rows) / k).astype(int), len(rows) - 1)])
     return np.sort(np.concatenate(picked)) if picked else np.array([], dtype=int)
 
 

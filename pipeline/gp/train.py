@@ -57,6 +57,7 @@ class TrainResult:
     seconds: float = 0.0
     iterations: int = 0                          # number of loss evaluations
     converged: bool = False
+    health: dict = None                          # pipeline.gp.health: the first fit's flags, a refit's, the verdict
 
 
 def kmeans_inducing(X, M, seed):
@@ -166,8 +167,36 @@ def device_of(p):
     return dev
 
 
-def fit(variant, X, y, p, seed, progress=None):
-    """Train one GP variant on ``(X, y)``.
+def constrain(model, likelihood, b):
+    """Hold a model's hyperparameters to the bounds ``b`` (:func:`pipeline.gp.health.bounds`): the outputscale
+    below ``b["outputscale"]``, every lengthscale above ``b["lengthscale"]``, the noise above ``b["noise"]``."""
+    kern = kernel_of(model)
+    kern.register_constraint("raw_outputscale", gpytorch.constraints.Interval(0.0, b["outputscale"]))
+    kern.base_kernel.register_constraint("raw_lengthscale", gpytorch.constraints.GreaterThan(b["lengthscale"]))
+    likelihood.noise_covar.register_constraint("raw_noise", gpytorch.constraints.GreaterThan(b["noise"]))
+
+
+def within(init, y, b):
+    """``init`` (a variant's ``init`` params) moved inside the bounds ``b`` where it starts outside them."""
+    var = float(np.var(y)) if len(y) > 1 else 1.0
+    out = dict(init)
+    out["outputscale"] = min(init.get("outputscale", var), 0.5 * b["outputscale"])
+    ls = init.get("lengthscale", 5.0)
+    out["lengthscale"] = [max(v, 2.0 * b["lengthscale"]) for v in ls] if isinstance(ls, list) else max(ls, 2.0 * b["lengthscale"])
+    noise = init["noise"] if "noise" in init else max(init.get("noise_fraction", 0.1) * var, 1e-3)
+    out["noise"] = max(noise, 2.0 * b["noise"])
+    return out
+
+
+def fit(variant, X, y, p, seed, progress=None, health=None):
+    """Train one GP variant on ``(X, y)``; with ``health``, check the fit and refit a degenerate one.
+
+    With ``health`` (params ``gp.health``) the trained hyperparameters are checked
+    (:func:`pipeline.gp.health.check`); a degenerate fit is trained again from the start with its
+    hyperparameters held to :func:`pipeline.gp.health.bounds` (when ``health["refit"]``, the default),
+    and the second fit is checked in turn.  ``TrainResult.health`` records both: ``first`` (the
+    unconstrained fit's flags), ``refit`` (whether it was refitted), ``final`` and ``degenerate``
+    (the returned model's verdict).  A sound first fit is returned as it is, bit for bit.
 
     Parameters
     ----------
@@ -182,11 +211,34 @@ def fit(variant, X, y, p, seed, progress=None):
         e.g. ``cuda`` for svgp on a GPU; the returned model is on the CPU.
     progress : callable, optional
         ``progress(total=..., desc=...)`` returning a tqdm-like bar.
+    health : dict, optional
+        Params ``gp.health`` (:mod:`pipeline.gp.health`: its limits and ``refit``); ``None``: not checked.
 
     Returns
     -------
     TrainResult
     """
+    res = _fit_once(variant, X, y, p, seed, progress)
+    if health is None:
+        return res
+    from pipeline.gp.health import bounds, check
+
+    first = check(hyperparameters(res.model, res.likelihood), X, y, health)
+    record = {"first": first.to_dict(), "refit": False, "final": first.to_dict(), "degenerate": first.degenerate}
+    if first.degenerate and health.get("refit", True):
+        b = bounds(X, y, health)
+        again = _fit_once(variant, X, y, dict(p, init=within(p.get("init", {}), y, b)), seed, progress, b)
+        final = check(hyperparameters(again.model, again.likelihood), X, y, health)
+        record.update(refit=True, final=final.to_dict(), degenerate=final.degenerate, bounds=b,
+                      first_seconds=res.seconds)
+        again.seconds += res.seconds
+        res = again
+    res.health = record
+    return res
+
+
+def _fit_once(variant, X, y, p, seed, progress=None, constraints=None):
+    """:func:`fit`'s training, once; ``constraints``: the bounds of :func:`constrain`."""
     torch.manual_seed(seed)
     dev = device_of(p)
     x_t = torch.tensor(X, dtype=torch.float64, device=dev)
@@ -196,6 +248,8 @@ def fit(variant, X, y, p, seed, progress=None):
         inducing = torch.as_tensor(kmeans_inducing(X, p["num_inducing"], seed), dtype=torch.float64, device=dev)
     model, likelihood = build(variant, x_t, y_t, ard=p.get("ard", False), inducing=inducing)
     model, likelihood = model.to(dev), likelihood.to(dev)
+    if constraints is not None:
+        constrain(model, likelihood, constraints)
     initialise(model, likelihood, y, p.get("init", {}))
     model.train()
     likelihood.train()

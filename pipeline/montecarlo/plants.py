@@ -4,7 +4,9 @@ A ``montecarlo.plants`` entry names a model kind (``own``: the controller's ARX 
 ``fitted_tf`` and ``leave_one_driver_out``: written by the ``plant_models`` stage to ``models/plants/``;
 ``own_gap`` and ``lodo_gap``: humans who answer the gap, the pooled and each driver's spacing model
 of ``identify_spacing`` with a GP trained on that model's discrepancies, against the velocity-only
-controllers of ``own`` and ``leave_one_driver_out``)
+controllers of ``own`` and ``leave_one_driver_out``; ``population``: each rollout draws a driver at random,
+:func:`population_draws`, and meets that driver's own fitted model, ``lodo_gap`` or ``lodo``, against the
+controller of the fold that held the driver out)
 and an AR(1) correlation of the human's deviation; :func:`plant_folds` turns it into
 ``(fold, controller model, plant model)`` triples that a worker loads by path (:class:`HVModel`).
 """
@@ -22,7 +24,11 @@ from pipeline.hv.spacing import DiscreteHuman
 from pipeline.montecarlo.settings import speed_limit
 from pipeline.study.artifacts import PLANTS
 
-MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap")
+MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population")
+#: a population plant's human, per driver: the gap-answering fit (default) or the velocity-only one
+POPULATION_DRIVERS = {"lodo_gap": "lodo_gap/{}", "lodo": "lodo/{}/plant"}
+#: the random stream of a population plant's driver draws (apart from the rollouts' deviation streams)
+POPULATION_STREAM = 8191
 
 
 KEEP = object()   # "use the settings' value" where None has a meaning of its own
@@ -98,7 +104,41 @@ def plant_folds(mc, plant):
             raise PipelineError("montecarlo: lodo_gap needs two drivers or more with positions (identify_spacing); "
                                 "remove the plant from montecarlo.plants")
         return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo_gap/{d}", form)) for d in gap_drivers]
+    if kind == "population":
+        family = plant.get("drivers", "lodo_gap")
+        if family not in POPULATION_DRIVERS:
+            raise PipelineError(f"params.yaml: montecarlo population plant drivers = {family!r}; use one of "
+                                f"{', '.join(POPULATION_DRIVERS)}")
+        drivers = json.loads((PLANTS / "summary.json").read_text())["drivers"]
+        path = POPULATION_DRIVERS[family]
+        usable = [d for d in drivers if (PLANTS / path.format(d) / "arx.json").exists()]
+        if len(drivers) < 2 or not usable:
+            raise PipelineError(f"montecarlo: a population plant needs two drivers or more with {family} models "
+                                "(plant_models); remove it from montecarlo.plants")
+        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(path.format(d), form)) for d in usable]
     raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
+
+
+def population_draws(seed, count, n):
+    """The drivers (fold indices ``0..n-1``) of a population plant's rollouts ``0..count-1``: each a uniform draw
+    of its own seeded stream, so that rollout ``i`` meets the same driver in every configuration and sample size."""
+    return [int(np.random.default_rng([int(seed), POPULATION_STREAM, i]).integers(n)) for i in range(int(count))]
+
+
+def plant_health(mc, plant):
+    """Whether a plant definition's human GPs are sound: ``{"degenerate": [model names], "checked": n}``.
+
+    Reads each fold's plant GP's ``health.json`` (written by ``train_gp`` and ``plant_models``,
+    :mod:`pipeline.gp.health`); a GP whose fit is still degenerate after its refit is named, so that the
+    Monte Carlo never uses one silently."""
+    bad, checked = [], 0
+    for _, _, model in plant_folds(mc, plant):
+        path = Path(model.gp_dir) / "health.json"
+        if path.exists():
+            checked += 1
+            if json.loads(path.read_text())["degenerate"]:
+                bad.append(model.name)
+    return {"degenerate": bad, "checked": checked}
 
 
 def gap_controller(fold):

@@ -52,6 +52,30 @@ def estimate(x, statistic=np.mean, **kw):
     return {"value": float(statistic(np.asarray(x, dtype=float))), "ci_low": lo, "ci_high": hi}
 
 
+def cluster_estimate(x, groups, confidence=0.95, resamples=2000, seed=0):
+    """The mean of ``x`` with a percentile-bootstrap interval over whole ``groups`` (drivers).
+
+    Each resample draws as many groups as there are, with replacement, and takes the mean over all the
+    samples of the drawn groups: the interval is over drivers, not over rollouts of the same drivers,
+    so with few drivers it is wide (three drivers give at most ten distinct resamples).
+
+    Examples
+    --------
+    >>> e = cluster_estimate([1.0, 1.0, 0.0, 0.0], ["a", "a", "b", "b"], resamples=200)
+    >>> e["value"], e["ci_low"], e["ci_high"], e["groups"]
+    (0.5, 0.0, 1.0, 2)
+    """
+    x, groups = np.asarray(x, dtype=float), np.asarray(groups)
+    names, inverse = np.unique(groups, return_inverse=True)
+    sums, counts = np.bincount(inverse, weights=x), np.bincount(inverse)
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(len(names), size=(int(resamples), len(names)))
+    means = sums[pick].sum(axis=1) / counts[pick].sum(axis=1)
+    a = (1.0 - confidence) / 2.0
+    return {"value": float(x.mean()), "ci_low": float(np.quantile(means, a)), "ci_high": float(np.quantile(means, 1 - a)),
+            "groups": int(len(names))}
+
+
 def p5(x, axis=None):
     """5th percentile (linear interpolation), the safety figure of the minimum gap."""
     return np.percentile(x, 5, axis=axis)

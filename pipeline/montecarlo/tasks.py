@@ -152,7 +152,8 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     hv_speed_limit : float or None, optional
         The plant HV's speed limit instead of ``montecarlo.hv_speed_limit`` (``None``: no limit).
 
-    Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models).  A variant
+    Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models); under
+    ``population`` the driver drawn for it (:func:`pipeline.montecarlo.plants.population_draws`).  A variant
     with ``spacing_prediction`` gets the fold's gap-predicting model (:func:`pipeline.montecarlo.plants.gap_controller`).
     """
     cl = mc.closed_loop
@@ -163,12 +164,13 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     folds = plants.plant_folds(mc, plant)
     segments = tuple(tuple(x) for x in cl.segments(scenario))
     tasks = []
+    draws = plants.population_draws(mc.seed, count, len(folds)) if plant.get("model") == "population" else None
     for f, (fold, cm, pm) in enumerate(folds):
         kind, variant = cl.variant(controller, fold)
         if variant.pop("spacing_prediction", False):   # the controller's human answers the gap too
             cm = plants.gap_controller(fold)
         s = cl.settings(kind=kind, profile=profile, **{**variant, **overrides})
-        idx = [i for i in range(count) if i % len(folds) == f]
+        idx = [i for i in range(count) if (i % len(folds) if draws is None else draws[i]) == f]
         for part in chunked(idx, chunk or mc.chunk):
             tasks.append(Task(scenario, plant_name, kind, s, cm, pm, segments, cl.duration, cl.initial_spacing,
                               cl.exclude_start, plants.plant_correlation(plant), mc.include_noise, mc.seed, part,

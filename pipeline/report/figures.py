@@ -97,6 +97,27 @@ def parameter_spread(fits, pooled, paper, names):
     return fig
 
 
+def driver_population(table, pooled, units):
+    """One panel per parameter: the drivers' values (ticks, with a histogram behind when there are many) and the
+    pooled fit (line)."""
+    cols = list(table.columns)
+    fig, axes = plt.subplots(1, len(cols), figsize=(1.9 * len(cols), 3.0), squeeze=False)
+    for ax, c in zip(axes[0], cols):
+        x = table[c].dropna().to_numpy()
+        if len(x) >= 10:
+            ax.hist(x, bins="auto", orientation="horizontal", color="tab:blue", alpha=0.35)
+        ax.plot([0.0] * len(x), x, "_", color="tab:blue", ms=14, mew=1.5, label="one driver")
+        if c in pooled:
+            ax.axhline(pooled[c], color="tab:green", lw=1.0, label="pooled fit")
+        ax.set_title(f"{c} [{units[c]}]", fontsize=9)
+        ax.set_xticks([])
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=7, loc="best")
+    fig.suptitle(f"{len(table)} drivers: their own fits")
+    fig.tight_layout()
+    return fig
+
+
 CONTROLLER_COLORS = {"gp_ar1": "tab:purple", "nominal": "tab:blue", "gp": "tab:orange", "csm": "tab:green"}
 
 

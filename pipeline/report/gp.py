@@ -11,14 +11,34 @@ def training_points(gp, v):
     return f"{n:,} of {available:,} (subset)" if gp.get(v, "subset") else f"{n:,}"
 
 
-def section_gp(gp, variants):
+def health_text(h):
+    """A fit's health (:mod:`pipeline.gp.health`) in a table cell: ``sound``, ``refitted (outputscale)`` or
+    ``degenerate: ...``; ``-`` when the metrics predate the check."""
+    if not h:
+        return "-"
+    verdict = "degenerate: " + ", ".join(h["final"]["flags"]) if h["degenerate"] else "sound"
+    return f"refitted ({', '.join(h['first']['flags'])}), {verdict}" if h["refit"] else verdict
+
+
+def choice_text(choice):
+    """The sentence on ``auto``: which variant predicts drivers it was not conditioned on best (gp_choice.json)."""
+    excluded = choice.get("excluded")
+    return (f"*Other drivers*: the one-step RMSE of the discrepancy on folds of whole training drivers, each "
+            f"predicted by the variant conditioned on the other drivers ({choice.get('scores', choice.get('variant'), 'folds')} "
+            f"folds; pipeline/gp/grouped.py). `auto` (in `mpc.controller_gp`, `mpc.plant_gp`, "
+            f"`montecarlo.mismatch_gp`) picks **{choice.get('variant')}**, the lowest among the sound fits"
+            + (f" ({', '.join(excluded)} left out as degenerate)" if excluded else "") + ".")
+
+
+def section_gp(gp, variants, choice):
     rows = []
     subsets = [v for v in variants if gp.get(v, "subset")]
     for v in variants:
         rows.append([v, training_points(gp, v), fmt(gp.get(v, "rmse_arx_mean"), 3), fmt(gp.get(v, "rmse_arx_gp_mean"), 3),
                      fmt(gp.get(v, "improvement_pct"), 1) + " %", fmt(gp.get(v, "coverage_2sigma_mean"), 3),
                      fmt(gp.get(v, "nlpd_mean"), 3), fmt(gp.get(v, "rmse_free_run_mean"), 3),
-                     fmt(gp.get(v, "train_seconds"), 1), fmt(gp.get(v, "predict_latency_ms_single_median"), 3)])
+                     fmt(gp.get(v, "train_seconds"), 1), fmt(gp.get(v, "predict_latency_ms_single_median"), 3),
+                     health_text(gp.get(v, "health")), fmt(gp.get(v, "grouped", "rmse"), 3)])
     figs = []
     for v in variants:
         for run_id in sorted(gp.get(v, "per_run")):
@@ -30,7 +50,15 @@ def section_gp(gp, variants):
         f"Paper: ARX {PAPER_RMSE['arx']} -> ARX+GP {PAPER_RMSE['arx_gp']} m/s ({PAPER_RMSE['improvement_pct']} %). "
         f"Best here: `{best}`, {fmt(gp.get(best, 'rmse_arx_gp_mean'), 3)} m/s ({fmt(diff, 3)} m/s from the paper's).", "",
         table(["variant", "training points", "ARX", "ARX+GP", "improvement", "coverage +/-2 sigma", "NLPD",
-               "free-run RMSE", "train s", "predict ms"], rows), "",
+               "free-run RMSE", "train s", "predict ms", "fit", "other drivers"], rows), "",
+        choice_text(choice), "",
+        "The fit column checks each trained GP for a degenerate optimum (`gp.health`, pipeline/gp/health.py): an "
+        "outputscale beyond "
+        f"{fmt(gp.get(variants[0], 'health', 'final', 'max_outputscale_ratio'), 0)} x the target's variance, a "
+        "lengthscale below the inputs' resolution (the median step between consecutive training inputs), a noise "
+        f"below {fmt(100 * gp.get(variants[0], 'health', 'final', 'min_noise_ratio'), 0)} % of the target's variance, "
+        "or a hold-out RMSE above the ARX's. A flagged fit is trained again with "
+        "its hyperparameters held to those bounds (\"refitted\"); one still flagged says \"degenerate\".", "",
         *([f"{', '.join(subsets)}: trained on a deterministic subset (the same share of every train run, "
            "`gp.<variant>.max_points`), because all points would not fit this machine's time or memory; the other "
            "variants use every point. Raise `max_points` (the stage prints its estimate first) to use more.", ""]

@@ -44,7 +44,21 @@ def intro(mc, settings):
             f"{int(100 * settings.confidence)} %: {mc.get('ci_method')}. Gap statistics leave out the first "
             f"{settings.closed_loop.exclude_start} s. *P(step)*: share of steps with HV-AV gap >= "
             f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
-            "below Delta. " + plant_gp_text(mc.get("plant_gp")), ""]
+            "below Delta. " + plant_gp_text(mc.get("plant_gp")) + " " + plant_health_text(mc.data.get("plant_health")),
+            ""]
+
+
+def plant_health_text(health):
+    """Which plants' human GPs are degenerate fits (``plant_health``, :mod:`pipeline.gp.health`), in one sentence."""
+    if health is None:
+        return ""
+    bad = {p: h["degenerate"] for p, h in health.items() if h["degenerate"]}
+    checked = sum(h["checked"] for h in health.values())
+    if not bad:
+        return f"Every plant's human GP ({checked} fits checked) is a sound fit (`gp.health`)."
+    return ("Degenerate plant GP fits (`gp.health`; read these plants' rows as a model's failure, not a driver's): "
+            + "; ".join(f"{p}: {len(m)} of its folds ({', '.join(m[:3])}{' ...' if len(m) > 3 else ''})"
+                        for p, m in bad.items()) + ".")
 
 
 GAP_MODELS = ("own_gap", "lodo_gap")

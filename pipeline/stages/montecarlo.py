@@ -16,9 +16,11 @@ the controller's ARX with the ``mpc.plant_gp`` GP; ``fitted_tf`` and
 ``leave_one_driver_out`` come from ``plant_models``.  Under
 ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers``, and every
 controller gets that fold's models (the TF and GP of the other drivers; CSM
-uses no HV model).
+uses no HV model).  ``plant_health`` in the metrics names, per plant, any of its GPs whose fit is
+degenerate (``health.json``, :mod:`pipeline.gp.health`), and the stage warns of it.
 """
 
+import logging
 import time
 
 import numpy as np
@@ -35,13 +37,14 @@ from pipeline.montecarlo.outputs import (
     plant_gp_accuracy,
     summaries,
 )
-from pipeline.montecarlo.plants import plant_correlation
+from pipeline.montecarlo.plants import plant_correlation, plant_health
 from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.montecarlo.tasks import make_tasks
 from pipeline.report import figures as plots
 from pipeline.tracking import runs as mlruns
 
 SOURCE = "pipeline/stages/montecarlo.py"
+log = logging.getLogger(__name__)
 
 
 def main(params):
@@ -52,6 +55,12 @@ def main(params):
     tasks = [t for scenario in mc["scenarios"] for plant in mc["plants"] for controller in mc["controllers"]
              for t in make_tasks(settings, scenario, plant, controller, settings.rollouts,
                                  calibrate=settings.calibration)]
+    health = {plant: plant_health(settings, d) for plant, d in mc["plants"].items()}
+    for plant, h in health.items():
+        if h["degenerate"]:
+            log.warning("montecarlo: plant %s uses %d degenerate GP fit(s) (%s; see their health.json): its rows "
+                        "are marked in the metrics and the report", plant, len(h["degenerate"]),
+                        ", ".join(h["degenerate"][:3]) + (" ..." if len(h["degenerate"]) > 3 else ""))
     rows_path = config.MONTECARLO / "rollouts.parquet"
     p_def = cl.base["p_def"]
     with Staged() as out:
@@ -63,6 +72,7 @@ def main(params):
                    "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
                    "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(settings.plant_gp),
                    "correlation": {p: plant_correlation(d) for p, d in mc["plants"].items()},
+                   "plant_health": health,
                    "hv_speed_limit": mc["hv_speed_limit"], "v_max": v_max,
                    "delta": cl.base["delta"], "p_def": p_def,
                    "solver": cl.base["solver"], "controllers": list(mc["controllers"]),

@@ -55,7 +55,7 @@ def main(params, scenario, controller):
     rec, m, pgp = simulate(cl, scenario, controller)
     p = config.section(params, "mpc")
     m.update({"scenario": scenario, "controller": controller, "segments": cl.segments(scenario),
-              "plant_gp": p["plant_gp"], "controller_gp": p["controller_gp"] if controller == "gp" else None,
+              "plant_gp": cl.plant_gp, "controller_gp": cl.controller_gp if controller == "gp" else None,
               "variance": p["variance"] if controller == "gp" else None, "solver": p["solver"]["name"],
               "profile": p.get("profile", "printed"),
               "hv_model": config.section(params, "hv_model", "arx_source")})

@@ -43,8 +43,10 @@
     on the train runs at the sample rate: the AR(1) coefficient that
     ``correlation: estimated`` uses for temporally correlated draws.
 
-Each model directory holds ``arx.json`` (eq. 3 coefficients) and the GP's
-``portable.npz``/``portable.json``.  GP training data are every
+Each model directory holds ``arx.json`` (eq. 3 coefficients), the GP's
+``portable.npz``/``portable.json`` and ``health.json``: the fit checked for degeneracy under
+``gp.health`` (:mod:`pipeline.gp.health`; a degenerate fit is refitted within its bounds, and a fit
+still degenerate is flagged there, in ``summary.json`` and by the Monte Carlo that uses it).  GP training data are every
 ``gp_data.subsample``-th sample of the group's runs (all splits).  With
 ``montecarlo.plant_gp.form: grid`` every plant's GP is also tabulated
 (``grid.npz``, :mod:`pipeline.gp.grid`; the spacing halved for a GP whose
@@ -62,13 +64,14 @@ from dataclasses import dataclass, replace
 import pandas as pd
 
 from pipeline.common import config
-from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, load_spacing, plant_gp_form
+from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, load_spacing, plant_gp_form, resolve_gp
 from pipeline.common.atomic import Staged
 from pipeline.common.errors import PipelineError
-from pipeline.gp.discrepancy import discrepancy_frame
+from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
 from pipeline.gp.evaluate import holdout_one_step
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate_within
+from pipeline.gp.health import resolution
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
 from pipeline.common.pool import map_unordered
@@ -112,7 +115,10 @@ def tabulated(gp, form):
 
 
 def train_model(frame, variant, params, where, warm=None):
-    """A GP of ``variant`` trained on the discrepancies ``frame`` (sized and checked first); ``(gp, estimate)``.
+    """A GP of ``variant`` trained on the discrepancies ``frame`` (sized and checked first); ``(gp, estimate, health)``.
+
+    ``health``: :func:`pipeline.gp.train.fit`'s record under params ``gp.health`` (a degenerate fit refitted
+    within its bounds).
 
     ``warm`` (a PortableGP and a number of steps) starts the optimiser at that GP's
     hyperparameters instead of ``gp.<variant>.init`` and runs that many steps.
@@ -125,8 +131,9 @@ def train_model(frame, variant, params, where, warm=None):
         p = dict(p, iterations=int(steps), init={"outputscale": start.outputscale, "noise": start.noise,
                                                   "lengthscale": float(start.lengthscale[0]) if not p.get("ard")
                                                   else list(start.lengthscale)})
-    res = fit(variant, X, y, p, seed=params["seed"])
-    return to_portable(variant, res.model, res.likelihood, X), est
+    health = {**config.section(params, "gp", "health"), "resolution": resolution(training_arrays(frame)[0])}
+    res = fit(variant, X, y, p, seed=params["seed"], health=health)
+    return to_portable(variant, res.model, res.likelihood, X), est, res.health
 
 
 @dataclass(frozen=True)
@@ -177,8 +184,8 @@ def train_job(job):
     blas = threadpool_limits(limits=1, user_api="blas")
     try:
         frame = discrepancies(job.runs, job.source, params, job.all_splits)
-        gp, est = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
-        out = {"gp": gp, "estimate": est}
+        gp, est, health = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
+        out = {"gp": gp, "estimate": est, "health": health}
         form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model
             out["holdout"] = holdout_one_step(frame, gp)
@@ -215,7 +222,8 @@ def check_parallel(sizes, workers, params):
 
 def main(params):
     mc = config.section(params, "montecarlo")
-    variants = mc["mismatch_gp"]
+    variants = {**mc["mismatch_gp"], **{k: resolve_gp(mc["mismatch_gp"][k], f"montecarlo.mismatch_gp.{k}")
+                                        for k in ("plant", "controller")}}
     runs = pd.read_parquet(config.RUNS)
     arx_data = json.loads(config.ARX_JSON.read_text())
     drivers = sorted(runs.driver.unique())
@@ -230,6 +238,7 @@ def main(params):
                                 variants["controller"], True))
     gap_drivers = spacing_drivers()
     used = {p.get("model") for p in mc["plants"].values()}   # the gap plants are trained when a plant uses them
+    used |= {p.get("drivers", "lodo_gap") for p in mc["plants"].values() if p.get("model") == "population"}
     if gap_drivers is not None:   # humans who answer the gap: the pooled spacing model and each driver's
         placed = with_positions(runs)[0]   # (a run without positions has no gap to answer)
         if "own_gap" in used:
@@ -287,9 +296,15 @@ def main(params):
                 arx_json = {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]}
             out.json(directory / "arx.json", arx_json)
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
+            out.json(directory / "health.json", result["health"])
+            if result["health"]["degenerate"]:
+                log.warning("plant_models %s: degenerate fit (%s)%s", name, ", ".join(result["health"]["final"]["flags"]),
+                            "; refitted within gp.health's bounds" if result["health"]["refit"] else "")
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
                                        "n_available": est.n_available,
-                                       "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise}
+                                       "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise,
+                                       "degenerate": result["health"]["degenerate"],
+                                       "refit": result["health"]["refit"]}
             if "holdout" in result:   # the spacing model + GP, one step ahead on the test runs (eq. 9b)
                 metrics.setdefault("spacing_one_step", {})[name] = {"gp": variant, **result["holdout"]}
             if "grid" in result:
@@ -307,10 +322,11 @@ def main(params):
                     twin = f"{family}/{other}/controller"
                     out.json(PLANTS / twin / "arx.json", {**arx_json, "source": f"{prefix}{other}"})
                     gp.save_to(out.path(PLANTS / twin / "portable.npz"), out.path(PLANTS / twin / "portable.json"))
+                    out.json(PLANTS / twin / "health.json", result["health"])
                     summary["models"][twin] = {**summary["models"][name], "same_as": name}
                     into[other] = fold_ar1
                 into[d] = fold_ar1
-        plant_gp = config.section(params, "mpc", "plant_gp")
+        plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
         own_gp = load_gp(plant_gp)
         source = config.section(params, "hv_model", "arx_source")
         entry = arx_entry(arx_data, source)
@@ -326,7 +342,7 @@ def main(params):
         summary["correlation"] = {"estimated": rho, "of": f"models/gp/{plant_gp}",
                                   "method": "lag-1 autocorrelation of standardised one-step residuals, train runs"}
         # the controllers' residual model: their own GP on the data it was trained on, pooled and per driver
-        ctrl_gp_name = config.section(params, "mpc", "controller_gp")
+        ctrl_gp_name = resolve_gp(config.section(params, "mpc", "controller_gp"), "mpc.controller_gp")
         z = standardised_residuals(disc, load_gp(ctrl_gp_name))
         driver_of = dict(runs.groupby("run_id").driver.first())
         residuals.update({"of": f"models/gp/{ctrl_gp_name}", "pooled": ar1(list(z.values())),

@@ -12,6 +12,8 @@ from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.report.control import section_measurement, section_mpc, section_published
 from pipeline.report.format import Metrics, revision
 from pipeline.report.gp import section_gp
+from pipeline.report.population import section_population
+from pipeline.study.artifacts import GP_CHOICE, POPULATION_FIGURE, POPULATION_METRICS
 from pipeline.report.identification import section_data, section_drivers, section_tf
 from pipeline.report.montecarlo import section_montecarlo
 from pipeline.report.spacing import section_spacing
@@ -36,9 +38,11 @@ def main(params):
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_spacing(sp, spm, params["sample_time"], config.section(params, "mpc", "N"),
                         config.section(params, "discretise", "pade_order"), Metrics(config.PLANT_METRICS), gp), "",
-        section_gp(gp, variants), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
+        section_gp(gp, variants, Metrics(GP_CHOICE)), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
         section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp), "",
+        section_population(Metrics(POPULATION_METRICS), mc, config.section(params, "montecarlo", "plants"),
+                           config.section(params, "montecarlo", "controllers"), POPULATION_FIGURE), "",
     ]
     write_text(REPORT, "\n".join(parts))
     return REPORT

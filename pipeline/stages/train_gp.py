@@ -10,6 +10,7 @@ model is the variant as a pyfunc (:mod:`pipeline.tracking.pyfunc`), loadable by 
 """
 
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -21,11 +22,13 @@ from pipeline.tracking import views as mlviews
 from pipeline.tracking import runs as mlruns
 from pipeline.common.atomic import Staged, file_digest
 from pipeline.common.errors import PipelineError
-from pipeline.gp.discrepancy import INPUTS, TARGET
+from pipeline.gp.discrepancy import INPUTS, TARGET, training_arrays
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.variants import VARIANTS
 from pipeline.common.progress import progress
 from pipeline.study.gp_training import planned
+
+log = logging.getLogger(__name__)
 
 # torch, gpytorch, python-control, matplotlib and mlflow are imported once the size check has passed
 # (and the runs table read): a configuration that cannot fit is refused without paying for them
@@ -61,6 +64,39 @@ def latency(gp, a, repeats):
             "predict_latency_ms_batch1000": 1e3 * (time.perf_counter() - t0)}
 
 
+def with_holdout(health, scores):
+    """``health`` (:func:`pipeline.gp.train.fit`'s record) with the hold-out sign: the ARX+GP's mean one-step RMSE
+    on the test runs above the ARX's alone (``holdout`` among the final flags; not refitted: the test runs
+    choose nothing)."""
+    health = {**health, "final": {**health["final"], "flags": list(health["final"]["flags"])}}
+    worse = scores["rmse_arx_gp_mean"] > scores["rmse_arx_mean"]
+    health["final"]["holdout_rmse_ratio"] = scores["rmse_arx_gp_mean"] / scores["rmse_arx_mean"]
+    if worse:
+        health["final"]["flags"].append("holdout")
+    health["degenerate"] = bool(health["final"]["flags"])
+    health["final"]["degenerate"] = health["degenerate"]
+    return health
+
+
+def leave_drivers_out(variant, res, gp, X, y, frame, index, table, folds):
+    """:func:`pipeline.gp.grouped.grouped_scores` of the trained variant on its training rows, folds of whole drivers."""
+    from pipeline.gp.grouped import grouped_scores
+    from pipeline.gp.train import hyperparameters
+
+    driver_of = table.groupby("run_id").driver.first()
+    drivers = frame[frame.train_sample].run_id.map(driver_of).to_numpy()
+    X_all, y_all = training_arrays(frame)       # scored on every training row of the held-out drivers
+    return grouped_scores(variant, hyperparameters(res.model, res.likelihood), X, y, drivers[index],
+                          Z=None if variant == "exact" else gp.Z, k=folds, evaluate=(X_all, y_all, drivers))
+
+
+def health_tag(health):
+    """The MLflow tag ``gp_health``: ``sound``, ``refitted (outputscale): sound`` or ``degenerate: ...``."""
+    first = health["first"]["flags"]
+    verdict = "degenerate: " + ", ".join(health["final"]["flags"]) if health["degenerate"] else "sound"
+    return f"refitted ({', '.join(first)}): {verdict}" if health["refit"] else verdict
+
+
 def hp_flat(hp):
     """Hyperparameters as scalars (``lengthscale_0``, ``lengthscale_1`` under ARD)."""
     out = {}
@@ -86,9 +122,9 @@ def evaluate(frame, table, gp, arx):
 def gp_views():
     """The ``hv-discrepancy`` Runs view: the variants as rows, hold-out accuracy, time, data and model as columns."""
     cols = [mlviews.attribute_column(a) for a in ("Duration", "Dataset", "Source", "Version", "Models")]
-    cols += [mlviews.param_column("variant")]
+    cols += [mlviews.param_column("variant"), mlviews.tag_column("gp_health")]
     cols += [mlviews.metric_column(m) for m in ("rmse_arx_gp_mean", "rmse_arx_mean", "coverage_2sigma_mean",
-                                                 "nlpd_mean", "train_seconds", "n_train")]
+                                                 "nlpd_mean", "train_seconds", "n_train", "degenerate", "grouped_rmse")]
     return mlviews.View(key="gp-variants", name="GP variants: hold-out accuracy", columns=cols,
                          order_by=mlviews.metric_column("rmse_arx_gp_mean"), ascending=True,
                          bar_charts=["rmse_arx_gp_mean", "coverage_2sigma_mean", "train_seconds"])
@@ -131,12 +167,23 @@ def main(params, variant):
     except ValueError as e:
         raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
     arx = load_arx(config.section(params, "hv_model", "arx_source"))
-    res = fit(variant, X, y, p, seed=seed, progress=progress)
+    from pipeline.gp.health import resolution
+
+    # the lengthscale floor from every training row's spacing, not the subset's (pipeline/gp/health.py)
+    health_p = {**config.section(params, "gp", "health"), "resolution": resolution(training_arrays(frame)[0])}
+    res = fit(variant, X, y, p, seed=seed, progress=progress, health=health_p)
     gp = to_portable(variant, res.model, res.likelihood, X)
     per_run, curves = evaluate(frame, table, gp, arx)
     test_inputs = frame[frame.split == "test"][["vh_prev", "vl_prev"]].to_numpy()
+    scores = summarise(per_run)
+    health = with_holdout(res.health, scores)
+    grouped = leave_drivers_out(variant, res, gp, X, y, frame, index, table,
+                                config.section(params, "gp", "selection", "folds"))
+    if health["degenerate"]:
+        log.warning("train_gp@%s: degenerate fit (%s)%s", variant, ", ".join(health["final"]["flags"]),
+                    "; refitted within gp.health's bounds" if health["refit"] else "")
     metrics = {
-        **summarise(per_run), "train_seconds": res.seconds, "iterations": res.iterations,
+        **scores, "health": health, "grouped": grouped, "train_seconds": res.seconds, "iterations": res.iterations,
         "converged": res.converged, "n_train": int(len(y)), "n_available": est.n_available,
         "subset": bool(est.n < est.n_available), "size_estimate": est.to_dict(), "final_loss": res.losses[-1],
         **latency(gp, test_inputs, config.section(params, "gp", "latency_repeats")),
@@ -166,6 +213,7 @@ def main(params, variant):
                 title=f"{run_id}: ARX vs ARX+GP ({variant})", band=(pred, half, "ARX+GP +/- 2 sigma"))
             plots.save(fig, out.path(fig_dir / f"{run_id}.png"))
             figures.append(fig_dir / f"{run_id}.png")
+        out.json(out_dir / "health.json", health)
         out.json(metrics_path, metrics)
     arx_data = json.loads(config.ARX_JSON.read_text())
     source = config.section(params, "hv_model", "arx_source")
@@ -175,14 +223,17 @@ def main(params, variant):
                 "subsample": config.section(params, "gp_data", "subsample"), "arx_source": source,
                 "arx_c": arx_data[source]["c"], "arx_b": arx_data[source]["b"],
                 "data_md5": file_digest(config.DISCREPANCY, "md5"), "dataset": config.section(params, "data", "dataset")},
-        metrics={k: v for k, v in metrics.items() if k not in ("per_run", "hyperparameters")}
+        metrics={k: v for k, v in metrics.items() if k not in ("per_run", "hyperparameters", "health", "grouped")}
+        | {"degenerate": float(health["degenerate"]), "refit": float(health["refit"]),
+           "grouped_rmse": grouped["rmse"], "grouped_nlpd": grouped["nlpd"]}
         | {f"{r}.{k}": v for r, m in per_run.items() for k, v in m.items()}
         | {f"hp.{k}": v for k, v in hp_flat(metrics["hyperparameters"]).items()},
         series={"train_loss": res.losses},
         artifacts=[metrics_path, *figures],
         tags={"stage": f"train_gp@{variant}", "training_set": (
             f"stratified subset: {est.n} of {est.n_available} points (gp.{variant}.max_points)"
-            if est.n < est.n_available else f"all {est.n} points"), "linear_algebra": est.path},
+            if est.n < est.n_available else f"all {est.n} points"), "linear_algebra": est.path,
+              "gp_health": health_tag(health)},
         source="pipeline/stages/train_gp.py", entry_point=f"train_gp@{variant}",
         start_time=started,
         datasets=[mlruns.Dataset(config.DISCREPANCY, "discrepancy", "training",

@@ -10,6 +10,11 @@ from pipeline.hv.arx import ARX
 #: ``hv_model.arx_source`` prefixes and the models/arx.json section each names
 GROUPS = {"driver": "drivers", "dataset": "datasets", "without": "leave_one_driver_out"}
 PLANTS = config.MODELS / "plants"
+#: gp_metrics' choice of variant (pipeline/gp/grouped.py): what ``auto`` resolves to
+GP_CHOICE = config.GP_METRICS.with_name("gp_choice.json")
+#: the ``population`` stage's metrics and figure (the drivers' fitted parameters)
+POPULATION_METRICS = config.GP_METRICS.with_name("population.json")
+POPULATION_FIGURE = config.FIGURES / "population" / "drivers.png"
 PLANT_GP_FORMS = ("grid", "exact")
 
 
@@ -61,8 +66,19 @@ def load_spacing(source, dt, pade_order=2):
     return HumanModel.from_dict(fit["model"], data["form"]).discretise(dt, pade_order)
 
 
+def resolve_gp(variant, where="mpc.controller_gp"):
+    """A params GP variant with ``auto`` resolved: the variant ``gp_metrics`` chose (the lowest
+    leave-drivers-out RMSE among the sound fits, ``reports/metrics/gp_choice.json``)."""
+    if variant != "auto":
+        return variant
+    if not GP_CHOICE.exists():
+        raise PipelineError(f"{where}: auto needs {GP_CHOICE}; run `dvc repro gp_metrics` first")
+    return json.loads(GP_CHOICE.read_text())["variant"]
+
+
 def load_gp(variant):
-    """The exported GP ``models/gp/<variant>``."""
+    """The exported GP ``models/gp/<variant>`` (``auto``: :func:`resolve_gp`)."""
+    variant = resolve_gp(variant)
     path = config.GP_MODELS / variant
     if not (path / "portable.npz").exists():
         raise PipelineError(f"{path}: no exported GP; run `dvc repro train_gp@{variant}` first")

@@ -17,7 +17,7 @@ from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.mpc.plant import PlantOptions, initial_positions
 from pipeline.mpc.settings import KINDS, Settings
-from pipeline.study.artifacts import PLANTS, load_arx
+from pipeline.study.artifacts import PLANTS, load_arx, resolve_gp
 
 PROFILE_KEYS = ("controllers", "plant")
 
@@ -71,7 +71,8 @@ class ClosedLoop:
                    variants=dict(p.get("variants") or {}), scenarios=dict(need("scenarios")),
                    duration=float(need("duration")), initial_spacing=float(need("initial_spacing")),
                    exclude_start=float(need("exclude_start")),
-                   controller_gp=need("controller_gp"), plant_gp=need("plant_gp"),
+                   controller_gp=resolve_gp(need("controller_gp"), "mpc.controller_gp"),
+                   plant_gp=resolve_gp(need("plant_gp"), "mpc.plant_gp"),
                    arx_source=config.section(params, "hv_model", "arx_source"))
 
     @property

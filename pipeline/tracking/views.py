@@ -56,5 +56,9 @@ def param_column(name):
     return f"params.`{name}`"
 
 
+def tag_column(name):
+    return f"tags.`{name}`"
+
+
 def attribute_column(name):
     return f"attributes.`{name}`"

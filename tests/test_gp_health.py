@@ -138,6 +138,8 @@ def test_auto_picks_the_variant_that_predicts_other_drivers():
     assert choose(scores)["variant"] == "long"
     picked = choose(scores, degenerate={"long": True})
     assert picked["variant"] == "short" and picked["excluded"] == ["long"]
+    unscored = choose({**scores, "huge": {"rmse": None, "nlpd": None}})   # an exact GP too large to score per fold
+    assert unscored["variant"] == "long" and unscored["excluded"] == ["huge"]
     # k folds of whole drivers: no driver in two folds
     two = grouped_scores("exact", long, X, y, g, k=2)
     assert two["folds"] == 2 and sum(f["n"] for f in two["per_fold"].values()) == len(y)
@@ -151,6 +153,11 @@ def test_auto_resolves_to_gp_metrics_choice(tmp_path, monkeypatch):
 
     monkeypatch.setattr(artifacts, "GP_CHOICE", tmp_path / "gp_choice.json")
     assert artifacts.resolve_gp("exact") == "exact"
+    from pipeline.study.control import ClosedLoop
+
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["mpc"].update(controller_gp="auto", plant_gp="auto")
+    assert ClosedLoop.from_params(params).plant_gp == "auto"   # a stage that loads no GP never needs the choice
     with pytest.raises(PipelineError, match="gp_metrics"):
         artifacts.resolve_gp("auto", "mpc.plant_gp")
     (tmp_path / "gp_choice.json").write_text(json.dumps({"variant": "svgp"}))

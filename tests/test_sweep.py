@@ -44,6 +44,7 @@ def test_queued_sweep_gives_two_experiments_and_two_mlflow_runs(repo):  # noqa: 
     params["gp"]["sparse"]["iterations"] = 40
     params["identify"].update(n_starts=1, max_nfev=30)   # the shared upstream: its fit is not what this tests
     params["identify"]["groups"]["n_starts"] = 1
+    params["data"]["datasets"]["default"].update(train=["logdata1_SA", "logdata2_SB"], test=["logdata1_SC"])
     (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     run(repo, DVC, "repro", "-q", "discrepancy")          # the shared upstream, once, into the cache
     run(repo, "git", "add", "-A")

@@ -62,6 +62,7 @@ def tiny_params():
     params["data"]["datasets"]["default"]["test"] = ["logdata1_SC"]
     params["identify"]["n_starts"] = 1
     params["identify"]["max_nfev"] = 30
+    params["identify"]["groups"]["n_starts"] = 1   # the per-driver fits upstream: not what these tests check
     params["gp"]["sparse"].update(num_inducing=10, iterations=20)
     params["gp"]["latency_repeats"] = 5
     params["gp"]["experiment"] = "test-experiment"

@@ -143,10 +143,13 @@ def choose(scores, degenerate=None):
     Returns
     -------
     dict
-        ``variant``, ``criterion``, ``ranking`` (variants, best first), ``excluded`` (degenerate ones).
+        ``variant``, ``criterion``, ``ranking`` (variants, best first), ``excluded`` (degenerate or not
+        scored, ``rmse`` None: an exact GP too large to solve per fold).
     """
     degenerate = degenerate or {}
-    usable = [v for v in scores if not degenerate.get(v) and np.isfinite(scores[v]["rmse"])] or list(scores)
-    ranking = sorted(usable, key=lambda v: (scores[v]["rmse"], scores[v]["nlpd"]))
+    scored = [v for v in scores if scores[v]["rmse"] is not None and np.isfinite(scores[v]["rmse"])]
+    usable = [v for v in scored if not degenerate.get(v)] or scored or list(scores)
+    ranking = sorted(usable, key=lambda v: (scores[v]["rmse"] if v in scored else np.inf,
+                                             scores[v]["nlpd"] if v in scored else np.inf))
     return {"variant": ranking[0], "criterion": "lowest leave-drivers-out one-step RMSE (pipeline/gp/grouped.py)",
             "ranking": ranking, "excluded": sorted(v for v in scores if v not in usable)}

@@ -22,7 +22,7 @@ from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
 from pipeline.hv.spacing import DiscreteHuman
 from pipeline.montecarlo.settings import speed_limit
-from pipeline.study.artifacts import PLANTS
+from pipeline.study.artifacts import PLANTS, resolve_gp
 
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population")
 #: a population plant's human, per driver: the gap-answering fit (default) or the velocity-only one
@@ -83,7 +83,7 @@ def plant_folds(mc, plant):
     """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition (``mc``: MonteCarlo)."""
     form = mc.plant_gp["form"]
     arx = mc.closed_loop.arx().to_dict()
-    own_ctrl = _model("own", arx, config.GP_MODELS / mc.closed_loop.controller_gp)
+    own_ctrl = _model("own", arx, config.GP_MODELS / resolve_gp(mc.closed_loop.controller_gp))
     kind = plant.get("model")
     if kind == "own":
         return [(None, own_ctrl, _stored("own", form))]

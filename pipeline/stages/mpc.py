@@ -11,7 +11,7 @@ import pandas as pd
 
 from pipeline.common import config
 from pipeline.report import figures as plots
-from pipeline.study.artifacts import load_gp
+from pipeline.study.artifacts import load_gp, resolve_gp
 from pipeline.common.atomic import Staged
 from pipeline.mpc.engine import make_controller, run_one
 from pipeline.mpc.loop_metrics import metrics
@@ -55,7 +55,8 @@ def main(params, scenario, controller):
     rec, m, pgp = simulate(cl, scenario, controller)
     p = config.section(params, "mpc")
     m.update({"scenario": scenario, "controller": controller, "segments": cl.segments(scenario),
-              "plant_gp": cl.plant_gp, "controller_gp": cl.controller_gp if controller == "gp" else None,
+              "plant_gp": resolve_gp(cl.plant_gp, "mpc.plant_gp"),
+              "controller_gp": resolve_gp(cl.controller_gp) if controller == "gp" else None,
               "variance": p["variance"] if controller == "gp" else None, "solver": p["solver"]["name"],
               "profile": p.get("profile", "printed"),
               "hv_model": config.section(params, "hv_model", "arx_source")})

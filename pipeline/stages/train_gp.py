@@ -78,11 +78,18 @@ def with_holdout(health, scores):
     return health
 
 
+#: the exact variant is scored on other drivers up to this many training rows (a dense Cholesky per fold)
+CHOLESKY_ROWS = 10_000
+
+
 def leave_drivers_out(variant, res, gp, X, y, frame, index, table, folds):
     """:func:`pipeline.gp.grouped.grouped_scores` of the trained variant on its training rows, folds of whole drivers."""
     from pipeline.gp.grouped import grouped_scores
     from pipeline.gp.train import hyperparameters
 
+    if variant == "exact" and len(X) > CHOLESKY_ROWS:   # a dense solve per fold would not fit: not scored
+        return {"rmse": None, "nlpd": None, "folds": 0, "per_fold": {},
+                "skipped": f"exact on {len(X):,} rows: a dense solve per fold is above {CHOLESKY_ROWS:,} rows"}
     driver_of = table.groupby("run_id").driver.first()
     drivers = frame[frame.train_sample].run_id.map(driver_of).to_numpy()
     X_all, y_all = training_arrays(frame)       # scored on every training row of the held-out drivers
@@ -224,8 +231,8 @@ def main(params, variant):
                 "arx_c": arx_data[source]["c"], "arx_b": arx_data[source]["b"],
                 "data_md5": file_digest(config.DISCREPANCY, "md5"), "dataset": config.section(params, "data", "dataset")},
         metrics={k: v for k, v in metrics.items() if k not in ("per_run", "hyperparameters", "health", "grouped")}
-        | {"degenerate": float(health["degenerate"]), "refit": float(health["refit"]),
-           "grouped_rmse": grouped["rmse"], "grouped_nlpd": grouped["nlpd"]}
+        | {"degenerate": float(health["degenerate"]), "refit": float(health["refit"])}
+        | ({"grouped_rmse": grouped["rmse"], "grouped_nlpd": grouped["nlpd"]} if grouped["rmse"] is not None else {})
         | {f"{r}.{k}": v for r, m in per_run.items() for k, v in m.items()}
         | {f"hp.{k}": v for k, v in hp_flat(metrics["hyperparameters"]).items()},
         series={"train_loss": res.losses},

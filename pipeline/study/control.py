@@ -17,7 +17,7 @@ from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.mpc.plant import PlantOptions, initial_positions
 from pipeline.mpc.settings import KINDS, Settings
-from pipeline.study.artifacts import PLANTS, load_arx, resolve_gp
+from pipeline.study.artifacts import PLANTS, load_arx
 
 PROFILE_KEYS = ("controllers", "plant")
 
@@ -37,7 +37,9 @@ class ClosedLoop:
     duration, initial_spacing, exclude_start : float
         Seconds of a closed loop, the start's spacing (m), the seconds the minimum gaps skip.
     controller_gp, plant_gp : str
-        The GP variants inside the GP-MPC and in the simulated HV (eq. 13).
+        The GP variants inside the GP-MPC and in the simulated HV (eq. 13), as params name them: ``auto``
+        is resolved where a GP is loaded (:func:`pipeline.study.artifacts.load_gp`, ``resolve_gp``), so a
+        stage that loads none never needs ``gp_metrics``' choice.
     arx_source : str
         ``hv_model.arx_source``: which ARX (eq. 3) the controllers and the plant use.
     """
@@ -71,8 +73,7 @@ class ClosedLoop:
                    variants=dict(p.get("variants") or {}), scenarios=dict(need("scenarios")),
                    duration=float(need("duration")), initial_spacing=float(need("initial_spacing")),
                    exclude_start=float(need("exclude_start")),
-                   controller_gp=resolve_gp(need("controller_gp"), "mpc.controller_gp"),
-                   plant_gp=resolve_gp(need("plant_gp"), "mpc.plant_gp"),
+                   controller_gp=need("controller_gp"), plant_gp=need("plant_gp"),
                    arx_source=config.section(params, "hv_model", "arx_source"))
 
     @property

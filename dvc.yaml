@@ -1051,6 +1051,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/progress.py
       - pipeline/gp/__init__.py
+      - pipeline/gp/health.py
       - pipeline/gp/memory.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py

@@ -70,14 +70,13 @@ class Health:
     def to_dict(self):
         return {"degenerate": self.degenerate, "flags": list(self.flags), **self.values}
 
-    def line(self):
-        """One line naming the signs, e.g. ``outputscale 233 x var(y) (limit 10)``."""
-        v = self.values
-        text = {"outputscale": f"outputscale {v['outputscale_ratio']:.3g} x var(y) (limit {v['max_outputscale_ratio']:g})",
-                "lengthscale": f"lengthscale {v['lengthscale_min']:.3g} below the inputs' resolution "
-                               f"{v['resolution']:.3g} x {v['min_lengthscale_ratio']:g}",
-                "noise": f"noise {v['noise_ratio']:.3g} x var(y) (floor {v['min_noise_ratio']:g})"}
-        return "; ".join(text[f] for f in self.flags) or "sound"
+
+def verdict(record):
+    """One line for a fit's record (:func:`pipeline.gp.train.fit`'s ``health``): ``sound``,
+    ``degenerate: outputscale`` or ``refitted (outputscale): sound``; what the MLflow tag, the logs and the
+    report show."""
+    final = "degenerate: " + ", ".join(record["final"]["flags"]) if record["degenerate"] else "sound"
+    return f"refitted ({', '.join(record['first']['flags'])}): {final}" if record["refit"] else final
 
 
 def limits_of(p):

@@ -67,13 +67,20 @@ def kmeans_inducing(X, M, seed):
     return centres
 
 
-def initialise(model, likelihood, y, init):
-    """The hyperparameters training starts from (``init``; defaults from the target's variance and mean)."""
-    kern = kernel_of(model)
+def start_values(y, init):
+    """``{outputscale, lengthscale, noise}`` training starts from: ``init``, defaults from the target's variance."""
     var = float(np.var(y)) if len(y) > 1 else 1.0
-    kern.outputscale = init.get("outputscale", var)
-    kern.base_kernel.lengthscale = init.get("lengthscale", 5.0)
-    likelihood.noise = init["noise"] if "noise" in init else max(init.get("noise_fraction", 0.1) * var, 1e-3)
+    return {"outputscale": init.get("outputscale", var), "lengthscale": init.get("lengthscale", 5.0),
+            "noise": init["noise"] if "noise" in init else max(init.get("noise_fraction", 0.1) * var, 1e-3)}
+
+
+def initialise(model, likelihood, y, init):
+    """The hyperparameters training starts from (:func:`start_values`; the constant mean at the target's mean)."""
+    kern = kernel_of(model)
+    v = start_values(y, init)
+    kern.outputscale = v["outputscale"]
+    kern.base_kernel.lengthscale = v["lengthscale"]
+    likelihood.noise = v["noise"]
     model.mean_module.constant.data.fill_(float(np.mean(y)))
 
 
@@ -178,14 +185,11 @@ def constrain(model, likelihood, b):
 
 def within(init, y, b):
     """``init`` (a variant's ``init`` params) moved inside the bounds ``b`` where it starts outside them."""
-    var = float(np.var(y)) if len(y) > 1 else 1.0
-    out = dict(init)
-    out["outputscale"] = min(init.get("outputscale", var), 0.5 * b["outputscale"])
-    ls = init.get("lengthscale", 5.0)
-    out["lengthscale"] = [max(v, 2.0 * b["lengthscale"]) for v in ls] if isinstance(ls, list) else max(ls, 2.0 * b["lengthscale"])
-    noise = init["noise"] if "noise" in init else max(init.get("noise_fraction", 0.1) * var, 1e-3)
-    out["noise"] = max(noise, 2.0 * b["noise"])
-    return out
+    v = start_values(y, init)
+    ls, floor = v["lengthscale"], 2.0 * b["lengthscale"]
+    return {**init, "outputscale": min(v["outputscale"], 0.5 * b["outputscale"]),
+            "lengthscale": [max(x, floor) for x in ls] if isinstance(ls, list) else max(ls, floor),
+            "noise": max(v["noise"], 2.0 * b["noise"])}
 
 
 def fit(variant, X, y, p, seed, progress=None, health=None):

@@ -1,6 +1,7 @@
 """Report section on the GP discrepancy models (eq. 9-10): hold-out accuracy per variant."""
 
 from pipeline.common import config
+from pipeline.gp.health import verdict
 from pipeline.paper import RMSE as PAPER_RMSE
 from pipeline.report.format import figure, fmt, table
 
@@ -9,15 +10,6 @@ def training_points(gp, v):
     """``2,160`` or ``5,000 of 98,310 (subset)`` when the variant trained on its ``max_points`` subset."""
     n, available = gp.get(v, "n_train"), gp.get(v, "n_available")
     return f"{n:,} of {available:,} (subset)" if gp.get(v, "subset") else f"{n:,}"
-
-
-def health_text(h):
-    """A fit's health (:mod:`pipeline.gp.health`) in a table cell: ``sound``, ``refitted (outputscale)`` or
-    ``degenerate: ...``; ``-`` when the metrics predate the check."""
-    if not h:
-        return "-"
-    verdict = "degenerate: " + ", ".join(h["final"]["flags"]) if h["degenerate"] else "sound"
-    return f"refitted ({', '.join(h['first']['flags'])}), {verdict}" if h["refit"] else verdict
 
 
 def choice_text(choice):
@@ -38,7 +30,7 @@ def section_gp(gp, variants, choice):
                      fmt(gp.get(v, "improvement_pct"), 1) + " %", fmt(gp.get(v, "coverage_2sigma_mean"), 3),
                      fmt(gp.get(v, "nlpd_mean"), 3), fmt(gp.get(v, "rmse_free_run_mean"), 3),
                      fmt(gp.get(v, "train_seconds"), 1), fmt(gp.get(v, "predict_latency_ms_single_median"), 3),
-                     health_text(gp.get(v, "health")), fmt(gp.get(v, "grouped", "rmse"), 3)])
+                     verdict(gp.get(v, "health")), fmt(gp.get(v, "grouped", "rmse"), 3)])
     figs = []
     for v in variants:
         for run_id in sorted(gp.get(v, "per_run")):

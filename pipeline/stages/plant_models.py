@@ -71,13 +71,13 @@ from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
 from pipeline.gp.evaluate import holdout_one_step
 from pipeline.gp.export import to_portable
 from pipeline.gp.grid import tabulate_within
-from pipeline.gp.health import resolution
+from pipeline.gp.health import verdict
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
 from pipeline.common.pool import map_unordered
 from pipeline.common.peak import trim
 from pipeline.common.progress import progress
-from pipeline.study.gp_training import planned
+from pipeline.study.gp_training import health_limits, planned
 from pipeline.study.spacing import with_positions
 
 log = logging.getLogger(__name__)
@@ -131,8 +131,8 @@ def train_model(frame, variant, params, where, warm=None):
         p = dict(p, iterations=int(steps), init={"outputscale": start.outputscale, "noise": start.noise,
                                                   "lengthscale": float(start.lengthscale[0]) if not p.get("ard")
                                                   else list(start.lengthscale)})
-    health = {**config.section(params, "gp", "health"), "resolution": resolution(training_arrays(frame)[0])}
-    res = fit(variant, X, y, p, seed=params["seed"], health=health)
+    limits = health_limits(config.section(params, "gp", "health"), training_arrays(frame)[0])
+    res = fit(variant, X, y, p, seed=params["seed"], health=limits)
     return to_portable(variant, res.model, res.likelihood, X), est, res.health
 
 
@@ -298,8 +298,7 @@ def main(params):
             gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
             out.json(directory / "health.json", result["health"])
             if result["health"]["degenerate"]:
-                log.warning("plant_models %s: degenerate fit (%s)%s", name, ", ".join(result["health"]["final"]["flags"]),
-                            "; refitted within gp.health's bounds" if result["health"]["refit"] else "")
+                log.warning("plant_models %s: %s", name, verdict(result["health"]))
             summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
                                        "n_available": est.n_available,
                                        "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise,

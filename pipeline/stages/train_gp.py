@@ -26,7 +26,7 @@ from pipeline.gp.discrepancy import INPUTS, TARGET, training_arrays
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.variants import VARIANTS
 from pipeline.common.progress import progress
-from pipeline.study.gp_training import planned
+from pipeline.study.gp_training import health_limits, planned
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +82,7 @@ def with_holdout(health, scores):
 CHOLESKY_ROWS = 10_000
 
 
-def leave_drivers_out(variant, res, gp, X, y, frame, index, table, folds):
+def leave_drivers_out(variant, res, gp, X, y, X_all, y_all, frame, index, table, folds):
     """:func:`pipeline.gp.grouped.grouped_scores` of the trained variant on its training rows, folds of whole drivers."""
     from pipeline.gp.grouped import grouped_scores
     from pipeline.gp.train import hyperparameters
@@ -91,17 +91,9 @@ def leave_drivers_out(variant, res, gp, X, y, frame, index, table, folds):
         return {"rmse": None, "nlpd": None, "folds": 0, "per_fold": {},
                 "skipped": f"exact on {len(X):,} rows: a dense solve per fold is above {CHOLESKY_ROWS:,} rows"}
     driver_of = table.groupby("run_id").driver.first()
-    drivers = frame[frame.train_sample].run_id.map(driver_of).to_numpy()
-    X_all, y_all = training_arrays(frame)       # scored on every training row of the held-out drivers
+    drivers = frame[frame.train_sample].run_id.map(driver_of).to_numpy()   # of X_all's rows: scored on them all
     return grouped_scores(variant, hyperparameters(res.model, res.likelihood), X, y, drivers[index],
                           Z=None if variant == "exact" else gp.Z, k=folds, evaluate=(X_all, y_all, drivers))
-
-
-def health_tag(health):
-    """The MLflow tag ``gp_health``: ``sound``, ``refitted (outputscale): sound`` or ``degenerate: ...``."""
-    first = health["first"]["flags"]
-    verdict = "degenerate: " + ", ".join(health["final"]["flags"]) if health["degenerate"] else "sound"
-    return f"refitted ({', '.join(first)}): {verdict}" if health["refit"] else verdict
 
 
 def hp_flat(hp):
@@ -174,21 +166,20 @@ def main(params, variant):
     except ValueError as e:
         raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
     arx = load_arx(config.section(params, "hv_model", "arx_source"))
-    from pipeline.gp.health import resolution
+    from pipeline.gp.health import verdict
 
-    # the lengthscale floor from every training row's spacing, not the subset's (pipeline/gp/health.py)
-    health_p = {**config.section(params, "gp", "health"), "resolution": resolution(training_arrays(frame)[0])}
-    res = fit(variant, X, y, p, seed=seed, progress=progress, health=health_p)
+    X_all, y_all = training_arrays(frame)       # every training row (X, y: the variant's, a subset for exact)
+    limits = health_limits(config.section(params, "gp", "health"), X_all)
+    res = fit(variant, X, y, p, seed=seed, progress=progress, health=limits)
     gp = to_portable(variant, res.model, res.likelihood, X)
     per_run, curves = evaluate(frame, table, gp, arx)
     test_inputs = frame[frame.split == "test"][["vh_prev", "vl_prev"]].to_numpy()
     scores = summarise(per_run)
     health = with_holdout(res.health, scores)
-    grouped = leave_drivers_out(variant, res, gp, X, y, frame, index, table,
+    grouped = leave_drivers_out(variant, res, gp, X, y, X_all, y_all, frame, index, table,
                                 config.section(params, "gp", "selection", "folds"))
     if health["degenerate"]:
-        log.warning("train_gp@%s: degenerate fit (%s)%s", variant, ", ".join(health["final"]["flags"]),
-                    "; refitted within gp.health's bounds" if health["refit"] else "")
+        log.warning("train_gp@%s: %s", variant, verdict(health))
     metrics = {
         **scores, "health": health, "grouped": grouped, "train_seconds": res.seconds, "iterations": res.iterations,
         "converged": res.converged, "n_train": int(len(y)), "n_available": est.n_available,
@@ -240,7 +231,7 @@ def main(params, variant):
         tags={"stage": f"train_gp@{variant}", "training_set": (
             f"stratified subset: {est.n} of {est.n_available} points (gp.{variant}.max_points)"
             if est.n < est.n_available else f"all {est.n} points"), "linear_algebra": est.path,
-              "gp_health": health_tag(health)},
+              "gp_health": verdict(health)},
         source="pipeline/stages/train_gp.py", entry_point=f"train_gp@{variant}",
         start_time=started,
         datasets=[mlruns.Dataset(config.DISCREPANCY, "discrepancy", "training",

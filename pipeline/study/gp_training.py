@@ -9,6 +9,7 @@ import logging
 from pipeline.common.errors import PipelineError
 from pipeline.gp import sizing
 from pipeline.gp.discrepancy import training_arrays
+from pipeline.gp.health import resolution
 
 log = logging.getLogger(__name__)
 
@@ -64,3 +65,10 @@ def planned(variant, frame, p, memory_gb, seed, where, timed=True, level=logging
         log.log(level, "%s: trains on a stratified subset of %d of %d points (%s)", where, est.n,
                  est.n_available, knob or f"gp.{variant}.max_points")
     return X[index], y[index], index, est
+
+
+def health_limits(health, X_all):
+    """Params ``gp.health`` (``health``) with the inputs' resolution measured on every training row ``X_all`` (in
+    run order), so that an exact GP on a subset gets the data's lengthscale floor, not its subset's
+    (:mod:`pipeline.gp.health`)."""
+    return {**health, "resolution": resolution(X_all)}

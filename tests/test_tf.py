@@ -34,6 +34,28 @@ def test_simulate_matches_linear_filter():
     np.testing.assert_allclose(arx.simulate(u), ref, rtol=0, atol=1e-10)
 
 
+def test_simulate_batch_is_simulate_bit_for_bit():
+    # traces of different lengths side by side: each equals its own simulate exactly, and scipy's filter
+    arx = EQ11.discretise(0.1)
+    rng = np.random.default_rng(2)
+    us = [rng.normal(10, 2, n) for n in (500, 137, 1, 500, 64)]
+    for u, sim in zip(us, arx.simulate_batch(us)):
+        assert np.array_equal(sim, arx.simulate(u))
+        ref = scipy.signal.lfilter(np.r_[0.0, arx.b], np.r_[1.0, arx.c], u)
+        np.testing.assert_allclose(sim, ref, rtol=0, atol=1e-10)
+
+
+def test_output_error_is_the_same_batched_or_not(monkeypatch):
+    from pipeline.hv import identify
+
+    rng = np.random.default_rng(3)
+    traces = [(rng.normal(10, 2, 300), rng.normal(10, 2, 300), rng.random(300) > 0.2) for _ in range(25)]
+    batched = identify.output_error(EQ11, traces, 0.1)
+    monkeypatch.setattr(identify, "BATCH_TRACES", 10**6)
+    looped = identify.output_error(EQ11, traces, 0.1)
+    assert all(np.array_equal(a, b) for a, b in zip(batched, looped))
+
+
 def test_step_response_matches_continuous_model():
     # Sampled step response of the Pade-delayed continuous system equals the ARX response (ZOH is exact for steps).
     import control

@@ -132,6 +132,45 @@ class ARX:
             vl = [uk, vl[0], vl[1], vl[2]]
         return np.asarray(out)
 
+    def simulate_batch(self, v_leaders):
+        """:meth:`simulate` of several traces at once (no correction), one array step per sample.
+
+        Each trace runs the recursion of :meth:`step` in its own column (the shorter ones padded after their
+        end, which a causal recursion never reads back), with the same operations in the same order as
+        :meth:`simulate`: the same floats, bit for bit.  Faster from about 20 traces on (a k-fold
+        identification fit holds hundreds).
+
+        Parameters
+        ----------
+        v_leaders : sequence of array_like
+            Velocity of the vehicle ahead of each trace.
+
+        Returns
+        -------
+        list of ndarray
+            Each trace's simulated HV velocity.
+
+        Examples
+        --------
+        >>> m = ARX(c=(-0.5, 0.0, 0.0, 0.0), b=(0.5, 0.0, 0.0, 0.0))
+        >>> [v.tolist() for v in m.simulate_batch([[1.0, 1.0, 1.0], [2.0]])]
+        [[0.0, 0.5, 0.75], [0.0]]
+        """
+        lengths = [len(u) for u in v_leaders]
+        u = np.zeros((max(lengths, default=0), len(lengths)))
+        for j, trace in enumerate(v_leaders):
+            u[:lengths[j], j] = trace
+        out = np.empty_like(u)
+        zero = np.zeros(len(lengths))
+        vh = [zero] * ORDER
+        vl = [zero] * ORDER
+        for k in range(len(u)):
+            yk = self.step(vh, vl)
+            out[k] = yk
+            vh = [yk, vh[0], vh[1], vh[2]]
+            vl = [u[k], vl[0], vl[1], vl[2]]
+        return [out[:n, j] for j, n in enumerate(lengths)]
+
     def to_dict(self):
         return {"c": list(self.c), "b": list(self.b)}
 

@@ -8,6 +8,7 @@ import numpy as np
 import torch
 from scipy.cluster.vq import kmeans2
 
+from pipeline.gp.marginal import DenseExactMarginalLogLikelihood
 from pipeline.gp.models import build, kernel_of
 from pipeline.gp.variants import svgp_epochs
 
@@ -88,6 +89,8 @@ def objective(variant, model, likelihood, n_data):
     """What training maximises: the exact marginal likelihood (exact, sparse) or the ELBO of eq. (svgp)."""
     if variant == "svgp":
         return gpytorch.mlls.VariationalELBO(likelihood, model, num_data=n_data)
+    if variant == "exact":   # gpytorch's, its gradient in closed form on the dense Cholesky path
+        return DenseExactMarginalLogLikelihood(likelihood, model)
     return gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
 
 

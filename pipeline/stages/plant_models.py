@@ -23,7 +23,9 @@
     the models of a controller whose prediction answers the gap (an ``mpc.variants`` entry with
     ``spacing_prediction: true``): the pooled spacing model with a ``mismatch_gp.controller`` GP on
     its discrepancies of the train runs, and, facing driver d, the spacing model fitted to the other
-    drivers (``identify_spacing``'s leave-one-driver-out fit) with a GP on their runs.
+    drivers (``identify_spacing``'s leave-one-driver-out fit) with a GP on their runs.  With k-fold
+    controllers these start at ``own_gap/controller``'s hyperparameters (trained first) and take
+    ``mismatch_gp.kfold_iterations`` steps, as the velocity-only folds start at ``models/gp/<controller>``'s.
 ``summary.json``
     the models, their training sets and the grids' errors.
 ``reports/metrics/plant_models.json``
@@ -267,21 +269,33 @@ def main(params):
              sizes[largest].line())
     # the largest first, so that the long ones do not end the stage alone on one worker
     order = sorted(range(len(jobs)), key=lambda k: -sizes[jobs[k].name].n)
-    # k-fold controllers (many drivers) hold 90 % of the data of the study's controller GP: they start at
-    # its hyperparameters and take mismatch_gp.kfold_iterations steps
+    # k-fold controllers (many drivers) hold 90 % of the data of the study's controller GP of their model: they
+    # start at its hyperparameters and take mismatch_gp.kfold_iterations steps.  A velocity-only fold starts at
+    # models/gp/<controller>; a gap-answering fold at own_gap/controller, trained first (then the folds)
     steps = variants.get("kfold_iterations")
-    warm = None
-    if steps and any(len(h) > 1 for h in held.values()):
-        warm = (load_gp(variants["controller"]), int(steps))
-    tasks = [replace(jobs[k], params=params, warm=warm if jobs[k].name.startswith("lodo/")
-                     and jobs[k].name.endswith("/controller") and len(held[jobs[k].name.split("/")[1]]) > 1 else None)
-             for k in order]
+    kfold = bool(steps) and any(len(h) > 1 for h in held.values())
+
+    def fold_of(job, family):
+        return (kfold and job.name.startswith(f"{family}/") and job.name.endswith("/controller")
+                and len(held[job.name.split("/")[1]]) > 1)
+
+    warm = (load_gp(variants["controller"]), int(steps)) if kfold else None
+    gap_start = "own_gap/controller" if any(j.name == "own_gap/controller" for j in jobs) else None
+    first = [replace(jobs[k], params=params, warm=warm if fold_of(jobs[k], "lodo") else None) for k in order
+             if not (gap_start and fold_of(jobs[k], "lodo_gap"))]
+    then = [replace(jobs[k], params=params) for k in order if gap_start and fold_of(jobs[k], "lodo_gap")]
     with Staged() as out:
         done = {}
-        for n, result in progress(map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
-                                                mc.get("scheduler")),
-                                  total=len(tasks), desc="plant models", unit="model"):
-            done[tasks[n].name] = result
+        with progress(total=len(jobs), desc="plant models", unit="model") as bar:
+            for phase in ("first", "then"):
+                tasks = first if phase == "first" else [replace(t, warm=(done[gap_start]["gp"], int(steps)))
+                                                        for t in then]
+                if not tasks:
+                    continue
+                for n, result in map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
+                                               mc.get("scheduler")):
+                    done[tasks[n].name] = result
+                    bar.update(1)
         for job in jobs:   # written in the jobs' order, whatever finished first
             name, source, variant = job.name, job.source, job.variant
             result = done[name]

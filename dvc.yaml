@@ -257,6 +257,7 @@ stages:
         - pipeline/gp/export.py
         - pipeline/gp/grouped.py
         - pipeline/gp/health.py
+        - pipeline/gp/marginal.py
         - pipeline/gp/memory.py
         - pipeline/gp/models.py
         - pipeline/gp/portable.py
@@ -615,6 +616,7 @@ stages:
       - pipeline/gp/export.py
       - pipeline/gp/grid.py
       - pipeline/gp/health.py
+      - pipeline/gp/marginal.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py

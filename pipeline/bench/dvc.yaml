@@ -34,6 +34,7 @@ stages:
       - pipeline/gp/evaluate.py
       - pipeline/gp/export.py
       - pipeline/gp/health.py
+      - pipeline/gp/marginal.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py

@@ -44,8 +44,10 @@ def test_memory_estimate_matches_the_allocation_of_a_real_evaluation(path, n):
     m = json.loads(out.stdout.strip().splitlines()[-1])
     measured = m["after"] - m["before"]            # peak growth over three optimiser steps of the real training
     estimated = sizing.training_bytes("exact", n, path=path) - sizing.PROCESS_BYTES
-    # the estimate may be generous (it is for refusing what cannot fit), never short by more than a little
-    assert 0.5 * estimated < measured < 1.15 * estimated, (measured / 2 ** 20, estimated / 2 ** 20)
+    # the estimate may be generous (it is for refusing what cannot fit), never short by more than a little.  Since the
+    # exact GP's gradient is computed in closed form (pipeline/gp/marginal.py) training holds fewer N x N buffers than
+    # the autograd path the constants were measured on: 0.48 to 0.84 of the estimate at 1,500 rows, 0.73 at 3,500
+    assert 0.35 * estimated < measured < 1.15 * estimated, (measured / 2 ** 20, estimated / 2 ** 20)
 
 
 def test_subset_keeps_every_runs_share_and_is_deterministic():

@@ -179,3 +179,26 @@ def test_worker_memory_counts_each_model_once_and_a_narrow_grid_with_its_gp(mode
     per_wide, n_wide = mc_memory.worker_bytes([dataclasses.replace(t, plant_model=dataclasses.replace(
         pm, grid=str(wide))) for t in tasks])
     assert n_wide == 2 and per_wide == memory.PROCESS_BYTES + 2 * wide.stat().st_size + exported(cm)
+
+
+_HELD = []   # what a task keeps in its worker, as a Monte-Carlo worker keeps its plants
+
+
+def _grow_and_report(n):
+    """Keep 320 MB more in this worker, wait past loky's 1 s leak check, return the worker's pid."""
+    import os
+    import time
+
+    _HELD.append(np.ones(40_000_000))
+    time.sleep(1.2)
+    return os.getpid()
+
+
+def test_a_worker_that_keeps_its_cache_is_not_restarted():
+    # loky restarts a worker that grew by 300 MB after its first task (a leak guard) and, with it, drops
+    # the worker's cache (a worker's second task grows it by 320 MB: without keep_workers a third worker
+    # starts); map_unordered's workers keep it: two workers, six tasks, two processes
+    from pipeline.common.pool import map_unordered
+
+    pids = [pid for _, pid in map_unordered(_grow_and_report, range(6), 2)]
+    assert len(pids) == 6 and len(set(pids)) == 2, pids

@@ -16,6 +16,25 @@ def _call(fn, n, item):
     return n, fn(item)
 
 
+def keep_workers():
+    """Switch off loky's leak guard in this worker (run as the pool's initializer).
+
+    loky restarts a worker whose memory has grown by more than 300 MB since its
+    first task, taking the growth for a leak.  Here growth is by design: a
+    Monte-Carlo worker keeps the plants and controllers it has built
+    (:mod:`pipeline.montecarlo.tasks`), on the 100-driver set about 400 tabulated
+    GPs; restarted, it imports torch and CasADi again and reloads every table,
+    which made the large Monte Carlo several times slower (py-spy: ten workers
+    started in 90 s, a quarter of the time in imports and ``GriddedGP.load``).
+    Memory is budgeted by the stages themselves (:mod:`pipeline.gp.sizing`).
+    """
+    import sys
+
+    from joblib.externals.loky import process_executor
+
+    process_executor._MAX_MEMORY_LEAK_SIZE = sys.maxsize
+
+
 def map_unordered(fn, items, workers, backend="loky", scheduler=None):
     """``(n, fn(items[n]))`` for every item, as each finishes, in this process or on workers.
 
@@ -45,10 +64,11 @@ def map_unordered(fn, items, workers, backend="loky", scheduler=None):
         for n, item in enumerate(items):
             yield n, fn(item)
     elif backend == "loky":
-        from joblib import Parallel, delayed
+        from joblib import Parallel, delayed, parallel_config
 
-        yield from Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered")(
-            delayed(_call)(fn, n, item) for n, item in enumerate(items))
+        with parallel_config(backend="loky", initializer=keep_workers):
+            yield from Parallel(n_jobs=workers, return_as="generator_unordered")(
+                delayed(_call)(fn, n, item) for n, item in enumerate(items))
     else:
         yield from _dask(fn, items, workers, scheduler)
 

@@ -202,6 +202,48 @@ def train_job(job):
         trim()
 
 
+def write_model(out, job, result, arx_data, held, params):
+    """Write one trained model (a :func:`train_job` result) into the stage's staging area ``out``.
+
+    A fold's controller is also filed under the fold's other drivers (``held``: each driver's fold).
+    Returns what the summary needs of it: its ``summary`` entry and, when present, its ``holdout``
+    scores, its grid's error (``grid``), its residuals' AR(1) fit (``ar1``) and, for a controller
+    (a sparse GP: small), the GP itself (``gp``, the warm start of the folds that follow it).
+    """
+    name, source = job.name, job.source
+    gp, est, health = result["gp"], result["estimate"], result["health"]
+    if source.startswith("spacing:"):
+        model = hv_model(source, params)[2]
+        arx_json = {"source": source, "c": list(model.arx.c), "b": list(model.arx.b), "s": list(model.s),
+                    "g0": model.g0, "h": model.h}
+    else:
+        entry = arx_entry(arx_data, source)
+        arx_json = {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]}
+    targets = [(name, source)]
+    if name.endswith("/controller") and name != "own_gap/controller":   # the fold's other drivers: its twins
+        family, d = name.split("/")[:2]
+        prefix = "without:" if family == "lodo" else "spacing:without:"
+        targets += [(f"{family}/{other}/controller", f"{prefix}{other}") for other in held[d][1:]]
+    for target, target_source in targets:
+        directory = PLANTS / target
+        out.json(directory / "arx.json", {**arx_json, "source": target_source})
+        gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
+        out.json(directory / "health.json", health)
+    if health["degenerate"]:
+        log.warning("plant_models %s: %s", name, verdict(health))
+    record = {"summary": {"arx_source": source, "gp": job.variant, "n_train": est.n, "n_available": est.n_available,
+                          "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise,
+                          "degenerate": health["degenerate"], "refit": health["refit"]}}
+    record.update({k: result[k] for k in ("holdout", "ar1") if k in result})
+    if "grid" in result:
+        grid, err = result["grid"]
+        grid.save(out.path(PLANTS / name / "grid.npz"))
+        record["grid"] = err.to_dict()
+    if name.endswith("/controller"):
+        record["gp"] = gp
+    return record
+
+
 def spacing_drivers():
     """The drivers with a spacing model in ``models/spacing.json``, or ``None`` when none was identified."""
     if not config.SPACING_JSON.exists():
@@ -285,7 +327,7 @@ def main(params):
              if not (gap_start and fold_of(jobs[k], "lodo_gap"))]
     then = [replace(jobs[k], params=params) for k in order if gap_start and fold_of(jobs[k], "lodo_gap")]
     with Staged() as out:
-        done = {}
+        done = {}   # name -> what the summary needs; each model's files are written as it arrives
         with progress(total=len(jobs), desc="plant models", unit="model") as bar:
             for phase in ("first", "then"):
                 tasks = first if phase == "first" else [replace(t, warm=(done[gap_start]["gp"], int(steps)))
@@ -294,51 +336,26 @@ def main(params):
                     continue
                 for n, result in map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
                                                mc.get("scheduler")):
-                    done[tasks[n].name] = result
+                    done[tasks[n].name] = write_model(out, tasks[n], result, arx_data, held, params)
+                    del result   # the GP's factor and table are on disk: not held while the others train
+                    trim()
                     bar.update(1)
-        for job in jobs:   # written in the jobs' order, whatever finished first
-            name, source, variant = job.name, job.source, job.variant
-            result = done[name]
-            gp, est = result["gp"], result["estimate"]
-            directory = PLANTS / name
-            if source.startswith("spacing:"):
-                model = hv_model(source, params)[2]
-                arx_json = {"source": source, "c": list(model.arx.c), "b": list(model.arx.b), "s": list(model.s),
-                            "g0": model.g0, "h": model.h}
-            else:
-                entry = arx_entry(arx_data, source)
-                arx_json = {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]}
-            out.json(directory / "arx.json", arx_json)
-            gp.save_to(out.path(directory / "portable.npz"), out.path(directory / "portable.json"))
-            out.json(directory / "health.json", result["health"])
-            if result["health"]["degenerate"]:
-                log.warning("plant_models %s: %s", name, verdict(result["health"]))
-            summary["models"][name] = {"arx_source": source, "gp": variant, "n_train": est.n,
-                                       "n_available": est.n_available,
-                                       "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise,
-                                       "degenerate": result["health"]["degenerate"],
-                                       "refit": result["health"]["refit"]}
-            if "holdout" in result:   # the spacing model + GP, one step ahead on the test runs (eq. 9b)
-                metrics.setdefault("spacing_one_step", {})[name] = {"gp": variant, **result["holdout"]}
-            if "grid" in result:
-                grid, err = result["grid"]
-                grid.save(out.path(directory / "grid.npz"))
-                summary["grids"][name] = err.to_dict()
+        for job in jobs:   # the summary in the jobs' order, whatever finished first
+            name, record = job.name, done[job.name]
+            summary["models"][name] = record["summary"]
+            if "holdout" in record:   # the spacing model + GP, one step ahead on the test runs (eq. 9b)
+                metrics.setdefault("spacing_one_step", {})[name] = {"gp": job.variant, **record["holdout"]}
+            if "grid" in record:
+                summary["grids"][name] = record["grid"]
             if name == "own_gap/controller":    # the gap-predicting controller's residual model
-                residuals.setdefault("gap", {"lodo": {}})["pooled"] = result["ar1"]
+                residuals.setdefault("gap", {"lodo": {}})["pooled"] = record["ar1"]
             elif name.endswith("/controller"):   # the fold's controller learnt its residual model from its drivers
                 family, d = name.split("/")[:2]           # lodo or lodo_gap, and the fold's first driver
-                fold_ar1 = result["ar1"]
                 into = residuals["lodo"] if family == "lodo" else residuals.setdefault("gap", {"lodo": {}})["lodo"]
-                prefix = "without:" if family == "lodo" else "spacing:without:"
                 for other in held[d][1:]:   # the fold's other drivers get the same controller
-                    twin = f"{family}/{other}/controller"
-                    out.json(PLANTS / twin / "arx.json", {**arx_json, "source": f"{prefix}{other}"})
-                    gp.save_to(out.path(PLANTS / twin / "portable.npz"), out.path(PLANTS / twin / "portable.json"))
-                    out.json(PLANTS / twin / "health.json", result["health"])
-                    summary["models"][twin] = {**summary["models"][name], "same_as": name}
-                    into[other] = fold_ar1
-                into[d] = fold_ar1
+                    summary["models"][f"{family}/{other}/controller"] = {**record["summary"], "same_as": name}
+                    into[other] = record["ar1"]
+                into[d] = record["ar1"]
         plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
         own_gp = load_gp(plant_gp)
         source = config.section(params, "hv_model", "arx_source")

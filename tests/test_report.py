@@ -111,3 +111,37 @@ def test_report_fails_loudly_on_missing_metrics(work, stage, path, key):
     with pytest.raises(PipelineError, match=match):
         module.main(params)
     assert not (tmp / "reports/report.md").exists() or "Study report" in (tmp / "reports/report.md").read_text()
+
+
+def test_collisions_above_the_own_plants_are_each_given_the_reason_the_data_shows():
+    # a constructed study: a controller that predicts a gap response (`gapc`) and one that does not (`plain`);
+    # in scenario A the gap-predicting one collides only under velocity-only humans (its prediction is wrong
+    # there), the plain one under the persistent (correlated) velocity-only human; in scenario B the
+    # gap-predicting one also collides under the human who answers the gap, so its prediction explains nothing
+    from types import SimpleNamespace
+
+    from pipeline.report.montecarlo import collisions_above_own, collisions_section
+
+    def rate(v):
+        return {"collision_rate": {"value": v, "ci_low": 0.0, "ci_high": v, "count": int(100 * v)}}
+
+    plants = {"own": {"model": "own"}, "vel": {"model": "lodo"}, "corr": {"model": "own"},
+              "gap": {"model": "lodo_gap"}}
+    settings = SimpleNamespace(plants=plants, scenarios=("A", "B"), controllers=("plain", "gapc"),
+                               closed_loop=SimpleNamespace(variants={"gapc": {"kind": "gp", "spacing_prediction": True}}))
+    a = {"own": {"plain": rate(0.0), "gapc": rate(0.0)}, "vel": {"plain": rate(0.0), "gapc": rate(0.3)},
+         "corr": {"plain": rate(0.1), "gapc": rate(0.2)}, "gap": {"plain": rate(0.0), "gapc": rate(0.0)}}
+    b = {"own": {"plain": rate(0.0), "gapc": rate(0.0)}, "vel": {"plain": rate(0.0), "gapc": rate(0.3)},
+         "corr": {"plain": rate(0.0), "gapc": rate(0.0)}, "gap": {"plain": rate(0.0), "gapc": rate(0.1)}}
+    correlation = {"own": 0.0, "vel": 0.0, "corr": 0.9, "gap": 0.9}
+    found = {(sc, pl, c): why for sc, pl, c, _, _, why in
+             collisions_above_own({"A": a, "B": b}, settings, correlation)}
+    assert found == {("A", "vel", "gapc"): "prediction", ("A", "corr", "plain"): "persistence",
+                     ("A", "corr", "gapc"): "prediction", ("B", "vel", "gapc"): "unexplained",
+                     ("B", "gap", "gapc"): "persistence"}
+    text = "\n".join(collisions_section({"A": a, "B": b}, settings, correlation))
+    assert "5 scenario x plant x controller cases" in text and "2 by prediction" in text
+    assert "2 by persistence" in text and "1 by unexplained" in text
+    none = "\n".join(collisions_section({"A": {p: a["own"] for p in plants}}, SimpleNamespace(
+        **{**settings.__dict__, "scenarios": ("A",)}), correlation))
+    assert "**Answer:** none" in none

@@ -22,6 +22,7 @@ def section_montecarlo(mc, sweep, settings, mcp):
     for scenario in settings.scenarios:
         parts += scenario_table(mc, scenario, settings.plants, settings.controllers)
         answers += scenario_answers(res, scenario, settings.plants, settings.controllers, p_def)
+    parts += collisions_section(res, settings, {p: mc.get("correlation", p) for p in settings.plants})
     parts += chance_constraint_section(mc, mcp, answers)
     parts += knowing_the_gap_section(res, settings, p_def, mc.get("calibration")["per"])
     parts += tradeoff_section(sweep, settings.plants)
@@ -64,13 +65,20 @@ def plant_health_text(health):
 GAP_MODELS = ("own_gap", "lodo_gap")
 
 
+def answers_gap(plant):
+    """Whether the human of ``plant`` (a ``montecarlo.plants`` entry) answers the gap: a gap model, or a
+    population drawn from the gap-answering drivers (``drivers``, by default ``lodo_gap``)."""
+    model = plant["model"]
+    return model in GAP_MODELS or (model == "population" and plant.get("drivers", "lodo_gap") in GAP_MODELS)
+
+
 def plants_text(mc, plants):
     """The plants as ``name`` (model, correlation, which human), ``; ``-separated: which driver each plant
     simulates, how persistent its deviation is and whether it answers the gap."""
     text = "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)}, "
-                     f"{'answers the gap' if d['model'] in GAP_MODELS else 'velocity only'})"
+                     f"{'answers the gap' if answers_gap(d) else 'velocity only'})"
                      for name, d in plants.items())
-    if any(d["model"] in GAP_MODELS for d in plants.values()):
+    if any(answers_gap(d) for d in plants.values()):
         text += (". A human who *answers the gap* is the spacing model of the section above (identified from the "
                  "data, with a GP on its own discrepancies); a *velocity-only* human follows eq. (13) and never "
                  "answers the gap: those plants stay as the stress case")
@@ -224,7 +232,7 @@ def sweep_tracks(res):
 
 def human_of(plants, plant):
     """``answers the gap`` or ``never answers the gap``: the human of ``plant`` (a ``montecarlo.plants`` entry)."""
-    return "answers the gap" if plants[plant]["model"] in GAP_MODELS else "never answers the gap"
+    return "answers the gap" if answers_gap(plants[plant]) else "never answers the gap"
 
 
 def knowing_the_gap_section(res, settings, p_def, cal=None, with_gap="gp_ar1_gap", without="gp_ar1"):
@@ -269,7 +277,7 @@ def knowing_answer(res, settings, p_def, cal, with_gap, without):
     gap-predicting controller's prediction closer and does its P(step) still meet p_def; under the velocity-only
     plants, what believing in a gap response costs in P(step)."""
     gap = [(sc, pl) for sc in settings.scenarios for pl in settings.plants
-           if settings.plants[pl]["model"] in GAP_MODELS]
+           if answers_gap(settings.plants[pl])]
     vel = [(sc, pl) for sc in settings.scenarios for pl in settings.plants if (sc, pl) not in gap]
     parts = []
     if gap:
@@ -292,6 +300,71 @@ def knowing_answer(res, settings, p_def, cal, with_gap, without):
         parts.append("under the velocity-only humans, which it wrongly expects to answer the gap, its P(step) is "
                      f"{'lower' if drop > 0 else 'not lower'} than `{without}`'s by up to {fmt(max(drop, 0.0), 3)}")
     return "**Answer:** " + "; ".join(parts) + "."
+
+
+def collisions_above_own(res, settings, correlation, reference="own"):
+    """Every scenario, plant and controller whose collision rate exceeds the same controller's under ``reference``
+    (the controller's own model as the human), each with what the data says of it.
+
+    ``correlation`` is ``{plant: AR(1) coefficient of its human's deviation}``.  A pair is put down to
+    ``prediction`` when the controller predicts a spacing response (``spacing_prediction``) that the plant's
+    velocity-only human does not have and the same controller collides no more often than under ``reference``
+    under every plant whose human answers the gap; to ``persistence`` when the plant's deviation is more
+    correlated than the reference's; otherwise ``unexplained``.  Returns ``[(scenario, plant, controller,
+    rate, reference rate, reason)]``.
+    """
+    if reference not in settings.plants:
+        return []
+    variants = settings.closed_loop.variants
+    predicts_gap = {c for c in settings.controllers if (variants.get(c) or {}).get("spacing_prediction")}
+    gap_plants = [p for p, d in settings.plants.items() if answers_gap(d)]
+    rows = []
+    for sc in settings.scenarios:
+        own = res[sc][reference]
+        for pl, d in settings.plants.items():
+            if pl == reference:
+                continue
+            for c in settings.controllers:
+                rate, ref = res[sc][pl][c]["collision_rate"], own[c]["collision_rate"]
+                if rate["value"] <= ref["value"]:
+                    continue
+                if (c in predicts_gap and not answers_gap(d) and gap_plants
+                        and all(res[sc][g][c]["collision_rate"]["value"] <= ref["value"] for g in gap_plants)):
+                    reason = "prediction"
+                elif correlation.get(pl, 0.0) > correlation.get(reference, 0.0):
+                    reason = "persistence"
+                else:
+                    reason = "unexplained"
+                rows.append((sc, pl, c, rate, ref, reason))
+    return rows
+
+
+REASONS = {
+    "prediction": "its prediction has the human answer the gap; this human never does (velocity only), and under "
+                  "every human who answers the gap the same controller collides no more often than under `own`",
+    "persistence": "this human's deviation persists (AR(1) correlation above `own`'s): a human faster than the "
+                   "model stays faster for seconds",
+    "unexplained": "neither: a controller that is unsafe against this human",
+}
+
+
+def collisions_section(res, settings, correlation, reference="own"):
+    """The subsection that lists every plant and controller colliding more often than under ``reference`` and says
+    from the data why (:func:`collisions_above_own`): so that no such rate is left for the reader to explain."""
+    rows = collisions_above_own(res, settings, correlation, reference)
+    head = ["### Which plants collide more often than the controller's own human?", ""]
+    if reference not in settings.plants:
+        return []
+    if not rows:
+        return head + [f"**Answer:** none: under every plant each controller collides no more often than under "
+                       f"`{reference}`.", ""]
+    count = {r: sum(1 for row in rows if row[5] == r) for r in REASONS}
+    answer = ("**Answer:** " + f"{len(rows)} scenario x plant x controller cases collide more often than under "
+              f"`{reference}`: " + "; ".join(f"{n} by {r} ({REASONS[r]})" for r, n in count.items() if n) + ".")
+    table_rows = [[sc, f"`{pl}` ({human_of(settings.plants, pl)}, correlation {fmt(correlation.get(pl), 3)})", f"`{c}`",
+                   ci(rate, 1, pct=True), ci(ref, 1, pct=True), reason] for sc, pl, c, rate, ref, reason in rows]
+    return head + [answer, "", table(["scenario", "plant", "controller", "collision rate",
+                                      f"under `{reference}`", "why"], table_rows), ""]
 
 
 def sweep_answer(plant, res, plants):

@@ -1,4 +1,5 @@
-"""The exact GP's marginal likelihood with its closed-form gradient against gpytorch's automatic differentiation."""
+"""The exact GP's marginal likelihood and the SGPR bound, with their closed-form gradients, against gpytorch's
+automatic differentiation of the same models."""
 
 import gpytorch
 import numpy as np
@@ -9,6 +10,7 @@ from conftest import REPO
 
 from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, gaussian_log_density
 from pipeline.gp.models import build
+from pipeline.gp.sgpr import SparseMarginalLogLikelihood, root_gram
 from pipeline.gp.train import fit, hyperparameters, linear_algebra, objective
 
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text())
@@ -89,3 +91,64 @@ def test_training_reaches_gpytorchs_optimum(monkeypatch):
 
 def _model(res):
     return res.model, res.likelihood
+
+
+def sparse_model(ard, n=400, m=25, seed=1):
+    X, y = problem(n=n, seed=seed)
+    x_t, y_t = torch.tensor(X), torch.tensor(y)
+    model, likelihood = build("sparse", x_t, y_t, ard=ard, inducing=x_t[:m].clone() + 0.1)
+    with torch.no_grad():   # every hyperparameter away from gpytorch's initial values
+        model.base_covar_module.outputscale = 1.7
+        model.base_covar_module.base_kernel.lengthscale = torch.tensor([[0.8, 2.5]] if ard else [[1.3]])
+        likelihood.noise = 0.2
+        model.mean_module.constant.fill_(0.4)
+    model.train()
+    likelihood.train()
+    return model, likelihood, x_t, y_t
+
+
+@pytest.mark.parametrize("ard", [False, True])
+def test_sgpr_bound_and_its_gradient_equal_gpytorchs(ard):
+    # gpytorch's InducingPointKernel objective (the low-rank marginal likelihood plus its trace term) against the
+    # two-products form; the inducing points' gradient included
+    model, likelihood, x_t, y_t = sparse_model(ard)
+    ref = loss_and_grads(gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model), model, x_t, y_t)
+    new = loss_and_grads(SparseMarginalLogLikelihood(likelihood, model), model, x_t, y_t)
+    assert new[0] == pytest.approx(ref[0], rel=1e-12)
+    for g_new, g_ref in zip(new[1], ref[1]):   # to rounding of the largest entry: gpytorch's squared distance is
+        scale = g_ref.abs().max()              # |x|^2 + |z|^2 - 2 x.z, which cancels near the inducing points
+        assert scale > 1e-4
+        assert torch.allclose(g_new, g_ref, rtol=1e-9, atol=1e-9 * float(scale))
+
+
+def test_root_gram_gradient_against_finite_differences():
+    # a second, independent check of the hand-written backward: central differences of a scalar of (R'R, R'r)
+    f64 = dict(dtype=torch.float64)
+    rng = np.random.default_rng(3)
+    X = torch.tensor(rng.normal(size=(40, 2)), **f64)
+    Z = torch.tensor(rng.normal(size=(6, 2)), **f64, requires_grad=True)
+    ls = torch.tensor([0.7, 1.9], **f64, requires_grad=True)
+    s = torch.tensor(1.3, **f64, requires_grad=True)
+    r = torch.tensor(rng.normal(size=40), **f64, requires_grad=True)
+    V = torch.tensor(rng.normal(size=(6, 6)), **f64, requires_grad=True)
+    weights = torch.tensor(rng.normal(size=(6, 6)), **f64)
+
+    def scalar(Z, ls, s, r, V):
+        W, c = root_gram(X, Z, ls, s, r, V)
+        return (weights * W).sum() + (c ** 3).sum()
+
+    assert torch.autograd.gradcheck(scalar, (Z, ls, s, r, V), eps=1e-6, atol=1e-6, rtol=1e-5)
+
+
+def test_sparse_training_follows_gpytorchs():
+    """Adam on the two-products bound ends where it ends on gpytorch's own (same data, start, seed and steps; their
+    roundoff differences grow over the steps to about 1e-8)."""
+    X, y = problem(n=600)
+    p = dict(PARAMS["gp"]["sparse"], iterations=40, num_inducing=20)
+    new = hyperparameters(*_model(fit("sparse", X, y, p, seed=0)))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("pipeline.gp.train.SparseMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
+        ref = hyperparameters(*_model(fit("sparse", X, y, p, seed=0)))
+    for key in ("outputscale", "noise", "mean_constant"):
+        assert new[key] == pytest.approx(ref[key], rel=1e-6)
+    assert new["lengthscale"] == pytest.approx(ref["lengthscale"], rel=1e-6)

@@ -38,6 +38,7 @@ stages:
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
+      - pipeline/gp/sgpr.py
       - pipeline/gp/sizing.py
       - pipeline/gp/train.py
       - pipeline/gp/variants.py

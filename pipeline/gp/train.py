@@ -9,6 +9,7 @@ import torch
 from scipy.cluster.vq import kmeans2
 
 from pipeline.gp.marginal import DenseExactMarginalLogLikelihood
+from pipeline.gp.sgpr import SparseMarginalLogLikelihood
 from pipeline.gp.models import build, kernel_of
 from pipeline.gp.variants import svgp_epochs
 
@@ -91,7 +92,7 @@ def objective(variant, model, likelihood, n_data):
         return gpytorch.mlls.VariationalELBO(likelihood, model, num_data=n_data)
     if variant == "exact":   # gpytorch's, its gradient in closed form on the dense Cholesky path
         return DenseExactMarginalLogLikelihood(likelihood, model)
-    return gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+    return SparseMarginalLogLikelihood(likelihood, model)   # gpytorch's SGPR bound, from two M x M products
 
 
 def optimiser(variant, model, likelihood, p):

@@ -1,0 +1,145 @@
+"""The SGPR training objective (Titsias' collapsed bound) in few passes over the N x M cross-kernel.
+
+For training inputs ``X`` (N rows), inducing points ``Z`` (M), the SE kernel ``k`` of eq. (5) and
+``Q = K_xz K_zz^-1 K_zx``, the sparse variant maximises, per data point,
+
+    [ log N(y; m, Q + sigma^2 I) - tr(K_xx - Q) / (2 sigma^2) ] / N,
+
+gpytorch's :class:`~gpytorch.kernels.InducingPointKernel` objective.  gpytorch evaluates it as a
+low-rank-plus-diagonal operator with the root ``R = K_xz U^-1`` (``K_zz = U'U``) and differentiates every
+operation on the N x M arrays: on the 100-driver set (87,000 rows, 50 inducing points) one evaluation
+took about 1 s on one thread, most of it elementwise work on ``K_xz`` and its gradient.  Here every
+N-sized quantity is reduced to two small products first,
+
+    W = R'R  (M x M),    c = R'(y - m)  (M),
+
+after which the bound is M x M algebra (the Woodbury identity and the determinant lemma with the
+Cholesky factor of ``I + W / sigma^2``, gpytorch's capacitance matrix, and ``tr(Q) = tr(W)``), and
+those two products have their gradient in closed form (:func:`root_gram`): a handful of passes over
+N x M instead of dozens.  ``W`` is formed as a Gram matrix, as gpytorch forms it, so that it stays
+positive semi-definite when ``K_zz`` is nearly singular.  The value is gpytorch's to rounding (the
+test compares value and gradient on the same model).
+"""
+
+import math
+
+import gpytorch
+import torch
+from linear_operator.utils.cholesky import psd_safe_cholesky
+
+
+def _se(X, Z, ls, s):
+    """``s exp(-|x - z|^2_l / 2)`` (N, M), built in place (no N x M x d temporary)."""
+    xs, zs = X / ls, Z / ls
+    sq = None
+    for d in range(X.shape[1]):
+        t = (xs[:, d:d + 1] - zs[:, d]).square_()
+        sq = t if sq is None else sq.add_(t)
+    return sq.mul_(-0.5).exp_().mul_(s)
+
+
+class _RootGram(torch.autograd.Function):
+    """``(R'R, R'r)`` of the root ``R = K V`` (N, M) of the SE cross-kernel ``K = k(X, Z)`` and ``V`` (M, M),
+    for a residual ``r`` (N,); differentiable in ``Z``, ``l``, ``s``, ``r`` and ``V`` (the training inputs are
+    data), with the gradient in closed form.  ``R'R`` is formed as a Gram matrix, so that it is positive
+    semi-definite to rounding however ill-conditioned ``V`` is (as gpytorch forms it)."""
+
+    @staticmethod
+    def forward(ctx, X, Z, ls, s, r, V):
+        K = _se(X, Z, ls, s)
+        R = K @ V
+        ctx.save_for_backward(X, Z, ls, s, r, V, K, R)
+        return R.mT @ R, R.mT @ r
+
+    @staticmethod
+    def backward(ctx, gW, gc):
+        X, Z, ls, s, r, V, K, R = ctx.saved_tensors
+        GR = torch.addr(R @ (gW + gW.mT), r, gc)        # dL/dR
+        dr = R @ gc if ctx.needs_input_grad[4] else None
+        dV = K.mT @ GR if ctx.needs_input_grad[5] else None
+        E = (GR @ V.mT).mul_(K)                         # dL/dK * K; dL/d(sq) = -E / 2, sq = sum_d (x_d - z_d)^2 / l_d^2
+        col, row = E.sum(0), E.sum(1)
+        EX = E.mT @ X                                   # (M, d): sum_n E[n, m] x_n
+        dZ = (EX - col[:, None] * Z) / ls.square()      # d sq / d z_d = -2 (x_d - z_d) / l_d^2
+        quad = row @ X.square() - 2.0 * (Z * EX).sum(0) + col @ Z.square()
+        dls = quad / ls.pow(3)                          # d sq / d l_d = -2 (x_d - z_d)^2 / l_d^3
+        ds = E.sum() / s                                # d K / d s = K / s
+        return None, dZ, dls, ds, dr, dV
+
+
+def root_gram(X, Z, lengthscale, outputscale, r, V):
+    """``(R'R, R'r)`` with ``R = k(X, Z) V`` for the SE kernel of eq. (5), with its gradient in closed form.
+
+    Parameters
+    ----------
+    X : Tensor (N, d)
+        Training inputs (not differentiated).
+    Z : Tensor (M, d)
+    lengthscale : Tensor (d,)
+    outputscale : Tensor ()
+    r : Tensor (N,)
+    V : Tensor (M, M)
+
+    Returns
+    -------
+    Tensor (M, M), Tensor (M,)
+
+    Examples
+    --------
+    >>> import torch
+    >>> f64 = dict(dtype=torch.float64)
+    >>> X, Z = torch.tensor([[0.0, 0.0], [1.0, 2.0]], **f64), torch.tensor([[0.0, 1.0]], **f64)
+    >>> W, c = root_gram(X, Z, torch.tensor([1.0, 2.0], **f64), torch.tensor(3.0, **f64), torch.ones(2, **f64),
+    ...                  torch.eye(1, **f64))
+    >>> k = 3.0 * torch.exp(-0.5 * torch.tensor([0.25, 1.25], **f64))
+    >>> bool(torch.isclose(W[0, 0], (k * k).sum()) and torch.isclose(c[0], k.sum()))
+    True
+    """
+    return _RootGram.apply(X, Z, lengthscale, outputscale, r, V)
+
+
+def collapsed_bound(X, y, Z, mean, lengthscale, outputscale, noise, inducing_covar):
+    """The module doc's bound times N (the log marginal likelihood of Q + sigma^2 I minus the trace term).
+
+    ``inducing_covar`` is ``K_zz`` (M, M), computed by the caller with the model's own kernel so that its
+    factor (and jitter, :func:`~linear_operator.utils.cholesky.psd_safe_cholesky`) is gpytorch's.
+    """
+    n = y.shape[0]
+    U = psd_safe_cholesky(inducing_covar, upper=True)
+    Uinv = torch.linalg.solve_triangular(U, torch.eye(U.shape[-1], dtype=U.dtype, device=U.device), upper=True)
+    r = y - mean
+    W, c = root_gram(X, Z, lengthscale, outputscale, r, Uinv)      # R'R and R'r with R = K_xz U^-1
+    cap = torch.eye(W.shape[0], dtype=W.dtype, device=W.device) + W / noise
+    Lc = psd_safe_cholesky(cap)
+    Rr = c / noise
+    quad = r.dot(r) / noise - Rr.dot(torch.cholesky_solve(Rr.unsqueeze(-1), Lc).squeeze(-1))
+    logdet = 2.0 * torch.log(torch.diagonal(Lc)).sum() + n * torch.log(noise)
+    trace = (n * outputscale - torch.diagonal(W).sum()) / noise      # tr(K_xx - Q) / sigma^2; k(x, x) = s
+    return -0.5 * (quad + logdet + n * math.log(2.0 * math.pi) + trace)
+
+
+class SparseMarginalLogLikelihood(gpytorch.mlls.ExactMarginalLogLikelihood):
+    """gpytorch's SGPR objective (:class:`~gpytorch.mlls.ExactMarginalLogLikelihood` of a model whose
+    ``covar_module`` is an :class:`~gpytorch.kernels.InducingPointKernel` over a scaled RBF kernel, with a
+    Gaussian likelihood), evaluated as in the module doc.
+
+    Called as gpytorch's, ``mll(model(X), y)``; the bound is computed from the model's training inputs and
+    hyperparameters (the lazily evaluated kernel of ``model(X)`` is not formed).
+    """
+
+    def forward(self, function_dist, target, *params, **kwargs):
+        model = self.model
+        X = model.train_inputs[0]
+        if function_dist.event_shape.numel() != X.shape[0]:
+            raise ValueError("SparseMarginalLogLikelihood evaluates the model at its training inputs only")
+        ipk = model.covar_module
+        scale = ipk.base_kernel
+        ls = scale.base_kernel.lengthscale.reshape(-1).expand(X.shape[-1])
+        Z = ipk.inducing_points
+        Kzz = scale(Z, Z).to_dense()
+        noise = self.likelihood.noise.reshape(())
+        mean = function_dist.mean
+        res = collapsed_bound(X, target, Z, mean, ls, scale.outputscale, noise, Kzz)
+        for _, module, prior, closure, _ in self.named_priors():
+            res = res.add(prior.log_prob(closure(module)).sum())
+        return res.div(target.shape[0])

@@ -9,7 +9,7 @@ import yaml
 from conftest import REPO
 
 from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, gaussian_log_density
-from pipeline.gp.models import build
+from pipeline.gp.models import build, kernel_of
 from pipeline.gp.sgpr import SparseMarginalLogLikelihood, root_gram
 from pipeline.gp.train import fit, hyperparameters, linear_algebra, objective
 
@@ -20,6 +20,17 @@ def problem(n=300, seed=0):
     rng = np.random.default_rng(seed)
     X = rng.normal(size=(n, 2)) * 3.0
     return X, np.sin(X[:, 0]) + 0.1 * X[:, 1] + 0.3 * rng.normal(size=n)
+
+
+def away_from_the_start(model, likelihood, ard):
+    """Every hyperparameter away from gpytorch's initial values, so that every gradient is non-trivial."""
+    with torch.no_grad():
+        kernel_of(model).outputscale = 1.7
+        kernel_of(model).base_kernel.lengthscale = torch.tensor([[0.8, 2.5]] if ard else [[1.3]])
+        likelihood.noise = 0.2
+        model.mean_module.constant.fill_(0.4)
+    model.train()
+    likelihood.train()
 
 
 def loss_and_grads(mll, model, x, y):
@@ -35,13 +46,7 @@ def test_value_and_gradient_equal_gpytorchs(ard):
     X, y = problem()
     x_t, y_t = torch.tensor(X), torch.tensor(y)
     model, likelihood = build("exact", x_t, y_t, ard=ard)
-    with torch.no_grad():   # away from gpytorch's initial values, so that every gradient is non-trivial
-        model.covar_module.outputscale = 1.7
-        model.covar_module.base_kernel.lengthscale = torch.tensor([[0.8, 2.5]] if ard else [[1.3]])
-        likelihood.noise = 0.2
-        model.mean_module.constant.fill_(0.4)
-    model.train()
-    likelihood.train()
+    away_from_the_start(model, likelihood, ard)
     with gpytorch.settings.max_cholesky_size(6000):
         ref = loss_and_grads(gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model), model, x_t, y_t)
         new = loss_and_grads(DenseExactMarginalLogLikelihood(likelihood, model), model, x_t, y_t)
@@ -97,13 +102,7 @@ def sparse_model(ard, n=400, m=25, seed=1):
     X, y = problem(n=n, seed=seed)
     x_t, y_t = torch.tensor(X), torch.tensor(y)
     model, likelihood = build("sparse", x_t, y_t, ard=ard, inducing=x_t[:m].clone() + 0.1)
-    with torch.no_grad():   # every hyperparameter away from gpytorch's initial values
-        model.base_covar_module.outputscale = 1.7
-        model.base_covar_module.base_kernel.lengthscale = torch.tensor([[0.8, 2.5]] if ard else [[1.3]])
-        likelihood.noise = 0.2
-        model.mean_module.constant.fill_(0.4)
-    model.train()
-    likelihood.train()
+    away_from_the_start(model, likelihood, ard)
     return model, likelihood, x_t, y_t
 
 

@@ -351,10 +351,10 @@ REASONS = {
 def collisions_section(res, settings, correlation, reference="own"):
     """The subsection that lists every plant and controller colliding more often than under ``reference`` and says
     from the data why (:func:`collisions_above_own`): so that no such rate is left for the reader to explain."""
-    rows = collisions_above_own(res, settings, correlation, reference)
-    head = ["### Which plants collide more often than the controller's own human?", ""]
     if reference not in settings.plants:
         return []
+    rows = collisions_above_own(res, settings, correlation, reference)
+    head = ["### Which plants collide more often than the controller's own human?", ""]
     if not rows:
         return head + [f"**Answer:** none: under every plant each controller collides no more often than under "
                        f"`{reference}`.", ""]

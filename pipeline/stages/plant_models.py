@@ -202,6 +202,13 @@ def train_job(job):
         trim()
 
 
+def fold_controller(name):
+    """``(family, driver)`` of a fold's controller model (``lodo/<d>/controller``, ``lodo_gap/<d>/controller``:
+    the fold's first driver), else ``None`` (a plant, or the pooled ``own_gap/controller``)."""
+    parts = name.split("/")
+    return (parts[0], parts[1]) if len(parts) == 3 and parts[2] == "controller" else None
+
+
 def write_model(out, job, result, arx_data, held, params):
     """Write one trained model (a :func:`train_job` result) into the stage's staging area ``out``.
 
@@ -220,8 +227,8 @@ def write_model(out, job, result, arx_data, held, params):
         entry = arx_entry(arx_data, source)
         arx_json = {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"]}
     targets = [(name, source)]
-    if name.endswith("/controller") and name != "own_gap/controller":   # the fold's other drivers: its twins
-        family, d = name.split("/")[:2]
+    if fold_controller(name):   # the fold's other drivers: its twins
+        family, d = fold_controller(name)
         prefix = "without:" if family == "lodo" else "spacing:without:"
         targets += [(f"{family}/{other}/controller", f"{prefix}{other}") for other in held[d][1:]]
     for target, target_source in targets:
@@ -318,8 +325,8 @@ def main(params):
     kfold = bool(steps) and any(len(h) > 1 for h in held.values())
 
     def fold_of(job, family):
-        return (kfold and job.name.startswith(f"{family}/") and job.name.endswith("/controller")
-                and len(held[job.name.split("/")[1]]) > 1)
+        fold = fold_controller(job.name)
+        return kfold and fold is not None and fold[0] == family and len(held[fold[1]]) > 1
 
     warm = (load_gp(variants["controller"]), int(steps)) if kfold else None
     gap_start = "own_gap/controller" if any(j.name == "own_gap/controller" for j in jobs) else None
@@ -349,8 +356,8 @@ def main(params):
                 summary["grids"][name] = record["grid"]
             if name == "own_gap/controller":    # the gap-predicting controller's residual model
                 residuals.setdefault("gap", {"lodo": {}})["pooled"] = record["ar1"]
-            elif name.endswith("/controller"):   # the fold's controller learnt its residual model from its drivers
-                family, d = name.split("/")[:2]           # lodo or lodo_gap, and the fold's first driver
+            elif fold_controller(name):   # the fold's controller learnt its residual model from its drivers
+                family, d = fold_controller(name)        # lodo or lodo_gap, and the fold's first driver
                 into = residuals["lodo"] if family == "lodo" else residuals.setdefault("gap", {"lodo": {}})["lodo"]
                 for other in held[d][1:]:   # the fold's other drivers get the same controller
                     summary["models"][f"{family}/{other}/controller"] = {**record["summary"], "same_as": name}

@@ -74,6 +74,33 @@ def test_residual_tail_moves_only_the_last_stages_margin():
         Settings(residual_rho=0.98, residual_tail=True)
 
 
+@pytest.mark.parametrize("kw", [
+    {"residual_rho": 0.0, "deviation_noise": True},
+    {"residual_rho": 0.97},
+    {"residual_rho": 0.97, "residual_measured": True, "deviation_noise": True, "delta": 0.0},
+    {"residual_rho": 0.984, "residual_measured": True, "deviation_noise": True, "residual_tail": True},
+    {"residual_rho": 0.984, "residual_measured": True, "residual_tail": True, "delta": 0.0},
+    {"residual_rho": 0.9, "residual_measured": True, "prediction_start": "measured", "residual_tail": True,
+     "delta_ext": 1.5, "N": 7},
+])
+def test_compiled_margins_equal_the_reference_bit_for_bit(kw):
+    # the QP engine's compiled margins against position_moments (numpy), at random variances and deviations
+    # (delta 0: the margin is then the variance's square root alone, which a rounding difference would show in)
+    s = Settings(**kw)
+    rng = np.random.default_rng(3)
+    var_d = rng.uniform(0.0, 3.0, (5, s.N))
+    var_d[0, :] = 0.0                           # a plan on the support points: no latent variance
+    z = rng.normal(0.0, 2.0, 5) if s.residual_measured else None
+    z_p = float(norm.ppf(s.p_def))
+    fast = chance.Margins(s, s.N, z_p)(var_d, 0.37, z)
+    reference = chance.margins(var_d, 0.37, s, z, z_p)
+    for a, b in zip(fast, reference):
+        assert a.shape == b.shape and np.array_equal(a, b)
+    if s.residual_measured:
+        with pytest.raises(ValueError, match="z_now"):
+            chance.Margins(s, s.N, z_p)(var_d, 0.37)
+
+
 @pytest.mark.parametrize("rho", [0.5, 0.9, 0.98])
 def test_residual_model_recovers_rho_within_its_interval(rho):
     rng = np.random.default_rng(int(rho * 100))

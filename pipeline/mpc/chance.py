@@ -26,10 +26,13 @@ holds that closure too (a terminal condition on the mean; the tail's variance gr
 without bound for ``rho -> 1`` and is left out).
 
 :func:`position_moments` is the reference implementation (numpy, any batch); the
-QP engine and the CasADi controller both take their margins from it.
+CasADi controller takes its margins from it, the QP engine from :class:`Margins`, the same
+arithmetic in the same order compiled for one settings (equal bit for bit, a test checks it),
+since at one rollout the numpy calls' overhead was a third of a GP-MPC step.
 """
 
 import numpy as np
+from numba import njit
 
 
 def stage_sd(var_d, noise, deviation_noise):
@@ -125,4 +128,77 @@ def margins(var_d, noise, settings, z_now=None, z_p=None):
     if s.residual_tail:
         margin = np.broadcast_to(margin, np.broadcast_shapes(margin.shape, shift.shape)).copy()
         margin[..., -1] += tail_closure(sd[..., -1], s.T, s.residual_rho, sd.shape[-1], z_now)
+    return margin, shift
+
+
+class Margins:
+    """:func:`margins` for fixed settings and horizon, compiled: ``Margins(settings, N, z_p)(var_d, noise, z_now)``.
+
+    The numbers are :func:`margins`'s bit for bit: the correlation matrix and the powers of ``rho`` are
+    computed once with numpy as :func:`position_moments` computes them, and the compiled loop adds in
+    the order of its cumulative sums.
+
+    Examples
+    --------
+    >>> from pipeline.mpc.settings import Settings
+    >>> s = Settings(N=3, residual_rho=0.9, residual_measured=True, deviation_noise=True)
+    >>> var_d, z = np.array([[0.2, 0.3, 0.4]]), np.array([1.5])
+    >>> fast, reference = Margins(s, 3, 1.64)(var_d, 0.5, z), margins(var_d, 0.5, s, z, 1.64)
+    >>> all(np.array_equal(a, b) for a, b in zip(fast, reference))
+    True
+    """
+
+    def __init__(self, settings, N, z_p):
+        s = settings
+        self.s, self.z_p = s, float(z_p)
+        self.C = np.ascontiguousarray(correlation(N, s.residual_rho, s.residual_measured), dtype=float)
+        self.rho_j = np.asarray(s.residual_rho ** np.arange(N), dtype=float)
+        self.first = 1 if s.prediction_start == "measured" else 0
+        self.rho_N = s.residual_rho**N      # tail_closure's factors, as it computes them
+
+    def __call__(self, var_d, noise, z_now=None):
+        s = self.s
+        if (s.residual_measured or s.residual_tail) and z_now is None:
+            raise ValueError("this chance constraint is conditioned on the measured deviation: pass z_now")
+        var_d = np.ascontiguousarray(var_d, dtype=float).reshape(-1, self.C.shape[0])
+        z = np.zeros(len(var_d)) if z_now is None else np.ascontiguousarray(z_now, dtype=float).reshape(-1)
+        return _margins(var_d, noise if s.deviation_noise else 0.0, s.T, self.C, self.rho_j, self.first,
+                        s.residual_measured, z, s.delta + s.delta_ext, self.z_p, s.residual_tail, self.rho_N,
+                        1.0 - s.residual_rho)
+
+
+@njit(cache=True)
+def _margins(var_d, noise, T, C, rho_j, first, conditional, z, dd, z_p, tail, rho_N, one_minus_rho):
+    """:func:`margins` for ``B`` rollouts (``var_d`` (B, N)): ``(margin, shift)``, the operations in numpy's order."""
+    B, N = var_d.shape
+    margin, shift = np.empty((B, N)), np.zeros((B, N))
+    w, col = np.empty(N), np.empty(N)
+    TT = T * T
+    for b in range(B):
+        for j in range(N):
+            sd = np.sqrt(var_d[b, j] + noise)
+            w[j] = sd * (1.0 if j >= first else 0.0)
+        # var_i = T^2 (cumsum over rows of the cumsum over columns of P)[i, i], P = w w' * C
+        for i in range(N):
+            col[i] = 0.0
+        for i in range(N):
+            acc = 0.0
+            for k in range(i + 1):
+                r = 0.0                       # row k's cumulative sum up to column i
+                for l in range(i + 1):
+                    p = w[k] * w[l] * C[k, l]
+                    r = p if l == 0 else r + p
+                acc = r if k == 0 else acc + r
+            v = TT * acc
+            if v < 0.0:
+                v = 0.0
+            margin[b, i] = dd + z_p * np.sqrt(v + 1e-12)
+        if conditional:
+            c = 0.0
+            for j in range(N):
+                t = w[j] * rho_j[j] * z[b]
+                c = t if j == 0 else c + t
+                shift[b, j] = T * c
+        if tail:
+            margin[b, N - 1] += T * np.sqrt(var_d[b, N - 1] + noise) * rho_N / one_minus_rho * z[b]
     return margin, shift

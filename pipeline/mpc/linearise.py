@@ -17,7 +17,7 @@ a whole batch for the price of one.
 import numpy as np
 from numba import njit
 
-from pipeline.gp.kernels import se_point
+from pipeline.gp.kernels import se_gp, se_point
 
 
 @njit(cache=True)
@@ -287,4 +287,22 @@ def rows_times(X, W):
             if xi != 0.0:
                 for j in range(p):
                     out[b, j] += xi * W[i, j]
+    return out
+
+
+@njit(cache=True)
+def measured_deviation(measured, model, vh1, vl0, ls, Zs, w, c, A2, prior, noise):
+    """The HV deviation measured at this step, standardised, for ``B`` rollouts (each argument (B,) but ``ls``
+    (2,), the GP's lengthscales, and the GP's arrays): ``(measured - model - mu(a)) / max(s, 1e-9)``, the GP
+    at ``a = (vh1, vl0)`` (the previous step's input), ``s = sqrt(Sigma^d(a) + noise)``
+    (:meth:`pipeline.mpc.qp.QPController._measured_residual`)."""
+    B = measured.shape[0]
+    a = np.empty((B, 2))
+    for b in range(B):
+        a[b, 0], a[b, 1] = vh1[b] / ls[0], vl0[b] / ls[1]
+    mean, _, _, var = se_gp(a, Zs, w, c, A2, prior, True)
+    out = np.empty(B)
+    for b in range(B):
+        sd = np.sqrt(var[b] + noise)
+        out[b] = (measured[b] - model[b] - mean[b]) / (sd if sd > 1e-9 else 1e-9)
     return out

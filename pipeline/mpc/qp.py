@@ -45,7 +45,6 @@ from the same plan (counted as a fallback).
 import daqp
 import numpy as np
 
-from pipeline.gp.kernels import se_gp
 from pipeline.mpc import chance
 from pipeline.mpc.condense import Problem
 from pipeline.mpc.linearise import (
@@ -53,6 +52,7 @@ from pipeline.mpc.linearise import (
     curvature,
     first_qp,
     linearise,
+    measured_deviation,
     merit,
     positive_definite,
     rows_times,
@@ -109,6 +109,7 @@ class QPController:
             # the GP in lengthscale units: k = sf^2 exp(-|a' - Z'|^2 / 2), a' = a / l
             A = gp.A if gp.A is not None else _inverse_from_cholesky(gp.L)
             self._Zs = np.ascontiguousarray(gp.Z / gp.lengthscale)
+            self._ls = np.ascontiguousarray(np.broadcast_to(np.asarray(gp.lengthscale, dtype=float), (2,)))
             self._w = gp.outputscale * np.asarray(gp.w, dtype=float)
             self._A = gp.outputscale**2 * np.asarray(A, dtype=float)
             self._prior = gp.outputscale + gp.jitter
@@ -116,6 +117,7 @@ class QPController:
             self._T2before = settings.T**2 * P.before             # T^2 * (sum over the stages j <= i)
             self._Tbefore = settings.T * P.before
             self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
+            self._margins = chance.Margins(settings, settings.N, P.z) if settings.correlated else None
         self._reference = None
         self.reset(1)
 
@@ -229,7 +231,7 @@ class QPController:
         self.chance = None
         if s.correlated:     # the chance constraint of pipeline.mpc.chance replaces eq. (21f)'s independent sum
             z_now = self._measured_residual(m) if s.residual_measured else None
-            margin, shift = chance.margins(var_d, self.gp.noise, s, z_now, P.z)
+            margin, shift = self._margins(var_d, self.gp.noise, z_now)
             cb = lo[:, hvb] + base                              # the linearisation's bound terms
             base = offs[:, hvb] - margin - shift
             lo[:, hvb] = cb - base
@@ -274,19 +276,21 @@ class QPController:
         s = self.s
         vh, vl = m.vh_hist, m.vl_hist
         if s.prediction_start == "arx":      # the model's velocity at k: the ARX state plus the GP at its input
-            model, a_prev = vh[:, 0], np.column_stack([vh[:, 1], vl[:, 0]])
+            model = vh[:, 0]
         else:                               # one step of eq. (3) from the measured velocities
             model = self._start.one_step(vh, vl, m.e_hist)
-            a_prev = np.column_stack([vh[:, 1], vl[:, 0]])
-        mean, _, _, var = se_gp(a_prev / self.gp.lengthscale, self._Zs, self._w, self.gp.mean_constant, self._A,
-                                self._prior, True)
-        sd = chance.stage_sd(var, self.gp.noise, s.deviation_noise)
-        return (m.measured[:, 0] - model - mean) / np.maximum(sd, 1e-9)
+        # the GP at a_{k-1} = (v^H_{k-1}, v^{N_a}_{k-1}) and the deviation's sd there (chance.stage_sd)
+        return measured_deviation(np.ascontiguousarray(m.measured[:, 0]), np.ascontiguousarray(model),
+                                  np.ascontiguousarray(vh[:, 1]), np.ascontiguousarray(vl[:, 0]), self._ls, self._Zs,
+                                  self._w, self.gp.mean_constant, self._A, self._prior,
+                                  self.gp.noise if s.deviation_noise else 0.0)
 
     def _merit(self, X, rollouts, f, lo, base, aM):
         """:func:`pipeline.mpc.linearise.merit` at the points ``X`` of the ``rollouts``."""
         P, s = self.problem, self.s
-        return merit(X, aM[rollouts], f[rollouts], lo[rollouts], base[rollouts], P.H, P.Ax, self._Zs, self._w,
+        if len(rollouts) < len(f):        # (``rollouts`` are distinct and sorted: as many as ``f`` means all)
+            aM, f, lo, base = aM[rollouts], f[rollouts], lo[rollouts], base[rollouts]
+        return merit(X, aM, f, lo, base, P.H, P.Ax, self._Zs, self._w,
                      self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, self._gw, P.soft.start, P.hv.start, s.slack_l1,
                      s.slack_l2)
 
@@ -367,7 +371,10 @@ class QPController:
             x[tg] = trial
             phi_at[tg] = phi
             full[tg] = alpha == 1.0
-            lin["ax"][tg], lin["grad"][tg], lin["hess"][tg], lin["curved"][tg] = ax[go], grad[go], hess[go], curved
+            if len(tg) == len(x):     # every rollout took a QP: the new linearisation points are check's arrays
+                lin.update(ax=ax, grad=grad, hess=hess, curved=curved)
+            else:
+                lin["ax"][tg], lin["grad"][tg], lin["hess"][tg], lin["curved"][tg] = ax[go], grad[go], hess[go], curved
             todo = tg[ok[tg]]
         return ok & done_all
 

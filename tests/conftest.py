@@ -155,3 +155,25 @@ def sh(cwd, *cmd):
     out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
     return out.stdout
+
+
+@pytest.fixture(scope="module")
+def small_study(tmp_path_factory):
+    """A small study up to the discrepancy table (two training runs), with its params.yaml."""
+    from pipeline.stages import average, discrepancy, discretise, identify, ingest
+
+    work = tmp_path_factory.mktemp("size")
+    (work / "data_raw").mkdir()
+    shutil.copy(REPO / "data_raw" / "default_drivers.mat", work / "data_raw")
+    params = yaml.safe_load((REPO / "params.yaml").read_text())
+    params["data"]["dataset"] = "default"
+    params["identify"].update(n_starts=1, max_nfev=20, groups={"n_starts": 1})
+    (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    here = os.getcwd()
+    os.chdir(work)
+    try:
+        for stage in (ingest, average, identify, discretise, discrepancy):
+            stage.main(params)
+    finally:
+        os.chdir(here)
+    return work, params

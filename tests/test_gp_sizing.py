@@ -3,7 +3,6 @@ what cannot fit, the exact GP's stratified subset, and conjugate gradients again
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 import textwrap
@@ -107,28 +106,6 @@ def test_conjugate_gradients_give_dense_choleskys_fit():
     assert hyperparameters(again.model, again.likelihood) == hyperparameters(first.model, first.likelihood)
 
 
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory):
-    """A small study up to the discrepancy table (two training runs), with its params.yaml."""
-    from pipeline.stages import average, discrepancy, discretise, identify, ingest
-
-    work = tmp_path_factory.mktemp("size")
-    (work / "data_raw").mkdir()
-    shutil.copy(REPO / "data_raw" / "default_drivers.mat", work / "data_raw")
-    params = yaml.safe_load((REPO / "params.yaml").read_text())
-    params["data"]["dataset"] = "default"
-    params["identify"].update(n_starts=1, max_nfev=20, groups={"n_starts": 1})
-    (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
-    here = os.getcwd()
-    os.chdir(work)
-    try:
-        for stage in (ingest, average, identify, discretise, discrepancy):
-            stage.main(params)
-    finally:
-        os.chdir(here)
-    return work, params
-
-
 def run_cli(work, *args):
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=work, capture_output=True, text=True,
@@ -137,8 +114,8 @@ def run_cli(work, *args):
     return out, time.perf_counter() - t0
 
 
-def test_a_gp_that_cannot_fit_is_refused_at_once_and_nothing_is_touched(workspace):
-    work, params = workspace
+def test_a_gp_that_cannot_fit_is_refused_at_once_and_nothing_is_touched(small_study):
+    work, params = small_study
     params = json.loads(json.dumps(params))
     params["resources"]["memory_gb"] = 0.05
     (work / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
@@ -163,10 +140,10 @@ def test_a_gp_that_cannot_fit_is_refused_at_once_and_nothing_is_touched(workspac
 
 
 @pytest.mark.slow
-def test_exact_gp_on_a_subset_says_so_in_its_metrics(workspace, monkeypatch):
+def test_exact_gp_on_a_subset_says_so_in_its_metrics(small_study, monkeypatch):
     from pipeline.stages import train_gp
 
-    work, params = workspace
+    work, params = small_study
     params = json.loads(json.dumps(params))
     params["gp"]["exact"].update(max_points=300, iterations=3)
     params["gp"]["latency_repeats"] = 3

@@ -6,7 +6,7 @@ import pytest
 from pipeline.common import config
 from pipeline.common.pool import map_unordered
 from pipeline.stages.plant_models import Job, train_job
-from conftest import five_drivers
+from conftest import five_drivers, small_study  # noqa: F401 (a fixture)
 
 
 @pytest.mark.slow
@@ -34,3 +34,41 @@ def test_plant_and_controller_tasks_on_workers_equal_the_serial_ones():
         else:
             np.testing.assert_array_equal(a["grid"][0].table[0], b["grid"][0].table[0])
             assert a["grid"][1] == b["grid"][1] and a["grid"][0].gp is None   # the table alone is the plant
+
+
+def test_the_own_plant_reuses_train_gps_gp_which_is_the_one_plant_models_would_train(small_study, monkeypatch):
+    # the `own` plant's human is models/gp/<mpc.plant_gp> as train_gp exported it, not a second training in
+    # plant_models: that GP must be the one plant_models' own task would train for the same human (the train
+    # runs against hv_model.arx_source), bit for bit.  On the same number of torch threads: train_gp takes
+    # the machine's, plant_models' tasks one, and two threads move the fit by about 1e-13 (measured here)
+    import copy
+
+    import pandas as pd
+    import torch
+
+    from pipeline.stages import train_gp
+    from pipeline.study.artifacts import load_gp
+
+    work, params = small_study
+    params = copy.deepcopy(params)
+    params["gp"]["exact"].update(max_points=400, iterations=6)
+    params["gp"]["latency_repeats"] = 2
+    params["montecarlo"]["plant_gp"] = dict(params["montecarlo"]["plant_gp"], form="exact")
+    monkeypatch.chdir(work)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{work / 'mlflow.db'}")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)    # as plant_models' tasks train
+    try:
+        train_gp.main(params, "exact")
+    finally:
+        torch.set_num_threads(threads)
+    reused = load_gp("exact")
+    runs = pd.read_parquet(config.RUNS)
+    fresh = train_job(Job("own", runs, params["hv_model"]["arx_source"], "exact", False, params))["gp"]
+    for key in ("Z", "w", "lengthscale", "L", "A"):
+        x, y = getattr(reused, key), getattr(fresh, key)
+        assert (x is None) == (y is None), key
+        if x is not None:
+            assert x.shape == y.shape and np.array_equal(x, y), key
+    for key in ("noise", "outputscale", "mean_constant", "jitter"):
+        assert getattr(reused, key) == getattr(fresh, key), key

@@ -172,15 +172,13 @@ def _margins(var_d, noise, T, C, rho_j, first, conditional, z, dd, z_p, tail, rh
     """:func:`margins` for ``B`` rollouts (``var_d`` (B, N)): ``(margin, shift)``, the operations in numpy's order."""
     B, N = var_d.shape
     margin, shift = np.empty((B, N)), np.zeros((B, N))
-    w, col = np.empty(N), np.empty(N)
+    w = np.empty(N)
     TT = T * T
     for b in range(B):
         for j in range(N):
             sd = np.sqrt(var_d[b, j] + noise)
             w[j] = sd * (1.0 if j >= first else 0.0)
         # var_i = T^2 (cumsum over rows of the cumsum over columns of P)[i, i], P = w w' * C
-        for i in range(N):
-            col[i] = 0.0
         for i in range(N):
             acc = 0.0
             for k in range(i + 1):

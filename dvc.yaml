@@ -632,10 +632,17 @@ stages:
       - pipeline/hv/identify_spacing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
+      - pipeline/montecarlo/__init__.py
+      - pipeline/montecarlo/settings.py
+      - pipeline/mpc/__init__.py
+      - pipeline/mpc/measurement.py
+      - pipeline/mpc/plant.py
+      - pipeline/mpc/settings.py
       - pipeline/stages/__init__.py
       - pipeline/stages/plant_models.py
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
+      - pipeline/study/control.py
       - pipeline/study/gp_training.py
       - pipeline/study/groups.py
       - pipeline/study/spacing.py

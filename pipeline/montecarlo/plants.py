@@ -21,7 +21,7 @@ from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
 from pipeline.hv.spacing import DiscreteHuman
-from pipeline.montecarlo.settings import speed_limit
+from pipeline.montecarlo.settings import population_drivers, speed_limit
 from pipeline.study.artifacts import PLANTS, resolve_gp
 
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population")
@@ -105,7 +105,7 @@ def plant_folds(mc, plant):
                                 "remove the plant from montecarlo.plants")
         return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo_gap/{d}", form)) for d in gap_drivers]
     if kind == "population":
-        family = plant.get("drivers", "lodo_gap")
+        family = population_drivers(plant)
         if family not in POPULATION_DRIVERS:
             raise PipelineError(f"params.yaml: montecarlo population plant drivers = {family!r}; use one of "
                                 f"{', '.join(POPULATION_DRIVERS)}")

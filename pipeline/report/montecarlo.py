@@ -1,6 +1,7 @@
 """Report section on the Monte-Carlo safety study: plants, controllers, the p_def sweep, speed limits."""
 
 from pipeline.common import config
+from pipeline.montecarlo.settings import population_drivers
 from pipeline.report.format import ci, figure, fmt, table
 
 SCENARIO_HEADER = ["plant", "controller", "collision rate", "P(step) gap >= Delta", "P(run)", "min gap p5 m",
@@ -69,7 +70,7 @@ def answers_gap(plant):
     """Whether the human of ``plant`` (a ``montecarlo.plants`` entry) answers the gap: a gap model, or a
     population drawn from the gap-answering drivers (``drivers``, by default ``lodo_gap``)."""
     model = plant["model"]
-    return model in GAP_MODELS or (model == "population" and plant.get("drivers", "lodo_gap") in GAP_MODELS)
+    return model in GAP_MODELS or (model == "population" and population_drivers(plant) in GAP_MODELS)
 
 
 def plants_text(mc, plants):

@@ -79,6 +79,7 @@ from pipeline.gp.train import fit
 from pipeline.common.pool import map_unordered
 from pipeline.common.peak import trim
 from pipeline.common.progress import progress
+from pipeline.montecarlo.settings import population_drivers
 from pipeline.study.gp_training import health_limits, planned
 from pipeline.study.spacing import with_positions
 
@@ -289,7 +290,7 @@ def main(params):
                                 variants["controller"], True))
     gap_drivers = spacing_drivers()
     used = {p.get("model") for p in mc["plants"].values()}   # the gap plants are trained when a plant uses them
-    used |= {p.get("drivers", "lodo_gap") for p in mc["plants"].values() if p.get("model") == "population"}
+    used |= {population_drivers(p) for p in mc["plants"].values() if p.get("model") == "population"}
     if gap_drivers is not None:   # humans who answer the gap: the pooled spacing model and each driver's
         placed = with_positions(runs)[0]   # (a run without positions has no gap to answer)
         if "own_gap" in used:

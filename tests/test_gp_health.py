@@ -162,3 +162,39 @@ def test_auto_resolves_to_gp_metrics_choice(tmp_path, monkeypatch):
         artifacts.resolve_gp("auto", "mpc.plant_gp")
     (tmp_path / "gp_choice.json").write_text(json.dumps({"variant": "svgp"}))
     assert artifacts.resolve_gp("auto") == "svgp"
+
+
+def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated(monkeypatch):
+    # L-BFGS's line search can propose hyperparameters where the kernel matrix is NaN (the large set's per-driver
+    # plants met one: a traceback and no models).  Here the objective raises gpytorch's NanError at its sixth
+    # evaluation; training must end at the lowest loss evaluated before, recomputed independently below
+    from linear_operator.utils.errors import NanError
+
+    from pipeline.gp import train
+
+    X, _ = trend()
+    y = np.sin(X[:, 0]) + 0.3 * np.random.default_rng(1).normal(size=len(X))
+    real = train.objective
+    seen = []                               # (loss, the model's raw parameters) at every evaluation
+
+    def failing(variant, model, likelihood, n):
+        mll = real(variant, model, likelihood, n)
+
+        def evaluate(output, target):
+            if len(seen) == 5:
+                raise NanError("cholesky_cpu: 4 of 4 elements of the torch.Size([2, 2]) tensor are NaN.")
+            value = mll(output, target)
+            seen.append((-float(value.detach()), [q.detach().clone() for q in model.parameters()]))
+            return value
+        return evaluate
+
+    monkeypatch.setattr(train, "objective", failing)
+    res = fit("exact", X, y, dict(PARAMS["gp"]["exact"], iterations=50, tolerance=0.0), seed=0, health=HEALTH)
+    assert "NanError" in res.health["first_stopped"] and not res.converged
+    best_loss, best_params = min(seen, key=lambda s: s[0])
+    assert all(torch.equal(a, b) for a, b in zip(res.model.parameters(), best_params))
+    monkeypatch.setattr(train, "objective", real)
+    res.model.train()
+    res.likelihood.train()
+    again = -float(real("exact", res.model, res.likelihood, len(y))(res.model(torch.tensor(X)), torch.tensor(y)))
+    assert again == pytest.approx(best_loss, rel=1e-12) and res.losses[-1] == best_loss

@@ -1,11 +1,14 @@
 """Fitting the GP variants: hyperparameters by maximising the (approximate) marginal likelihood."""
 
+import logging
+import math
 import time
 from dataclasses import dataclass, field
 
 import gpytorch
 import numpy as np
 import torch
+from linear_operator.utils.errors import NanError, NotPSDError
 from scipy.cluster.vq import kmeans2
 
 from pipeline.gp.marginal import DenseExactMarginalLogLikelihood
@@ -19,6 +22,8 @@ from pipeline.gp.variants import svgp_epochs
 #: its own ``max_cholesky_size`` (params), above which it runs gpytorch's conjugate
 #: gradients and stochastic Lanczos quadrature (:func:`linear_algebra`).
 CHOLESKY_LIMIT = 100_000
+
+log = logging.getLogger(__name__)
 
 
 def linear_algebra(p):
@@ -60,6 +65,7 @@ class TrainResult:
     iterations: int = 0                          # number of loss evaluations
     converged: bool = False
     health: dict = None                          # pipeline.gp.health: the first fit's flags, a refit's, the verdict
+    stopped: str = None                          # why the optimiser stopped before its tolerance or budget, if it did
 
 
 def kmeans_inducing(X, M, seed):
@@ -115,35 +121,74 @@ def evaluate(opt, mll, model, x, y):
     return loss
 
 
-def step(opt, mll, model, x, y, evaluations=None):
+def step(opt, mll, model, x, y, evaluations=None, watch=None):
     """One optimiser step of training: :func:`evaluate`, then the update; the loss.
 
     L-BFGS evaluates several times in a step (each loss appended to ``evaluations``); Adam once.
+    ``watch(loss)`` is called after each evaluation, at the evaluated point.
     Training (:func:`fit`) and the size probe (:mod:`pipeline.gp.sizing`) both call it.
     """
     def closure():
         loss = evaluate(opt, mll, model, x, y)
         if evaluations is not None:
             evaluations.append(float(loss.detach()))
+        if watch is not None:
+            watch(float(loss.detach()))
         return loss
 
     return opt.step(closure)
 
 
+class _Best:
+    """The optimiser's parameters at the lowest finite loss it has evaluated, to go back to when it
+    meets a point where the likelihood cannot be evaluated (a NaN kernel matrix, a factor that fails)."""
+
+    def __init__(self, params):
+        self.params, self.loss = params, math.inf
+        self.values = [q.detach().clone() for q in params]
+
+    def __call__(self, loss):
+        if math.isfinite(loss) and loss < self.loss:
+            self.loss = loss
+            self.values = [q.detach().clone() for q in self.params]
+
+    def restore(self):
+        with torch.no_grad():
+            for q, v in zip(self.params, self.values):
+                q.copy_(v)
+
+
 def _optimise_full(variant, model, likelihood, x, y, p, bar):
+    """Optimise until the loss changes by less than ``tolerance`` or ``iterations`` steps; ``(losses,
+    converged, stopped)``.  A step that meets a point where the likelihood is NaN or its factor fails (the
+    line search of L-BFGS can propose one far out) ends training at the best point evaluated so far, with
+    the reason in ``stopped``; otherwise the run is untouched (``stopped`` None)."""
     mll = objective(variant, model, likelihood, len(y))
     opt = optimiser(variant, model, likelihood, p)
-    losses, converged = [], False
+    best = _Best([q for g in opt.param_groups for q in g["params"]])
+    losses, converged, stopped = [], False, None
     evaluations = []  # every loss evaluation (L-BFGS evaluates several per step)
-    for _ in range(p["iterations"]):
-        step(opt, mll, model, x, y, evaluations)
+    for k in range(p["iterations"]):
+        try:
+            step(opt, mll, model, x, y, evaluations, best)
+            trouble = None if math.isfinite(evaluations[-1]) else "a NaN loss"
+        except (NanError, NotPSDError) as exc:
+            trouble = f"{type(exc).__name__} ({str(exc).split(':')[0]})"
+        if trouble is not None:
+            if not math.isfinite(best.loss):
+                raise FloatingPointError(f"GP training ({variant}): {trouble} before any finite loss")
+            best.restore()
+            stopped = f"step {k + 1}: {trouble}; kept the best point evaluated (loss {best.loss:.6g})"
+            evaluations.append(best.loss)
+            log.warning("GP training (%s, %d points) stopped at %s", variant, len(y), stopped)
+            break
         losses.append(evaluations[-1])
         bar.set_postfix(loss=f"{losses[-1]:.4f}")
         bar.update(1)
         if len(losses) > 1 and abs(losses[-2] - losses[-1]) < p["tolerance"] * max(1.0, abs(losses[-1])):
             converged = True
             break
-    return evaluations, converged
+    return evaluations, converged, stopped
 
 
 def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
@@ -233,12 +278,16 @@ def fit(variant, X, y, p, seed, progress=None, health=None):
 
     first = check(hyperparameters(res.model, res.likelihood), X, y, health)
     record = {"first": first.to_dict(), "refit": False, "final": first.to_dict(), "degenerate": first.degenerate}
+    if res.stopped:
+        record["first_stopped"] = res.stopped
     if first.degenerate and health.get("refit", True):
         b = bounds(X, y, health)
         again = _fit_once(variant, X, y, dict(p, init=within(p.get("init", {}), y, b)), seed, progress, b)
         final = check(hyperparameters(again.model, again.likelihood), X, y, health)
         record.update(refit=True, final=final.to_dict(), degenerate=final.degenerate, bounds=b,
                       first_seconds=res.seconds)
+        if again.stopped:
+            record["refit_stopped"] = again.stopped
         again.seconds += res.seconds
         res = again
     res.health = record
@@ -264,15 +313,16 @@ def _fit_once(variant, X, y, p, seed, progress=None, constraints=None):
     total = svgp_epochs(len(y), p) if variant == "svgp" else p["iterations"]
     bar = progress(total=total, desc=f"train {variant}", unit="it") if progress else _NullBar()
     t0 = time.perf_counter()
+    stopped = None
     if variant == "svgp":
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
             losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, p, seed, bar)
     elif variant == "exact":
         with linear_algebra(p):
-            losses, converged = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
+            losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
     else:
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
-            losses, converged = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
+            losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
     seconds = time.perf_counter() - t0
     bar.close()
     if dev.type != "cpu":
@@ -281,7 +331,7 @@ def _fit_once(variant, X, y, p, seed, progress=None, constraints=None):
             model.set_train_data(x_t.cpu(), y_t.cpu(), strict=False)
     model.eval()
     likelihood.eval()
-    return TrainResult(model, likelihood, losses, seconds, len(losses), converged)
+    return TrainResult(model, likelihood, losses, seconds, len(losses), converged, stopped=stopped)
 
 
 class _NullBar:

@@ -64,6 +64,7 @@ import logging
 from dataclasses import dataclass, replace
 
 import pandas as pd
+from linear_operator.utils.errors import NanError, NotPSDError
 
 from pipeline.common import config
 from pipeline.study.artifacts import PLANTS, arx_entry, load_arx, load_gp, load_spacing, plant_gp_form, resolve_gp
@@ -187,7 +188,14 @@ def train_job(job):
     blas = threadpool_limits(limits=1, user_api="blas")
     try:
         frame = discrepancies(job.runs, job.source, params, job.all_splits)
-        gp, est, health = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
+        try:
+            gp, est, health = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
+        except (FloatingPointError, NanError, NotPSDError) as exc:
+            raise PipelineError(f"plant_models {name}: its {job.variant} GP could not be trained "
+                                f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
+        for when in ("first_stopped", "refit_stopped"):
+            if when in health:
+                log.warning("plant_models %s: the %s fit %s", name, when.split("_")[0], health[when])
         out = {"gp": gp, "estimate": est, "health": health}
         form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model

@@ -164,10 +164,11 @@ def test_auto_resolves_to_gp_metrics_choice(tmp_path, monkeypatch):
     assert artifacts.resolve_gp("auto") == "svgp"
 
 
-def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated(monkeypatch):
-    # L-BFGS's line search can propose hyperparameters where the kernel matrix is NaN (the large set's per-driver
-    # plants met one: a traceback and no models).  Here the objective raises gpytorch's NanError at its sixth
-    # evaluation; training must end at the lowest loss evaluated before, recomputed independently below
+def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated_and_is_refitted(monkeypatch):
+    # L-BFGS's line search can propose hyperparameters where the kernel matrix is NaN (the large set's
+    # lodo_gap/D074 plant met one in its first step: a traceback and no models).  Here the objective raises
+    # gpytorch's NanError once, at its sixth evaluation; training must end at the lowest loss evaluated before
+    # (recomputed independently below), and with the health check that stopped fit is refitted within bounds
     from linear_operator.utils.errors import NanError
 
     from pipeline.gp import train
@@ -181,18 +182,24 @@ def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated(monkey
         mll = real(variant, model, likelihood, n)
 
         def evaluate(output, target):
-            if len(seen) == 5:
+            if len(seen) == 5 and not failing.raised:
+                failing.raised = True
                 raise NanError("cholesky_cpu: 4 of 4 elements of the torch.Size([2, 2]) tensor are NaN.")
             value = mll(output, target)
             seen.append((-float(value.detach()), [q.detach().clone() for q in model.parameters()]))
             return value
         return evaluate
 
+    p = dict(PARAMS["gp"]["exact"], iterations=50, tolerance=0.0)
     monkeypatch.setattr(train, "objective", failing)
-    res = fit("exact", X, y, dict(PARAMS["gp"]["exact"], iterations=50, tolerance=0.0), seed=0, health=HEALTH)
-    assert "NanError" in res.health["first_stopped"] and not res.converged
+    failing.raised = False
+    res = fit("exact", X, y, p, seed=0)
+    assert "NanError" in res.stopped and not res.converged
     best_loss, best_params = min(seen, key=lambda s: s[0])
     assert all(torch.equal(a, b) for a, b in zip(res.model.parameters(), best_params))
+    failing.raised, seen[:] = False, []
+    checked = fit("exact", X, y, p, seed=0, health=HEALTH)
+    assert "NanError" in checked.health["first_stopped"] and checked.health["refit"] and checked.stopped is None
     monkeypatch.setattr(train, "objective", real)
     res.model.train()
     res.likelihood.train()

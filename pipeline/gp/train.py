@@ -245,7 +245,8 @@ def fit(variant, X, y, p, seed, progress=None, health=None):
     """Train one GP variant on ``(X, y)``; with ``health``, check the fit and refit a degenerate one.
 
     With ``health`` (params ``gp.health``) the trained hyperparameters are checked
-    (:func:`pipeline.gp.health.check`); a degenerate fit is trained again from the start with its
+    (:func:`pipeline.gp.health.check`); a degenerate fit, or one whose optimiser stopped at a point where
+    the likelihood could not be evaluated (``TrainResult.stopped``), is trained again from the start with its
     hyperparameters held to :func:`pipeline.gp.health.bounds` (when ``health["refit"]``, the default),
     and the second fit is checked in turn.  ``TrainResult.health`` records both: ``first`` (the
     unconstrained fit's flags), ``refit`` (whether it was refitted), ``final`` and ``degenerate``
@@ -280,7 +281,7 @@ def fit(variant, X, y, p, seed, progress=None, health=None):
     record = {"first": first.to_dict(), "refit": False, "final": first.to_dict(), "degenerate": first.degenerate}
     if res.stopped:
         record["first_stopped"] = res.stopped
-    if first.degenerate and health.get("refit", True):
+    if (first.degenerate or res.stopped) and health.get("refit", True):   # a stopped fit is no optimum either
         b = bounds(X, y, health)
         again = _fit_once(variant, X, y, dict(p, init=within(p.get("init", {}), y, b)), seed, progress, b)
         final = check(hyperparameters(again.model, again.likelihood), X, y, health)

@@ -195,7 +195,7 @@ def train_job(job):
                                 f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
         for when in ("first_stopped", "refit_stopped"):
             if when in health:
-                log.warning("plant_models %s: the %s fit %s", name, when.split("_")[0], health[when])
+                log.warning("plant_models %s: its %s fit stopped at %s", name, when.split("_")[0], health[when])
         out = {"gp": gp, "estimate": est, "health": health}
         form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model

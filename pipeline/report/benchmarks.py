@@ -100,7 +100,7 @@ def section_repro(records):
                 for s in r["stages"]]
         parts += [f"`{path.name}`: dataset `{r.get('dataset')}`, commit `{str(r.get('commit'))[:10]}`, started "
                   f"{r.get('started')}; {fmt(r.get('total_seconds', 0) / 60, 1)} min in all, peak "
-                  f"{fmt(r.get('peak_tree_gib'), 2)} GiB.", "",
+                  f"{fmt(r.get('peak_tree_gib'), 2)} GiB." + (f" {r['note']}." if r.get("note") else ""), "",
                   table(["stage", "seconds", "peak GiB (process tree)", "peak GiB (largest process)"], rows), ""]
     return "\n".join(parts)
 

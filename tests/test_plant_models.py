@@ -1,4 +1,5 @@
-"""plant_models' training tasks: the same models in this process and on worker processes, bit for bit."""
+"""plant_models' training tasks: the same models in this process and on worker processes, bit for bit; the own
+plant's GP, reused from train_gp, is the one its task would train."""
 
 import numpy as np
 import pytest

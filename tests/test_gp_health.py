@@ -164,7 +164,7 @@ def test_auto_resolves_to_gp_metrics_choice(tmp_path, monkeypatch):
     assert artifacts.resolve_gp("auto") == "svgp"
 
 
-def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated_and_is_refitted(monkeypatch):
+def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated_and_is_refitted(monkeypatch, caplog):
     # L-BFGS's line search can propose hyperparameters where the kernel matrix is NaN (the large set's
     # lodo_gap/D074 plant met one in its first step: a traceback and no models).  Here the objective raises
     # gpytorch's NanError once, at its sixth evaluation; training must end at the lowest loss evaluated before
@@ -198,8 +198,11 @@ def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated_and_is
     best_loss, best_params = min(seen, key=lambda s: s[0])
     assert all(torch.equal(a, b) for a, b in zip(res.model.parameters(), best_params))
     failing.raised, seen[:] = False, []
-    checked = fit("exact", X, y, p, seed=0, health=HEALTH)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="pipeline.gp.train"):
+        checked = fit("exact", X, y, p, seed=0, health=HEALTH, where="plant_models lodo/D9/plant")
     assert "NanError" in checked.health["first_stopped"] and checked.health["refit"] and checked.stopped is None
+    assert [r.getMessage().split(":")[0] for r in caplog.records] == ["plant_models lodo/D9/plant"]
     monkeypatch.setattr(train, "objective", real)
     res.model.train()
     res.likelihood.train()

@@ -180,7 +180,6 @@ def _optimise_full(variant, model, likelihood, x, y, p, bar):
             best.restore()
             stopped = f"step {k + 1}: {trouble}; kept the best point evaluated (loss {best.loss:.6g})"
             evaluations.append(best.loss)
-            log.warning("GP training (%s, %d points) stopped at %s", variant, len(y), stopped)
             break
         losses.append(evaluations[-1])
         bar.set_postfix(loss=f"{losses[-1]:.4f}")
@@ -241,7 +240,7 @@ def within(init, y, b):
             "noise": max(v["noise"], 2.0 * b["noise"])}
 
 
-def fit(variant, X, y, p, seed, progress=None, health=None):
+def fit(variant, X, y, p, seed, progress=None, health=None, where=None):
     """Train one GP variant on ``(X, y)``; with ``health``, check the fit and refit a degenerate one.
 
     With ``health`` (params ``gp.health``) the trained hyperparameters are checked
@@ -267,12 +266,21 @@ def fit(variant, X, y, p, seed, progress=None, health=None):
         ``progress(total=..., desc=...)`` returning a tqdm-like bar.
     health : dict, optional
         Params ``gp.health`` (:mod:`pipeline.gp.health`: its limits and ``refit``); ``None``: not checked.
+    where : str, optional
+        What trains it (``train_gp@exact``, ``plant_models lodo/D0/plant``): names the model in the warning
+        of a fit that stopped at a NaN.
 
     Returns
     -------
     TrainResult
     """
+    def warn(res, which):
+        if res.stopped:
+            log.warning("%s: the %s %s fit (%d points) stopped at %s", where or "GP training", which, variant,
+                        len(y), res.stopped)
+
     res = _fit_once(variant, X, y, p, seed, progress)
+    warn(res, "first")
     if health is None:
         return res
     from pipeline.gp.health import bounds, check
@@ -284,6 +292,7 @@ def fit(variant, X, y, p, seed, progress=None, health=None):
     if (first.degenerate or res.stopped) and health.get("refit", True):   # a stopped fit is no optimum either
         b = bounds(X, y, health)
         again = _fit_once(variant, X, y, dict(p, init=within(p.get("init", {}), y, b)), seed, progress, b)
+        warn(again, "bounded")
         final = check(hyperparameters(again.model, again.likelihood), X, y, health)
         record.update(refit=True, final=final.to_dict(), degenerate=final.degenerate, bounds=b,
                       first_seconds=res.seconds)

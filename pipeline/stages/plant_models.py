@@ -136,7 +136,7 @@ def train_model(frame, variant, params, where, warm=None):
                                                   "lengthscale": float(start.lengthscale[0]) if not p.get("ard")
                                                   else list(start.lengthscale)})
     limits = health_limits(config.section(params, "gp", "health"), training_arrays(frame)[0])
-    res = fit(variant, X, y, p, seed=params["seed"], health=limits)
+    res = fit(variant, X, y, p, seed=params["seed"], health=limits, where=where)
     return to_portable(variant, res.model, res.likelihood, X), est, res.health
 
 
@@ -193,9 +193,6 @@ def train_job(job):
         except (FloatingPointError, NanError, NotPSDError) as exc:
             raise PipelineError(f"plant_models {name}: its {job.variant} GP could not be trained "
                                 f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
-        for when in ("first_stopped", "refit_stopped"):
-            if when in health:
-                log.warning("plant_models %s: its %s fit stopped at %s", name, when.split("_")[0], health[when])
         out = {"gp": gp, "estimate": est, "health": health}
         form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model

@@ -170,7 +170,7 @@ def main(params, variant):
 
     X_all, y_all = training_arrays(frame)       # every training row (X, y: the variant's, a subset for exact)
     limits = health_limits(config.section(params, "gp", "health"), X_all)
-    res = fit(variant, X, y, p, seed=seed, progress=progress, health=limits)
+    res = fit(variant, X, y, p, seed=seed, progress=progress, health=limits, where=f"train_gp@{variant}")
     gp = to_portable(variant, res.model, res.likelihood, X)
     per_run, curves = evaluate(frame, table, gp, arx)
     test_inputs = frame[frame.split == "test"][["vh_prev", "vl_prev"]].to_numpy()

@@ -92,13 +92,13 @@ def test_compiled_margins_equal_the_reference_bit_for_bit(kw):
     var_d[0, :] = 0.0                           # a plan on the support points: no latent variance
     z = rng.normal(0.0, 2.0, 5) if s.residual_measured else None
     z_p = float(norm.ppf(s.p_def))
-    fast = chance.Margins(s, s.N, z_p)(var_d, 0.37, z)
+    fast = chance.Margins(s, z_p)(var_d, 0.37, z)
     reference = chance.margins(var_d, 0.37, s, z, z_p)
     for a, b in zip(fast, reference):
         assert a.shape == b.shape and np.array_equal(a, b)
     if s.residual_measured:
         with pytest.raises(ValueError, match="z_now"):
-            chance.Margins(s, s.N, z_p)(var_d, 0.37)
+            chance.Margins(s, z_p)(var_d, 0.37)
 
 
 @pytest.mark.parametrize("rho", [0.5, 0.9, 0.98])

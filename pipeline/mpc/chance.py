@@ -132,7 +132,7 @@ def margins(var_d, noise, settings, z_now=None, z_p=None):
 
 
 class Margins:
-    """:func:`margins` for fixed settings and horizon, compiled: ``Margins(settings, N, z_p)(var_d, noise, z_now)``.
+    """:func:`margins` for fixed settings (horizon ``settings.N``), compiled: ``Margins(settings, z_p)(var_d, noise, z_now)``.
 
     The numbers are :func:`margins`'s bit for bit: the correlation matrix and the powers of ``rho`` are
     computed once with numpy as :func:`position_moments` computes them, and the compiled loop adds in
@@ -143,13 +143,14 @@ class Margins:
     >>> from pipeline.mpc.settings import Settings
     >>> s = Settings(N=3, residual_rho=0.9, residual_measured=True, deviation_noise=True)
     >>> var_d, z = np.array([[0.2, 0.3, 0.4]]), np.array([1.5])
-    >>> fast, reference = Margins(s, 3, 1.64)(var_d, 0.5, z), margins(var_d, 0.5, s, z, 1.64)
+    >>> fast, reference = Margins(s, 1.64)(var_d, 0.5, z), margins(var_d, 0.5, s, z, 1.64)
     >>> all(np.array_equal(a, b) for a, b in zip(fast, reference))
     True
     """
 
-    def __init__(self, settings, N, z_p):
+    def __init__(self, settings, z_p):
         s = settings
+        N = s.N
         self.s, self.z_p = s, float(z_p)
         self.C = np.ascontiguousarray(correlation(N, s.residual_rho, s.residual_measured), dtype=float)
         self.rho_j = np.asarray(s.residual_rho ** np.arange(N), dtype=float)

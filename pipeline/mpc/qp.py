@@ -117,7 +117,7 @@ class QPController:
             self._T2before = settings.T**2 * P.before             # T^2 * (sum over the stages j <= i)
             self._Tbefore = settings.T * P.before
             self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
-            self._margins = chance.Margins(settings, settings.N, P.z) if settings.correlated else None
+            self._margins = chance.Margins(settings, P.z) if settings.correlated else None
         self._reference = None
         self.reset(1)
 

@@ -124,15 +124,21 @@ def rngs(indices, seed=0):
     return [np.random.default_rng(np.random.SeedSequence([seed, 7, i])) for i in indices]
 
 
-@pytest.mark.parametrize("kind", ["nominal", "gp", "csm"])
-def test_lockstep_rollouts_equal_one_at_a_time_bit_for_bit(kind):
+#: the residual-aware GP-MPC (``mpc.variants.gp_ar1``): more SQP iterations, line searches that halve
+GP_AR1 = {"residual_rho": 0.9, "residual_measured": True, "deviation_noise": True}
+
+
+@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("gp", {}), ("csm", {}), ("gp", GP_AR1)],
+                         ids=["nominal", "gp", "csm", "gp_ar1"])
+def test_lockstep_rollouts_equal_one_at_a_time_bit_for_bit(kind, extra):
     ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
-    s = Settings()
+    s = Settings(**extra)
     ctrl = make_controller(kind, s, arx=ARX, gp=ctrl_gp)
     p_av, p_h = initial_positions(2, 20.0)
-    batch = run(ctrl, Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(5)), correlation=0.9),
+    n = 12 if extra else 5
+    batch = run(ctrl, Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(n)), correlation=0.9),
                 SCENARIOS["braking"], 20.0, 0.1, s.N)
-    for i in (0, 3):
+    for i in ((0, 3) if not extra else range(n)):
         alone = run(ctrl, Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs([i]), correlation=0.9),
                     SCENARIOS["braking"], 20.0, 0.1, s.N)
         for key in ("acc", "p_av", "ph", "vh", "slack_sum", "iterations"):
@@ -254,3 +260,28 @@ def test_compiled_positive_definite_test_agrees_with_lapack():
         verdicts.append(lapack)
         assert positive_definite(W) == lapack
     assert 0 < sum(verdicts) < len(verdicts)     # both kinds were met
+
+
+def test_sqp_line_search_halves_a_step_until_the_penalty_objective_does_not_increase():
+    """With a zero GP mean and no violated rows, the merit is ``0.5 |x|^2`` (H = I, f = 0): from x = 1 a step to
+    xq = -3 (objective 4.5 > 0.5) is halved once, to -1 (0.5, not an increase); in the same batch a step from
+    0.7 to 0.1 is taken whole, bit for bit."""
+    from pipeline.mpc.linearise import line_search
+
+    nx, N, soft0, hv0 = 3, 2, 0, 1     # one soft AV row (row 0), N = 2 HV rows (rows 1, 2)
+    H, Ax = np.eye(nx), np.zeros((hv0 + N, nx))
+    Zs, w, RaX, Ax_hv = np.zeros((1, 2)), np.zeros(1), np.zeros((nx, 2 * N)), np.zeros((N, nx))
+    f = np.zeros((2, nx))
+    lo = np.full((2, nx + hv0 + N), -1e9)           # the soft rows hold with room
+    base, aM = np.full((2, N), 1e9), np.zeros((2, 2 * N))
+    x = np.array([[1.0, 0.0, 0.0], [0.7, 0.0, 0.0]])
+    xq = np.array([[-3.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    phi_at, full = np.full(2, np.nan), np.ones(2, dtype=bool)
+    line_search(np.arange(2), x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, 0.0, RaX, Ax_hv, 0.1,
+                np.ones(N), soft0, hv0, 1.0, 1.0, 12)
+    np.testing.assert_array_equal(x[:, 0], [-1.0, 0.1])
+    np.testing.assert_array_equal(phi_at, [0.5, 0.5 * 0.1**2])
+    np.testing.assert_array_equal(full, [False, True])
+    # the whole step is the QP's solution itself, as when that rollout runs alone: not 0.7 + (0.1 - 0.7), which
+    # is 0.09999999999999998 (a batch whose other rollout halved its step used to form it so)
+    assert 0.7 + 1.0 * (0.1 - 0.7) != 0.1

@@ -190,6 +190,131 @@ def curvature(hess, mu, RaX, T):
 
 
 @njit(cache=True)
+def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_grad, lin_hess, curved, full,
+                iters, max_iter, tol, tol_r, H, nx):
+    """One SQP iteration up to its QPs, for the rollouts ``todo`` (:meth:`pipeline.mpc.qp.QPController._iterate`).
+
+    For each rollout ``b`` of ``todo``: :func:`check` at its QP's solution ``x[b]`` (with ``full[b]``: the last
+    step was the QP's own solution); when that does not solve the step and ``iters[b] < max_iter``, the mean is
+    linearised there again: the HV rows of ``A[b]`` and their bounds in ``lo[b]`` are rewritten, the linearisation
+    point goes into ``lin_*[b]`` and ``curved[b]``, and the Lagrangian's Hessian ``W = H + C`` (:func:`curvature`
+    weighted by ``mu[b]``) is tested for positive definiteness.  Each rollout's arithmetic is the one of
+    :func:`check` and :func:`curvature` on that rollout alone.
+
+    Returns
+    -------
+    done, go : (n,) bool
+        The step is solved; the rollout takes another QP.
+    kind : (n,) int
+        For a rollout that goes on: 0 its curvature is zero (the QP keeps ``H``), 1 ``W`` is positive definite,
+        2 it is not (the caller convexifies ``W``).
+    W, C : (n, nx, nx)
+        ``H + C`` and, for kind 1, ``W - H`` (the curvature the QP's linear term corrects for).
+    """
+    n = todo.shape[0]
+    N = Ax_hv.shape[0]
+    done = np.zeros(n, dtype=np.bool_)
+    go = np.zeros(n, dtype=np.bool_)
+    kind = np.zeros(n, dtype=np.int64)
+    W = np.zeros((n, nx, nx))
+    Cw = np.zeros((n, nx, nx))
+    for r in range(n):
+        b = todo[r]
+        ok, ax, g, grad, hess, rows, cb = check(x[b:b + 1], aM[b:b + 1], Zs, w, c, RaX, Ax_hv, T, gw, A[b:b + 1], hv0,
+                                                lo[b:b + 1], base[b:b + 1], mu[b:b + 1], lin_ax[b:b + 1],
+                                                lin_grad[b:b + 1], lin_hess[b:b + 1], curved[b:b + 1], tol, tol_r, nx)
+        done[r] = ok[0] and full[b]
+        if done[r] or iters[b] >= max_iter:
+            continue
+        go[r] = True
+        C = curvature(hess, mu[b:b + 1], RaX, T)[0]
+        for i in range(N):
+            for q in range(nx):
+                A[b, hv0 + i, q] = rows[0, i, q]
+            lo[b, nx + hv0 + i] = cb[0, i] - base[b, i]
+        nonzero = False
+        for p in range(nx):
+            for q in range(nx):
+                if C[p, q] != 0.0:
+                    nonzero = True
+        for q in range(ax.shape[1]):
+            lin_ax[b, q] = ax[0, q]
+            lin_grad[b, q] = grad[0, q]
+        for j in range(N):
+            for u in range(2):
+                for v in range(2):
+                    lin_hess[b, j, u, v] = hess[0, j, u, v]
+        curved[b] = nonzero
+        if not nonzero:
+            continue
+        for p in range(nx):
+            for q in range(nx):
+                W[r, p, q] = H[p, q] + C[p, q]
+        if positive_definite(W[r]):
+            kind[r] = 1
+            for p in range(nx):
+                for q in range(nx):
+                    Cw[r, p, q] = W[r, p, q] - H[p, q]
+        else:
+            kind[r] = 2
+    return done, go, kind, W, Cw
+
+
+@njit(cache=True)
+def line_search(tg, x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1, l2,
+                halvings):
+    """The SQP's step from ``x[b]`` to the QP solutions ``xq`` (n, nx) of the rollouts ``tg``, in place.
+
+    Each step is halved (at most ``halvings`` times) until the exact-penalty objective (:func:`merit`) does
+    not increase; ``x[tg]`` becomes the accepted points, ``phi_at[tg]`` the objective there (NaN: not yet
+    known, computed) and ``full[tg]`` whether the QP's own solution was taken.  A rollout's step depends only
+    on its own data, whatever the other rollouts' line searches do.
+    """
+    n, nx = xq.shape
+    x_old = np.empty((n, nx))
+    phi0, phi = np.empty(n), np.empty(n)
+    alpha = np.ones(n)
+    worse = np.zeros(n, dtype=np.bool_)
+    trial = xq.copy()
+    any_worse = False
+    for r in range(n):
+        b = tg[r]
+        for q in range(nx):
+            x_old[r, q] = x[b, q]
+        if np.isnan(phi_at[b]):
+            phi0[r] = merit(x_old[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], H, Ax, Zs, w, c,
+                            RaX, Ax_hv, T, gw, soft0, hv0, l1, l2)[0]
+        else:
+            phi0[r] = phi_at[b]
+        phi[r] = merit(xq[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], H, Ax, Zs, w, c, RaX, Ax_hv,
+                       T, gw, soft0, hv0, l1, l2)[0]
+        worse[r] = phi[r] > phi0[r] + 1e-12 * np.abs(phi0[r])
+        any_worse = any_worse or worse[r]
+    for _ in range(halvings):
+        if not any_worse:
+            break
+        for r in range(n):      # only the steps that increased it: each rollout's numbers are its own
+            if worse[r]:
+                alpha[r] *= 0.5
+                for q in range(nx):
+                    trial[r, q] = x_old[r, q] + alpha[r] * (xq[r, q] - x_old[r, q])
+        any_worse = False
+        for r in range(n):
+            if worse[r]:
+                b = tg[r]
+                phi[r] = merit(trial[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], H, Ax, Zs, w, c,
+                               RaX, Ax_hv, T, gw, soft0, hv0, l1, l2)[0]
+                worse[r] = phi[r] > phi0[r] + 1e-12 * np.abs(phi0[r])
+                any_worse = any_worse or worse[r]
+    for r in range(n):
+        b = tg[r]
+        for q in range(nx):
+            x[b, q] = trial[r, q]
+        phi_at[b] = phi[r]
+        full[b] = alpha[r] == 1.0
+
+
+@njit(cache=True)
 def soft_violation(x, A, lo, soft0, nx):
     """Violation of the soft rows ``soft0..`` of ``A`` (B, ng, nx) at ``x`` (B, nx) given DAQP's lower bounds
     ``lo`` (B, nx + ng): the slacks of the CasADi formulation; ``(sum, max)`` per rollout."""

@@ -48,15 +48,13 @@ import numpy as np
 from pipeline.mpc import chance
 from pipeline.mpc.condense import Problem
 from pipeline.mpc.linearise import (
-    check,
-    curvature,
     first_qp,
+    line_search,
     linearise,
     measured_deviation,
-    merit,
-    positive_definite,
     rows_times,
     soft_violation,
+    sqp_prepare,
 )
 from pipeline.mpc.observer import PredictionStart
 
@@ -285,15 +283,6 @@ class QPController:
                                   self._w, self.gp.mean_constant, self._A, self._prior,
                                   self.gp.noise if s.deviation_noise else 0.0)
 
-    def _merit(self, X, rollouts, f, lo, base, aM):
-        """:func:`pipeline.mpc.linearise.merit` at the points ``X`` of the ``rollouts``."""
-        P, s = self.problem, self.s
-        if len(rollouts) < len(f):        # (``rollouts`` are distinct and sorted: as many as ``f`` means all)
-            aM, f, lo, base = aM[rollouts], f[rollouts], lo[rollouts], base[rollouts]
-        return merit(X, aM, f, lo, base, P.H, P.Ax, self._Zs, self._w,
-                     self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, self._gw, P.soft.start, P.hv.start, s.slack_l1,
-                     s.slack_l2)
-
     def _iterate(self, x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin):
         """SQP on the GP mean until each rollout's step is solved (module doc).
 
@@ -303,8 +292,10 @@ class QPController:
         the stationarity residual vanishes, to ``qp_tol``.  Otherwise the mean is linearised again
         there, its curvature weighted by ``mu`` added to the Hessian (the Lagrangian's) whenever that
         keeps it positive definite, and the QP's step is taken as far as it decreases the exact-penalty
-        objective (:meth:`_merit`: halving it up to ``LINE_SEARCH`` times), which keeps the iteration
-        from cycling where the soft HV constraint switches between held and violated.
+        objective (:func:`pipeline.mpc.linearise.merit`: halving it up to ``LINE_SEARCH`` times), which keeps
+        the iteration from cycling where the soft HV constraint switches between held and violated.
+        An iteration is two compiled calls (:func:`~pipeline.mpc.linearise.sqp_prepare` before the QPs,
+        :func:`~pipeline.mpc.linearise.line_search` after them) around the rollouts' DAQP solves.
         """
         P, s = self.problem, self.s
         hvb = P.hvb
@@ -313,68 +304,30 @@ class QPController:
         phi_at = np.full(len(x), np.nan)         # the exact-penalty objective at x, once a line search computed it
         todo = np.flatnonzero(ok)
         while todo.size:
-            if todo.size == len(x):
-                def sub(arr):
-                    return arr
-            else:
-                def sub(arr):
-                    return arr[todo]
-            done, ax, g, grad, hess, rows, cb = check(sub(x), sub(aM), self._Zs, self._w, self.gp.mean_constant, P.RaX,
-                                                      self._Ax_hv, s.T, self._gw, sub(A), P.hv.start, sub(lo), sub(base),
-                                                      sub(mu), sub(lin["ax"]), sub(lin["grad"]), sub(lin["hess"]),
-                                                      sub(lin["curved"]), s.qp_tol, self._tol_r, P.nx)
-            done &= sub(full)
-            if done.all():
-                done_all[todo] = True
-                break
+            done, go, kind, W, C = sqp_prepare(todo, x, aM, self._Zs, self._w, self.gp.mean_constant, P.RaX,
+                                               self._Ax_hv, s.T, self._gw, A, P.hv.start, lo, base, mu, lin["ax"],
+                                               lin["grad"], lin["hess"], lin["curved"], full, iters, s.qp_max_iter,
+                                               s.qp_tol, self._tol_r, P.H, P.nx)
             done_all[todo[done]] = True
-            go = np.flatnonzero(~done & (iters[todo] < s.qp_max_iter))
-            if go.size == 0:
+            rs = np.flatnonzero(go)
+            if rs.size == 0:
                 break
-            tg = todo[go]
-            C = curvature(hess[go], mu[tg], P.RaX, s.T)
-            curved = np.zeros(len(tg), dtype=bool)
+            tg = todo[rs]
             xq = np.empty((len(tg), P.nx))
-            for r, b in enumerate(tg):
-                A[b, P.hv] = rows[go[r]]
-                lo[b, hvb] = cb[go[r]] - base[b]
-                W = _convexified(P.H, C[r], P.h_min)
-                curved[r] = W is not None
-                if curved[r]:
-                    C[r] = W - P.H
-                    xq[r], status[b], lam = self._qp(b, f[b] - C[r] @ x[b], A[b], hi[b], lo[b], W)
+            for i, (r, b) in enumerate(zip(rs, tg)):
+                if kind[r] == 0:     # no curvature: the problem's Hessian
+                    xq[i], status[b], lam = self._qp(b, f[b], A[b], hi[b], lo[b])
                 else:
-                    xq[r], status[b], lam = self._qp(b, f[b], A[b], hi[b], lo[b])
+                    if kind[r] == 2:   # not positive definite: its eigenvalues below 0.1 h_min raised to it
+                        W[r] = _clipped(W[r], P.h_min)
+                        C[r] = W[r] - P.H
+                    xq[i], status[b], lam = self._qp(b, f[b] - C[r] @ x[b], A[b], hi[b], lo[b], W[r])
                 iters[b] += 1
                 if status[b] <= 0:
                     ok[b] = False
                 mu[b] = np.maximum(-lam[hvb], 0.0)
-            # line search on the exact-penalty objective (its value at the current point is known once a line search
-            # ended there: the objective does not depend on the linearisation)
-            x_old = x[tg]
-            known = ~np.isnan(phi_at[tg])
-            if known.all():
-                phi0 = phi_at[tg]
-            else:
-                phi0 = self._merit(x_old, tg, f, lo, base, aM)
-            alpha = np.ones(len(tg))
-            trial = xq
-            phi = self._merit(trial, tg, f, lo, base, aM)
-            worse = phi > phi0 + 1e-12 * np.abs(phi0)
-            for _ in range(LINE_SEARCH):
-                if not worse.any():
-                    break
-                alpha[worse] *= 0.5
-                trial = x_old + alpha[:, None] * (xq - x_old)
-                phi[worse] = self._merit(trial[worse], tg[worse], f, lo, base, aM)
-                worse = phi > phi0 + 1e-12 * np.abs(phi0)
-            x[tg] = trial
-            phi_at[tg] = phi
-            full[tg] = alpha == 1.0
-            if len(tg) == len(x):     # every rollout took a QP: the new linearisation points are check's arrays
-                lin.update(ax=ax, grad=grad, hess=hess, curved=curved)
-            else:
-                lin["ax"][tg], lin["grad"][tg], lin["hess"][tg], lin["curved"][tg] = ax[go], grad[go], hess[go], curved
+            line_search(tg, x, xq, phi_at, full, f, lo, base, aM, P.H, P.Ax, self._Zs, self._w, self.gp.mean_constant,
+                        P.RaX, self._Ax_hv, s.T, self._gw, P.soft.start, P.hv.start, s.slack_l1, s.slack_l2, LINE_SEARCH)
             todo = tg[ok[tg]]
         return ok & done_all
 
@@ -407,15 +360,10 @@ class QPController:
         return x, flag, info["lam"]
 
 
-def _convexified(H, C, h_min):
-    """``H + C`` if positive definite (a compiled Cholesky test), otherwise ``H + C`` with its eigenvalues below
-    ``0.1 h_min`` raised to it (the directions of positive curvature keep their Newton step; a shift of the whole
-    spectrum would shorten every step and make the iteration linear); ``None`` when ``C`` is zero."""
-    if not C.any():
-        return None
-    W = H + C
-    if positive_definite(W):
-        return W
+def _clipped(W, h_min):
+    """The symmetric ``W`` with its eigenvalues below ``0.1 h_min`` raised to it: the directions of positive
+    curvature keep their Newton step (a shift of the whole spectrum would shorten every step and make the
+    iteration linear)."""
     lam, V = np.linalg.eigh(W)
     return (V * np.maximum(lam, 0.1 * h_min)) @ V.T
 

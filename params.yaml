@@ -249,7 +249,7 @@ mpc:
     braking: [[0.0, 20.0], [15.0, 10.0]]
   bench:
     scenario: braking
-    repeats: 5            # replays of the recorded closed loop per controller (per-step median)
+    repeats: 9            # replays of the recorded closed loop per controller, the controllers alternating (per-step median)
     reference_steps: 60   # steps of the (slow) reference formulation to time
 
 mpc_profiles:

@@ -3,8 +3,8 @@
 One closed loop per controller (``mpc.bench.scenario``, the ``mpc`` stage's plant)
 with the QP engine (``solver: qp``), keeping each step's measurement and plan.
 The controller call is then timed on those recorded steps in order, from a
-reset controller, ``repeats`` times (the per-step median over repeats is what
-the statistics summarise; the call inside the closed loop, where the plant's
+reset controller, ``repeats`` times, the controllers' passes alternating (the
+per-step median over repeats is what the statistics summarise; the call inside the closed loop, where the plant's
 exact GP shares the caches, is reported too).  On the same recorded states
 the CasADi IPOPT controller is solved from the same plan and its first
 control compared with the QP engine's (largest and median difference).
@@ -52,18 +52,23 @@ def _summary(seconds):
             "steps": int(len(ms))}
 
 
-def replay_times(ctrl, measurements, repeats):
-    """Per-step wall time (s) of ``ctrl.solve`` on the recorded ``measurements`` in order, median over repeats."""
+def replay_times(loops, repeats):
+    """Per-step wall time (s) of each controller's ``solve`` on its recorded measurements, in order, from a reset
+    controller: ``loops`` maps a name to ``(controller, measurements)``; ``{name: (steps,)}``, the median over
+    ``repeats`` passes.  The controllers' passes alternate (pass r of every controller before pass r + 1 of any),
+    so a slow spell of a shared machine falls on one or two passes of each controller, which the median drops,
+    rather than on every pass of one."""
     # as the plant gave them: a controller that measures spacing errors appends its own
-    batches = [Measurements.stack([replace(m, e_hist=None)]) for m in measurements]
-    times = np.empty((repeats, len(batches)))
+    batches = {name: [Measurements.stack([replace(m, e_hist=None)]) for m in ms] for name, (_, ms) in loops.items()}
+    times = {name: np.empty((repeats, len(b))) for name, b in batches.items()}
     for r in range(repeats):
-        ctrl.reset(1)
-        for k, m in enumerate(batches):
-            t0 = time.perf_counter()
-            ctrl.solve(m)
-            times[r, k] = time.perf_counter() - t0
-    return np.median(times, axis=0)
+        for name, (ctrl, _) in loops.items():
+            ctrl.reset(1)
+            for k, m in enumerate(batches[name]):
+                t0 = time.perf_counter()
+                ctrl.solve(m)
+                times[name][r, k] = time.perf_counter() - t0
+    return {name: np.median(t, axis=0) for name, t in times.items()}
 
 
 def control_differences(kind, cl, rec, arx, gp):
@@ -108,21 +113,23 @@ def main(params):
                    "final_position_hv": round(float(rec["final"]["p_h"]), 4)}
         return ctrl, rec, outcome
 
-    recorded = {}
+    recorded, loops, outcomes = {}, {}, {}
     for kind in ("gp", "nominal", "csm"):
-        ctrl, rec, outcome = closed_loop(kind, keep=True, solver="qp")
-        recorded[kind] = rec
-        replay = replay_times(ctrl, rec["measurements"], b["repeats"])
-        out["controllers"][kind] = {**_summary(replay), **outcome, "in_loop": _summary(rec["solve_s"]),
-                                    **control_differences(kind, cl, rec, arx, sparse)}
+        ctrl, recorded[kind], outcomes[kind] = closed_loop(kind, keep=True, solver="qp")
+        loops[kind] = (ctrl, recorded[kind]["measurements"])
     # the Monte Carlo's other controllers (mpc.variants named in montecarlo.controllers), on the same plant
     variants = [v for v in config.section(params, "montecarlo", "controllers") if v in p.get("variants", {})]
     for name in variants:
         kind, overrides = cl.variant(name)
         model = gap_controller(None) if overrides.pop("spacing_prediction", False) else None
-        ctrl, rec, outcome = closed_loop(kind, keep=True, model=model, solver="qp", **overrides)
-        replay = replay_times(ctrl, rec["measurements"], b["repeats"])
-        out["controllers"][name] = {**_summary(replay), **outcome, "in_loop": _summary(rec["solve_s"])}
+        ctrl, recorded[name], outcomes[name] = closed_loop(kind, keep=True, model=model, solver="qp", **overrides)
+        loops[name] = (ctrl, recorded[name]["measurements"])
+    replays = replay_times(loops, b["repeats"])
+    for name in loops:
+        rec = recorded[name]
+        out["controllers"][name] = {**_summary(replays[name]), **outcomes[name], "in_loop": _summary(rec["solve_s"])}
+        if name in ("gp", "nominal", "csm"):
+            out["controllers"][name].update(control_differences(name, cl, rec, arx, sparse))
     for name, kind, overrides in (("gp_sqp", "gp", {"solver": "sqp"}), ("gp_ipopt", "gp", {"solver": "ipopt"}),
                                   ("gp_symbolic_variance", "gp", {"solver": "sqp", "variance": "symbolic"}),
                                   ("nominal_ipopt", "nominal", {"solver": "ipopt"})):

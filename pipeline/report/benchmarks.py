@@ -49,7 +49,8 @@ def section_bench(bench):
         f"Wall time of one controller call, {bench.get('scenario')} scenario, N = {bench.get('N')}. The QP engine's "
         "rows (`qp`) are the calls on the recorded closed-loop states in order, median over "
         f"{bench.get('repeats')} replays; the others are the calls inside their own closed loops. The last column is "
-        "the median / largest |first control - IPOPT's| on the same states, IPOPT started from the same plan.", "",
+        "the median / largest |first control - IPOPT's| on the same states, IPOPT started from the same plan."
+        + _machine_speed(bench.get("machine")), "",
         table(["controller", "solver", "median ms", "p95 ms", "p99 ms", "max ms", "vs IPOPT"], rows), "",
         f"Ratios of medians: published code's formulation / GP-MPC {fmt(r.get('reference_over_gp'), 0)}x, CasADi SQP / "
         f"QP {fmt(r.get('gp_sqp_over_gp'), 1)}x, IPOPT / QP {fmt(r.get('gp_ipopt_over_gp'), 1)}x"
@@ -64,6 +65,16 @@ def section_bench(bench):
            f"{'met' if t.get('every_gp_controller_median_met') else 'missed'}, p99 "
            f"{'met' if t.get('every_gp_controller_p99_met') else 'missed'}" if "every_gp_controller" in t else "")
         + "."])
+
+
+def _machine_speed(machine):
+    """The interpreter yardstick ``bench_mpc`` records around its replays, as a sentence (empty when absent)."""
+    loop = machine.get("python_loop_ms")
+    if not loop:
+        return ""
+    return (f" The machine's speed during the replays: a fixed 1,000,000-addition Python loop took "
+            f"{fmt(loop['before'], 0)} ms before and {fmt(loop['after'], 0)} ms after them (most of a QP-engine call "
+            "is interpreter work around small compiled calls).")
 
 
 def section_throughput(bench, scale):

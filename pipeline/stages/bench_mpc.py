@@ -71,6 +71,20 @@ def replay_times(loops, repeats):
     return {name: np.median(t, axis=0) for name, t in times.items()}
 
 
+def interpreter_ms(loops=5, n=1_000_000):
+    """Median wall time (ms) of a fixed pure-Python loop (``n`` integer additions): the machine's speed for the
+    interpreter-bound part of a controller call (most of a QP-engine call is Python glue around small compiled
+    calls), recorded beside the timings so that runs on different or busy machines can be compared."""
+    times = []
+    for _ in range(loops):
+        t0 = time.perf_counter()
+        x = 0
+        for i in range(n):
+            x += i
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
 def control_differences(kind, cl, rec, arx, gp):
     """Largest and median |first control - IPOPT's| over the recorded states (IPOPT from the same plan)."""
     ref = make_controller(kind, cl.settings(kind=kind, profile=PROFILE, solver="ipopt"), arx=arx, gp=gp)
@@ -124,7 +138,10 @@ def main(params):
         model = gap_controller(None) if overrides.pop("spacing_prediction", False) else None
         ctrl, recorded[name], outcomes[name] = closed_loop(kind, keep=True, model=model, solver="qp", **overrides)
         loops[name] = (ctrl, recorded[name]["measurements"])
+    before = interpreter_ms()
     replays = replay_times(loops, b["repeats"])
+    out["machine"]["python_loop_ms"] = {"before": before, "after": interpreter_ms(),
+                                        "what": "median of 5 runs of a 1,000,000-addition Python loop, around the replays"}
     for name in loops:
         rec = recorded[name]
         out["controllers"][name] = {**_summary(replays[name]), **outcomes[name], "in_loop": _summary(rec["solve_s"])}

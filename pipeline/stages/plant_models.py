@@ -55,7 +55,7 @@ still degenerate is flagged there, in ``summary.json`` and by the Monte Carlo th
 interpolation error would exceed ``montecarlo.plant_gp.tolerance``) and the error
 measured at probe states goes into ``summary.json`` (``grids``).  The models are trained
 as independent tasks on ``montecarlo.workers`` processes (:mod:`pipeline.common.pool`),
-the largest first, each on one torch thread (so the numbers do not depend on the
+the largest first (after the own plant's residual fit and table, which run there too), each on one torch thread (so the numbers do not depend on the
 number of workers); they are written in a fixed order whatever finishes first.
 """
 
@@ -159,6 +159,10 @@ class Job:
     params : dict, optional
     warm : tuple, optional
         ``(PortableGP, steps)``: start there and take that many steps (:func:`train_model`).
+    task : {"train", "own_grid", "own_residuals"}
+        ``train``: train the GP.  The own plant's GP (``models/gp/<variant>``, trained by ``train_gp``) is not
+        trained again: ``own_grid`` tabulates it, ``own_residuals`` fits the AR(1) of its standardised
+        residuals on the train runs (``noise.json``); both run in the pool beside the training.
     """
 
     name: str
@@ -168,6 +172,7 @@ class Job:
     all_splits: bool
     params: dict = None
     warm: tuple = None
+    task: str = "train"
 
 
 def train_job(job):
@@ -187,6 +192,12 @@ def train_job(job):
     torch.set_num_threads(1)
     blas = threadpool_limits(limits=1, user_api="blas")
     try:
+        if job.task == "own_grid":
+            return {"grid": tabulated(load_gp(job.variant), plant_gp_form(config.section(params, "montecarlo",
+                                                                                            "plant_gp")))}
+        if job.task == "own_residuals":
+            z = standardised_residuals(pd.read_parquet(config.DISCREPANCY), load_gp(job.variant))
+            return {"ar1": ar1(list(z.values()))}
         frame = discrepancies(job.runs, job.source, params, job.all_splits)
         try:
             gp, est, health = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
@@ -336,11 +347,19 @@ def main(params):
 
     warm = (load_gp(variants["controller"]), int(steps)) if kfold else None
     gap_start = "own_gap/controller" if any(j.name == "own_gap/controller" for j in jobs) else None
-    first = [replace(jobs[k], params=params, warm=warm if fold_of(jobs[k], "lodo") else None) for k in order
-             if not (gap_start and fold_of(jobs[k], "lodo_gap"))]
+    plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
+    source = config.section(params, "hv_model", "arx_source")
+    # the own plant's GP is models/gp/<plant_gp>, trained once by train_gp: its residual fit (the longest of the
+    # two on many drivers) and its table go first, on the pool beside the models trained here
+    own = [Job("own", None, source, plant_gp, False, params=params, task="own_residuals")]
+    if form["form"] == "grid":
+        own.append(Job("own", None, source, plant_gp, False, params=params, task="own_grid"))
+    first = own + [replace(jobs[k], params=params, warm=warm if fold_of(jobs[k], "lodo") else None) for k in order
+                   if not (gap_start and fold_of(jobs[k], "lodo_gap"))]
     then = [replace(jobs[k], params=params) for k in order if gap_start and fold_of(jobs[k], "lodo_gap")]
     with Staged() as out:
         done = {}   # name -> what the summary needs; each model's files are written as it arrives
+        mine = {}   # the own plant's residual fit and table
         with progress(total=len(jobs), desc="plant models", unit="model") as bar:
             for phase in ("first", "then"):
                 tasks = first if phase == "first" else [replace(t, warm=(done[gap_start]["gp"], int(steps)))
@@ -349,6 +368,9 @@ def main(params):
                     continue
                 for n, result in map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),
                                                mc.get("scheduler")):
+                    if tasks[n].task != "train":
+                        mine[tasks[n].task] = result
+                        continue
                     done[tasks[n].name] = write_model(out, tasks[n], result, arx_data, held, params)
                     del result   # the GP's factor and table are on disk: not held while the others train
                     trim()
@@ -369,19 +391,16 @@ def main(params):
                     summary["models"][f"{family}/{other}/controller"] = {**record["summary"], "same_as": name}
                     into[other] = record["ar1"]
                 into[d] = record["ar1"]
-        plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
-        own_gp = load_gp(plant_gp)
-        source = config.section(params, "hv_model", "arx_source")
         entry = arx_entry(arx_data, source)
         out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
                                               "gp_dir": str(config.GP_MODELS / plant_gp)})
         if form["form"] == "grid":
-            grid, err = tabulated(own_gp, form)
+            grid, err = mine["own_grid"]["grid"]
             grid.save(out.path(PLANTS / "own" / "grid.npz"))
             summary["grids"]["own"] = err.to_dict()
         summary["grids"] = dict(sorted(summary["grids"].items()))
         disc = pd.read_parquet(config.DISCREPANCY)
-        rho = ar1(list(standardised_residuals(disc, own_gp).values()))["rho"]
+        rho = mine["own_residuals"]["ar1"]["rho"]
         summary["correlation"] = {"estimated": rho, "of": f"models/gp/{plant_gp}",
                                   "method": "lag-1 autocorrelation of standardised one-step residuals, train runs"}
         # the controllers' residual model: their own GP on the data it was trained on, pooled and per driver

@@ -68,13 +68,13 @@ def section_bench(bench):
 
 
 def _machine_speed(machine):
-    """The interpreter yardstick ``bench_mpc`` records around its replays, as a sentence (empty when absent)."""
-    loop = machine.get("python_loop_ms")
-    if not loop:
+    """The machine-speed gauge ``bench_mpc`` records around its replays, as a sentence (empty when absent)."""
+    op = machine.get("small_numpy_op_us")
+    if not op:
         return ""
-    return (f" The machine's speed during the replays: a fixed 1,000,000-addition Python loop took "
-            f"{fmt(loop['before'], 0)} ms before and {fmt(loop['after'], 0)} ms after them (most of a QP-engine call "
-            "is interpreter work around small compiled calls).")
+    return (f" The machine's speed around the replays: a small numpy operation (a (1, 40) minus a (40,) array) took "
+            f"{fmt(op['before'], 2)} us before and {fmt(op['after'], 2)} us after them (most of a QP-engine call is such "
+            "operations and small compiled calls; on a shared machine both move together).")
 
 
 def section_throughput(bench, scale):

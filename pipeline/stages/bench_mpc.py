@@ -71,18 +71,20 @@ def replay_times(loops, repeats):
     return {name: np.median(t, axis=0) for name, t in times.items()}
 
 
-def interpreter_ms(loops=5, n=1_000_000):
-    """Median wall time (ms) of a fixed pure-Python loop (``n`` integer additions): the machine's speed for the
-    interpreter-bound part of a controller call (most of a QP-engine call is Python glue around small compiled
-    calls), recorded beside the timings so that runs on different or busy machines can be compared."""
+def small_op_us(repeats=3, n=20_000):
+    """Median wall time (us) of a small numpy operation (a (1, 40) minus a (40,) array), ``n`` in a row: the
+    machine's speed for what most of a QP-engine call is (small numpy operations and compiled calls around
+    DAQP), recorded beside the timings.  On a shared machine it moves with them: in one session the GP-MPC's
+    median replay time went from 0.076 to 0.161 ms within a minute while this went from 0.83 to 1.47 us (a
+    pure-Python loop's time stayed put)."""
+    a, b = np.ones((1, 40)), np.ones(40)
     times = []
-    for _ in range(loops):
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        x = 0
-        for i in range(n):
-            x += i
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+        for _ in range(n):
+            a - b
+        times.append((time.perf_counter() - t0) / n)
+    return 1e6 * float(np.median(times))
 
 
 def control_differences(kind, cl, rec, arx, gp):
@@ -138,10 +140,11 @@ def main(params):
         model = gap_controller(None) if overrides.pop("spacing_prediction", False) else None
         ctrl, recorded[name], outcomes[name] = closed_loop(kind, keep=True, model=model, solver="qp", **overrides)
         loops[name] = (ctrl, recorded[name]["measurements"])
-    before = interpreter_ms()
+    before = small_op_us()
     replays = replay_times(loops, b["repeats"])
-    out["machine"]["python_loop_ms"] = {"before": before, "after": interpreter_ms(),
-                                        "what": "median of 5 runs of a 1,000,000-addition Python loop, around the replays"}
+    out["machine"]["small_numpy_op_us"] = {"before": before, "after": small_op_us(),
+                                           "what": "a (1, 40) minus a (40,) numpy array, median of 3 x 20,000, "
+                                                   "around the replays"}
     for name in loops:
         rec = recorded[name]
         out["controllers"][name] = {**_summary(replays[name]), **outcomes[name], "in_loop": _summary(rec["solve_s"])}

@@ -192,9 +192,9 @@ def train_job(job):
     torch.set_num_threads(1)
     blas = threadpool_limits(limits=1, user_api="blas")
     try:
+        form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if job.task == "own_grid":
-            return {"grid": tabulated(load_gp(job.variant), plant_gp_form(config.section(params, "montecarlo",
-                                                                                            "plant_gp")))}
+            return {"grid": tabulated(load_gp(job.variant), form)}
         if job.task == "own_residuals":
             z = standardised_residuals(pd.read_parquet(config.DISCREPANCY), load_gp(job.variant))
             return {"ar1": ar1(list(z.values()))}
@@ -205,7 +205,6 @@ def train_job(job):
             raise PipelineError(f"plant_models {name}: its {job.variant} GP could not be trained "
                                 f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
         out = {"gp": gp, "estimate": est, "health": health}
-        form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
         if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model
             out["holdout"] = holdout_one_step(frame, gp)
         if name.endswith("/controller"):

@@ -234,7 +234,7 @@ def test_gp_data_of_the_spacing_model_with_zero_gain_is_eq10_bit_for_bit():
 
     rows = []
     for i, prof in enumerate((1, 2)):
-        v, p = leader(prof, n=600, seed=i)
+        v, p = leader(prof, n=600 - 150 * i, seed=i)   # two lengths: the runs are simulated side by side, padded
         vh = EQ11.discretise(DT).simulate(v) + np.random.default_rng(i).normal(0, 0.3, len(v))
         rows.append(pd.DataFrame({"run_id": f"r{i}", "split": "train", "time": np.arange(len(v)) * DT, "v_leader": v,
                                   "p_leader": p, "v_follower": vh, "p_follower": 100.0 + np.cumsum(vh) * DT,
@@ -242,13 +242,16 @@ def test_gp_data_of_the_spacing_model_with_zero_gain_is_eq10_bit_for_bit():
     table = pd.concat(rows, ignore_index=True)
     d = HumanModel(EQ11, Spacing(k_g=0.0, g0=5.0, h=1.0)).discretise(DT)
     ref = discrepancy_frame(table, d.arx, subsample=5)
-    got = discrepancy_frame(table, d.arx, subsample=5, free_run=lambda g: d.free_run(
-        g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]), DT)[0])
+
+    def runs_of(model):
+        return lambda groups: model.free_runs([(g.v_leader.to_numpy(), g.p_leader.to_numpy(),
+                                                float(g.p_follower.iloc[0])) for g in groups], DT)
+
+    got = discrepancy_frame(table, d.arx, subsample=5, free_run=runs_of(d))
     pd.testing.assert_frame_equal(got, ref, check_exact=True)
     # with a gain, the discrepancy is that of the spacing model's own free run (the gap it simulates)
     d2 = SPACED.discretise(DT)
-    got2 = discrepancy_frame(table, d2.arx, subsample=5, free_run=lambda g: d2.free_run(
-        g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]), DT)[0])
-    first = table[table.run_id == "r0"]
-    v2, _ = d2.free_run(first.v_leader.to_numpy(), first.p_leader.to_numpy(), 100.0 + first.v_follower.iloc[0] * DT, DT)
-    np.testing.assert_array_equal(got2[got2.run_id == "r0"].v_arx.to_numpy(), v2[1:])
+    got2 = discrepancy_frame(table, d2.arx, subsample=5, free_run=runs_of(d2))
+    for run_id, run in table.groupby("run_id"):   # each run's own free run, alone: the same floats
+        v2, _ = d2.free_run(run.v_leader.to_numpy(), run.p_leader.to_numpy(), 100.0 + run.v_follower.iloc[0] * DT, DT)
+        np.testing.assert_array_equal(got2[got2.run_id == run_id].v_arx.to_numpy(), v2[1:])

@@ -46,12 +46,12 @@ def test_simulate_batch_is_simulate_bit_for_bit():
 
 
 def test_output_error_is_the_same_batched_or_not(monkeypatch):
-    from pipeline.hv import identify
+    from pipeline.hv import arx, identify
 
     rng = np.random.default_rng(3)
     traces = [(rng.normal(10, 2, 300), rng.normal(10, 2, 300), rng.random(300) > 0.2) for _ in range(25)]
     batched = identify.output_error(EQ11, traces, 0.1)
-    monkeypatch.setattr(identify, "BATCH_TRACES", 10**6)
+    monkeypatch.setattr(arx, "BATCH_TRACES", 10**6)
     looped = identify.output_error(EQ11, traces, 0.1)
     assert all(np.array_equal(a, b) for a, b in zip(batched, looped))
 

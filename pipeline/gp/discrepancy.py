@@ -27,10 +27,11 @@ def discrepancy_frame(table, arx, subsample, offset=0, free_run=None):
     offset : int
         Index of the first kept row within each train run.
     free_run : callable, optional
-        ``free_run(rows) -> velocity``: the model's free run of one run's rows, for a model
-        that needs more than the leader velocity (the spacing model of
+        ``free_run(groups) -> velocities``: the model's free run of each run (a list of the runs' rows, in
+        ``run_id`` order), for a model that needs more than the leader velocity (the spacing model of
         :mod:`pipeline.hv.spacing`, which also needs the positions); default
-        ``arx.simulate(v_leader)``.
+        ``arx.simulate_many`` of the leader velocities.  Called once with every run, so that the runs can be
+        simulated side by side.
 
     Returns
     -------
@@ -41,10 +42,15 @@ def discrepancy_frame(table, arx, subsample, offset=0, free_run=None):
         dropped.
     """
     parts = []
-    for run_id, g in table.groupby("run_id", sort=True):
+    groups = list(table.groupby("run_id", sort=True))
+    if free_run is None:
+        sims = arx.simulate_many([g.v_leader.to_numpy() for _, g in groups])
+    else:
+        sims = free_run([g for _, g in groups])
+    for (run_id, g), v_arx in zip(groups, sims):
         u, y = g.v_leader.to_numpy(), g.v_follower.to_numpy()
         valid = g.valid.to_numpy()
-        v_arx = arx.simulate(u) if free_run is None else np.asarray(free_run(g), dtype=float)
+        v_arx = np.asarray(v_arx, dtype=float)
         n = len(y)
         f = pd.DataFrame({
             "run_id": run_id, "split": g.split.iloc[0], "time": g.time.to_numpy()[1:],

@@ -2,7 +2,7 @@
 
 For a parameter vector the model is discretised exactly as the later stages use
 it (Pade delay, ZOH at ``dt``, :meth:`HumanTF.discretise`), simulated open loop
-with :meth:`ARX.simulate` (:meth:`ARX.simulate_batch` for many traces), and the residuals against the measured follower
+with :meth:`ARX.simulate` (side by side for many traces, :meth:`ARX.simulate_many`), and the residuals against the measured follower
 velocity are minimised by bounded least squares from several starts.
 """
 
@@ -13,10 +13,6 @@ from scipy.optimize import least_squares
 
 from pipeline.hv.tf import HumanTF
 from pipeline.common.scoring import rms
-
-#: traces from which :func:`output_error` simulates them side by side (measured: 5.6x faster at 270 traces of
-#: 1,800 samples, slower below about 20)
-BATCH_TRACES = 20
 
 
 @dataclass
@@ -47,10 +43,7 @@ def output_error(tf, traces, dt, pade_order=2):
     (the simulation still runs through the others).
     """
     arx = tf.discretise(dt, pade_order)
-    if len(traces) >= BATCH_TRACES:   # the same floats either way (ARX.simulate_batch)
-        sims = arx.simulate_batch([t[0] for t in traces])
-    else:
-        sims = [arx.simulate(t[0]) for t in traces]
+    sims = arx.simulate_many([t[0] for t in traces])   # side by side for many traces: the same floats
     out = []
     for (u, y, *ok), sim in zip(traces, sims):
         r = sim - y

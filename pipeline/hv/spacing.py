@@ -145,6 +145,30 @@ class DiscreteHuman:
         """:func:`free_run` of this model."""
         return free_run(self.arx.c, self.arx.b, self.s, self.g0, self.h, v_leader, p_leader, p_h0, dt)
 
+    def free_runs(self, traces, dt):
+        """The simulated HV velocity of each ``(v_leader, p_leader, p_h0)`` trace, side by side in one :func:`free_run`.
+
+        The traces are padded to the longest with their last sample (a causal recursion never reads the padding
+        back into a trace's own samples); each column's arithmetic is a lone trace's, so the floats are the same.
+
+        Examples
+        --------
+        >>> m = HumanModel(HumanTF(K=1.0, Tz=1.0, gamma=0.8, Tw=1.0, Td=0.3), Spacing(0.2, 5.0, 1.5)).discretise(0.1)
+        >>> vl, pl = np.full(50, 10.0), 30.0 + np.arange(50.0)
+        >>> a, b = m.free_runs([(vl, pl, 0.0), (vl[:20], pl[:20], 5.0)], 0.1)
+        >>> bool(np.array_equal(a, m.free_run(vl, pl, 0.0, 0.1)[0])), len(b)
+        (True, 20)
+        """
+        lengths = [len(t[0]) for t in traces]
+        n = max(lengths, default=0)
+        vl, pl = np.empty((n, len(traces))), np.empty((n, len(traces)))
+        for j, (v, p, _) in enumerate(traces):
+            for arr, x in ((vl, v), (pl, p)):
+                arr[:lengths[j], j] = x
+                arr[lengths[j]:, j] = x[-1] if lengths[j] else 0.0
+        v = self.free_run(vl, pl, np.array([float(t[2]) for t in traces]), dt)[0]
+        return [v[:k, j] for j, k in enumerate(lengths)]
+
     def error_step(self, steps):
         """The HV velocity's answer to a spacing error of 1 m held from step 0 on (m/s per m) at steps 0..``steps - 1``.
 

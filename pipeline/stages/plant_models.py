@@ -90,16 +90,17 @@ log = logging.getLogger(__name__)
 def hv_model(source, params):
     """``(arx, free_run, spacing)`` of a job's source: an ``hv_model.arx_source`` value or ``spacing:...``.
 
-    A spacing source (:func:`pipeline.study.artifacts.load_spacing`) gives its ARX, the free run
-    that integrates the HV's position from the run's first logged one, and the discrete model.
+    A spacing source (:func:`pipeline.study.artifacts.load_spacing`) gives its ARX, the free run of a list of
+    runs (side by side) that integrates the HV's position from each run's first logged one, and the discrete model.
     """
     if not str(source).startswith("spacing:"):
         return load_arx(source), None, None
     dt = params["sample_time"]
     model = load_spacing(source, dt, config.section(params, "discretise", "pade_order"))
 
-    def free_run(g):
-        return model.free_run(g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]), dt)[0]
+    def free_run(groups):
+        return model.free_runs([(g.v_leader.to_numpy(), g.p_leader.to_numpy(), float(g.p_follower.iloc[0]))
+                                for g in groups], dt)
 
     return model.arx, free_run, model
 

@@ -202,3 +202,98 @@ def test_a_worker_that_keeps_its_cache_is_not_restarted():
 
     pids = [pid for _, pid in map_unordered(_grow_and_report, range(6), 2)]
     assert len(pids) == 6 and len(set(pids)) == 2, pids
+
+
+@pytest.fixture(scope="module")
+def two_drivers(tmp_path_factory, models):
+    """Two drivers' plants facing one controller (a k-fold's): other ARX coefficients, GP, noise and grid each,
+    and the same two as humans who answer the gap (their own spacing inputs)."""
+    from pipeline.gp.portable import PortableGP
+    from pipeline.hv.spacing import HumanModel, Spacing
+    from pipeline.hv.tf import HumanTF
+    import pipeline.paper as paper
+
+    cm, pm = models
+    d = tmp_path_factory.mktemp("second")
+    base = make_exact_gp(seed=5)
+    noise = 0.35
+    dz = (base.Z[:, None, :] - base.Z[None, :, :]) / base.lengthscale
+    L = np.linalg.cholesky(base.outputscale * np.exp(-0.5 * (dz**2).sum(-1)) + noise * np.eye(len(base.Z)))
+    other = PortableGP("exact", Z=base.Z, w=base.w, mean_constant=-0.1, outputscale=base.outputscale,
+                       lengthscale=base.lengthscale, noise=noise, L=L)
+    other.save(d)
+    tabulate(other, spacing=0.5, margin=2.0)[0].save(d / "grid.npz")
+    tf = HumanTF(**{**paper.EQ11, "K": 0.9 * paper.EQ11["K"], "Td": 0.5})
+    arx2 = tf.discretise(paper.T)
+    second = HVModel("plant2", arx2.c, arx2.b, str(d), str(d / "grid.npz"))
+    gap = []
+    for m, (k_g, g0, h) in ((pm, (0.2, 5.0, 1.2)), (second, (0.1, 10.0, 1.8))):
+        base_tf = HumanTF(**paper.EQ11) if m is pm else tf
+        sp = HumanModel(base_tf, Spacing(k_g, g0, h)).discretise(paper.T)
+        gap.append(dataclasses.replace(m, name=m.name + "_gap", s=sp.s, g0=sp.g0, h=sp.h))
+    return (pm, second), tuple(gap)
+
+
+@pytest.mark.parametrize("humans", ["velocity", "gap"])
+@pytest.mark.parametrize("controller", ["nominal", "gp"])
+def test_a_batch_of_two_drivers_gives_each_drivers_rollouts_alone(models, two_drivers, humans, controller):
+    # a k-fold's drivers share tasks (Task.mixed): each rollout must be what a batch of its own driver alone gives
+    cm = models[0]
+    a, b = two_drivers[0] if humans == "velocity" else two_drivers[1]
+    owner = [a, b, b, a, b, a, a]
+    base = dict(scenario="braking", plant="lodo", controller=controller, settings=Settings(), controller_model=cm,
+                segments=BRAKING, duration=3.0, spacing=20.0, exclude_start=1.0, correlation=0.9, include_noise=True,
+                seed=0)
+    mixed = distribute.Task(**base, plant_model=a, indices=tuple(range(len(owner))), fold="A",
+                            mixed=tuple(("A" if m is a else "B", m) for m in owner))
+    alone = [distribute.Task(**base, plant_model=m, indices=tuple(i for i, o in enumerate(owner) if o is m), fold=f)
+             for m, f in ((a, "A"), (b, "B"))]
+    together, apart = gather([mixed], workers=1), gather(alone, workers=1)
+    assert_same(together, apart)
+    assert mixed.rollout_folds == ("A", "B", "B", "A", "B", "A", "A")
+    # and the drivers matter: driver B's rollouts are not what driver A gives with the same draws
+    as_a = gather([distribute.Task(**base, plant_model=a, indices=tuple(range(len(owner))), fold="A")], workers=1)
+    assert all(as_a[i][0]["distance_hv"] != together[i][0]["distance_hv"] for i, o in enumerate(owner) if o is b)
+
+
+@pytest.mark.parametrize("kfold", [True, False])
+def test_the_drivers_of_one_controller_share_tasks(tmp_path, monkeypatch, kfold):
+    # four drivers; with k-fold, D1+D2 and D3+D4 each face one controller (plant_models' `same_as` copies)
+    import json
+
+    from pipeline.common import config
+    from pipeline.montecarlo.settings import MonteCarlo
+
+    params = config.load_params(Path(__file__).resolve().parents[1] / "params.yaml")
+    params["montecarlo"] = dict(params["montecarlo"], plants={"lodo": {"model": "leave_one_driver_out",
+                                                                       "correlation": 0.0}})
+    root = Path(__file__).resolve().parents[1]
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models/arx.json").write_text((root / "models/arx.json").read_text())   # the controllers' ARX
+    drivers = ["D1", "D2", "D3", "D4"]
+    first = {"D1": "D1", "D2": "D1", "D3": "D3", "D4": "D3"} if kfold else {d: d for d in drivers}
+    models = {}
+    for d in drivers:
+        for part in ("plant", "controller"):
+            out = tmp_path / "models/plants/lodo" / d / part
+            out.mkdir(parents=True)
+            (out / "arx.json").write_text(json.dumps({"c": list(ARX.c), "b": list(ARX.b)}))
+            (out / "grid.npz").write_bytes(b"")
+        if first[d] != d:
+            models[f"lodo/{d}/controller"] = {"same_as": f"lodo/{first[d]}/controller"}
+    (tmp_path / "models/plants/summary.json").write_text(json.dumps({"drivers": drivers, "models": models}))
+    tasks = distribute.make_tasks(MonteCarlo.from_params(params), "braking", "lodo", "nominal", 12, chunk=5)
+    driver = {i: drivers[i % 4] for i in range(12)}          # rollout i meets driver i mod 4
+    got = [(t.controller_model.name, t.indices, t.rollout_folds) for t in tasks]
+    if kfold:
+        assert got == [("lodo/D1/controller", (0, 1, 4, 5, 8), ("D1", "D2", "D1", "D2", "D1")),
+                       ("lodo/D1/controller", (9,), ("D2",)),
+                       ("lodo/D3/controller", (2, 3, 6, 7, 10), ("D3", "D4", "D3", "D4", "D3")),
+                       ("lodo/D3/controller", (11,), ("D4",))]
+    else:
+        assert got == [(f"lodo/{d}/controller", tuple(i for i in range(12) if driver[i] == d), (d,) * 3)
+                       for d in drivers]
+        assert all(t.mixed is None for t in tasks)
+    for t in tasks:   # each rollout's plant is its own driver's
+        assert [m.name for m in t.rollout_plants] == [f"lodo/{driver[i]}/plant" for i in t.indices]

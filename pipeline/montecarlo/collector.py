@@ -71,7 +71,7 @@ class Collector:
         cols = {"scenario": pa.array([task.scenario] * n, pa.string()), "plant": pa.array([task.plant] * n, pa.string()),
                 "controller": pa.array([task.name] * n, pa.string()),
                 "p_def": pa.array(np.full(n, float(task.settings.p_def))),
-                "rollout": pa.array(res.indices.astype(np.int64)), "fold": pa.array([task.fold] * n, pa.string()),
+                "rollout": pa.array(res.indices.astype(np.int64)), "fold": pa.array(list(task.rollout_folds), pa.string()),
                 **{k: pa.array(np.asarray(v)) for k, v in res.summary.items()}}
         table = pa.table(cols)
         if self._writer is None:

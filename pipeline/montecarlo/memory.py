@@ -22,7 +22,7 @@ def worker_bytes(tasks):
     """
     held, seen = {}, set()
     for t in tasks:
-        for m, grid in ((t.plant_model, True), (t.controller_model, False)):
+        for m, grid in [(p, True) for p in dict.fromkeys(t.rollout_plants)] + [(t.controller_model, False)]:
             if m is None or not m.gp_dir or gp_key(m, grid) in seen:
                 continue
             seen.add(gp_key(m, grid))     # many tasks share a model: read its files once

@@ -13,6 +13,7 @@ and an AR(1) correlation of the human's deviation; :func:`plant_folds` turns it 
 
 import json
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +80,22 @@ def _stored(name, form):
     return _model(name, json.loads((d / "arx.json").read_text()), gp_dir, grid)
 
 
+@lru_cache(maxsize=4)
+def _same_as(path, mtime_ns):
+    """``{model: the model it is a copy of}`` of ``plant_models``' summary (read once per version of the file)."""
+    models = json.loads(Path(path).read_text())["models"]
+    return {k: v["same_as"] for k, v in models.items() if "same_as" in v}
+
+
+def _controller(name):
+    """A fold's stored controller model: a k-fold's drivers share one (``plant_models`` files it under each of
+    them, ``same_as`` in ``summary.json``), so that they share a controller in the workers and in the tasks."""
+    summary = PLANTS / "summary.json"
+    if summary.exists():
+        name = _same_as(str(summary), summary.stat().st_mtime_ns).get(name, name)
+    return _stored(name, "exact")
+
+
 def plant_folds(mc, plant):
     """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition (``mc``: MonteCarlo)."""
     form = mc.plant_gp["form"]
@@ -94,7 +111,7 @@ def plant_folds(mc, plant):
         if len(drivers) < 2:
             raise PipelineError("montecarlo: leave_one_driver_out needs two drivers or more; the dataset has "
                                 f"{len(drivers)} (remove the plant from montecarlo.plants)")
-        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo/{d}/plant", form)) for d in drivers]
+        return [(d, _controller(f"lodo/{d}/controller"), _stored(f"lodo/{d}/plant", form)) for d in drivers]
     if kind == "own_gap":
         return [(None, own_ctrl, _stored("own_gap", form))]
     if kind == "lodo_gap":
@@ -103,7 +120,7 @@ def plant_folds(mc, plant):
         if len(drivers) < 2 or not gap_drivers:
             raise PipelineError("montecarlo: lodo_gap needs two drivers or more with positions (identify_spacing); "
                                 "remove the plant from montecarlo.plants")
-        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(f"lodo_gap/{d}", form)) for d in gap_drivers]
+        return [(d, _controller(f"lodo/{d}/controller"), _stored(f"lodo_gap/{d}", form)) for d in gap_drivers]
     if kind == "population":
         family = population_drivers(plant)
         if family not in POPULATION_DRIVERS:
@@ -115,7 +132,7 @@ def plant_folds(mc, plant):
         if len(drivers) < 2 or not usable:
             raise PipelineError(f"montecarlo: a population plant needs two drivers or more with {family} models "
                                 "(plant_models); remove it from montecarlo.plants")
-        return [(d, _stored(f"lodo/{d}/controller", "exact"), _stored(path.format(d), form)) for d in usable]
+        return [(d, _controller(f"lodo/{d}/controller"), _stored(path.format(d), form)) for d in usable]
     raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
 
 
@@ -149,7 +166,7 @@ def gap_controller(fold):
         raise PipelineError(f"{PLANTS / name}: missing; a controller with spacing_prediction needs the gap plants "
                             f"({'own_gap' if fold is None else 'lodo_gap'}) in montecarlo.plants and "
                             "`dvc repro plant_models`")
-    return _stored(name, "exact")
+    return _controller(name)
 
 
 def plant_correlation(plant):

@@ -23,7 +23,7 @@ import numpy as np
 
 from pipeline.gp.grid import GriddedGP
 from pipeline.gp.portable import PortableGP
-from pipeline.montecarlo import plants
+from pipeline.montecarlo import mixed, plants
 from pipeline.montecarlo.rollouts import rollout_rng, rollouts
 from pipeline.mpc.engine import make_controller
 from pipeline.mpc.plant import PlantOptions
@@ -56,10 +56,23 @@ class Task:
     plant_options: object = PlantOptions()
     label: str = None               # the configuration's name in the results when not the controller kind
     calibrate: bool = False         # also count how the predicted HV positions met the realised ones
+    # several drivers in one batch (the folds of one controller, k-fold): each rollout's (fold, plant model),
+    # aligned with ``indices``; None: every rollout is ``fold`` with ``plant_model``
+    mixed: tuple = None
 
     @property
     def name(self):
         return self.label or self.controller
+
+    @property
+    def rollout_plants(self):
+        """Each rollout's plant model (:class:`pipeline.montecarlo.plants.HVModel`), aligned with ``indices``."""
+        return tuple(m for _, m in self.mixed) if self.mixed else (self.plant_model,) * len(self.indices)
+
+    @property
+    def rollout_folds(self):
+        """Each rollout's fold (the driver it meets, or ``None``), aligned with ``indices``."""
+        return tuple(f for f, _ in self.mixed) if self.mixed else (self.fold,) * len(self.indices)
 
     @property
     def config(self):
@@ -113,11 +126,11 @@ def run_task(task):
         _CONTROLLERS[key] = make_controller(task.controller, task.settings, arx=m.arx(),
                                             gp=_gp(m, grid=False) if task.controller == "gp" else None,
                                             spacing=m.spacing())
-    pm = task.plant_model
+    arx, gp, spacing = mixed.humans(task.rollout_plants, _gp)
     rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
-    out = rollouts(_CONTROLLERS[key], pm.arx(), _gp(pm), task.settings, [list(s) for s in task.segments],
+    out = rollouts(_CONTROLLERS[key], arx, gp, task.settings, [list(s) for s in task.segments],
                    task.duration, task.spacing, rngs, task.correlation, task.include_noise, task.exclude_start,
-                   task.plant_options, task.calibrate, gap_response=pm.spacing())
+                   task.plant_options, task.calibrate, gap_response=spacing)
     return TaskResult(np.asarray(task.indices), out[0], out[1].astype(np.float32), time.perf_counter() - t0,
                       resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid(),
                       out[2] if task.calibrate else None)
@@ -155,6 +168,9 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     Under ``leave_one_driver_out`` rollout ``i`` is driver ``i mod n_drivers`` (that fold's models); under
     ``population`` the driver drawn for it (:func:`pipeline.montecarlo.plants.population_draws`).  A variant
     with ``spacing_prediction`` gets the fold's gap-predicting model (:func:`pipeline.montecarlo.plants.gap_controller`).
+    Drivers that face the same controller with the same settings (a k-fold's) share tasks: their rollouts are
+    chunked together, each with its own plant (``Task.mixed``, :mod:`pipeline.montecarlo.mixed`), so that a
+    task is a batch of ``chunk`` rollouts, not of the one or two that a driver has.
     """
     cl = mc.closed_loop
     plant = mc.plant(plant_name)
@@ -165,14 +181,21 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     segments = tuple(tuple(x) for x in cl.segments(scenario))
     tasks = []
     draws = plants.population_draws(mc.seed, count, len(folds)) if plant.get("model") == "population" else None
+    groups = {}   # (kind, settings, controller model) -> [(rollout, fold, plant model)], in the folds' order
     for f, (fold, cm, pm) in enumerate(folds):
         kind, variant = cl.variant(controller, fold)
         if variant.pop("spacing_prediction", False):   # the controller's human answers the gap too
             cm = plants.gap_controller(fold)
         s = cl.settings(kind=kind, profile=profile, **{**variant, **overrides})
-        idx = [i for i in range(count) if (i % len(folds) if draws is None else draws[i]) == f]
-        for part in chunked(idx, chunk or mc.chunk):
-            tasks.append(Task(scenario, plant_name, kind, s, cm, pm, segments, cl.duration, cl.initial_spacing,
-                              cl.exclude_start, plants.plant_correlation(plant), mc.include_noise, mc.seed, part,
-                              fold, options, label or (controller if controller != kind else None), calibrate))
+        groups.setdefault((kind, s, cm), []).extend(
+            (i, fold, pm) for i in range(count) if (i % len(folds) if draws is None else draws[i]) == f)
+    for (kind, s, cm), members in groups.items():
+        members.sort(key=lambda x: x[0])
+        for part in chunked(members, chunk or mc.chunk):
+            alone = len({(fold, pm) for _, fold, pm in part}) == 1
+            tasks.append(Task(scenario, plant_name, kind, s, cm, part[0][2], segments, cl.duration,
+                              cl.initial_spacing, cl.exclude_start, plants.plant_correlation(plant), mc.include_noise,
+                              mc.seed, tuple(i for i, _, _ in part), part[0][1], options,
+                              label or (controller if controller != kind else None), calibrate,
+                              None if alone else tuple((fold, pm) for _, fold, pm in part)))
     return tasks

@@ -763,6 +763,7 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
+      - pipeline/montecarlo/mixed.py
       - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
@@ -875,6 +876,7 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
+      - pipeline/montecarlo/mixed.py
       - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
@@ -983,6 +985,7 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
+      - pipeline/montecarlo/mixed.py
       - pipeline/montecarlo/outputs.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py

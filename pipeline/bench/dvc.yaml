@@ -184,6 +184,7 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
+      - pipeline/montecarlo/mixed.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
       - pipeline/montecarlo/settings.py
@@ -281,6 +282,7 @@ stages:
       - pipeline/montecarlo/backends.py
       - pipeline/montecarlo/collector.py
       - pipeline/montecarlo/memory.py
+      - pipeline/montecarlo/mixed.py
       - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/rollouts.py
       - pipeline/montecarlo/settings.py

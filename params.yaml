@@ -304,7 +304,7 @@ montecarlo:
   chunk: 50                 # rollouts per task, run in lockstep (the numbers do not depend on it)
   plant_gp:                 # how the plant HV's GP is evaluated at every step
     form: grid              # grid: mean and variance tabulated and interpolated (error in models/plants/summary.json) | exact
-    spacing: 0.1            # m/s between grid lines
+    spacing: 0.2            # m/s between grid lines, at first (measured errors: docs/montecarlo.md)
     tolerance: 0.01         # m/s: a plant whose mean interpolation error exceeds it gets half the spacing (at most `halvings` times)
     halvings: 2
     margin: 8.0             # lengthscales of grid beyond the GP's support points (the GP's prior outside; exact if < 8)

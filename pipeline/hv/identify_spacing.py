@@ -16,7 +16,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from pipeline.common.scoring import rms, rmse
-from pipeline.hv.spacing import HumanModel, free_run
+from pipeline.hv.spacing import HumanModel, free_run, side_by_side
 
 NAMES = HumanModel.NAMES
 DIVERGED = 1e3   # residual cap: a candidate whose free run diverges scores this, and the search moves on
@@ -43,17 +43,11 @@ class Batch:
     """Runs padded to one length, simulated together (padding is never scored)."""
 
     def __init__(self, traces):
-        n = max(len(t.v_leader) for t in traces)
-        T = len(traces)
-        self.vl, self.pl, self.vf, self.pf = (np.empty((n, T)) for _ in range(4))
-        self.mask = np.zeros((n, T), dtype=bool)
+        self.vl, self.pl, self.vf, self.pf = (side_by_side([getattr(t, c) for t in traces])
+                                              for c in ("v_leader", "p_leader", "v_follower", "p_follower"))
+        self.mask = np.zeros(self.vl.shape, dtype=bool)
         for j, t in enumerate(traces):
-            k = len(t.v_leader)
-            for arr, x in ((self.vl, t.v_leader), (self.pl, t.p_leader), (self.vf, t.v_follower),
-                           (self.pf, t.p_follower)):
-                arr[:k, j] = x
-                arr[k:, j] = x[-1]
-            self.mask[:k, j] = True if t.valid is None else t.valid
+            self.mask[:len(t.v_leader), j] = True if t.valid is None else t.valid
         self.p0 = self.pf[0]
         self.lengths = [len(t.v_leader) for t in traces]
 

@@ -159,15 +159,9 @@ class DiscreteHuman:
         >>> bool(np.array_equal(a, m.free_run(vl, pl, 0.0, 0.1)[0])), len(b)
         (True, 20)
         """
-        lengths = [len(t[0]) for t in traces]
-        n = max(lengths, default=0)
-        vl, pl = np.empty((n, len(traces))), np.empty((n, len(traces)))
-        for j, (v, p, _) in enumerate(traces):
-            for arr, x in ((vl, v), (pl, p)):
-                arr[:lengths[j], j] = x
-                arr[lengths[j]:, j] = x[-1] if lengths[j] else 0.0
+        vl, pl = side_by_side([t[0] for t in traces]), side_by_side([t[1] for t in traces])
         v = self.free_run(vl, pl, np.array([float(t[2]) for t in traces]), dt)[0]
-        return [v[:k, j] for j, k in enumerate(lengths)]
+        return [v[:len(t[0]), j] for j, t in enumerate(traces)]
 
     def error_step(self, steps):
         """The HV velocity's answer to a spacing error of 1 m held from step 0 on (m/s per m) at steps 0..``steps - 1``.
@@ -191,6 +185,22 @@ class DiscreteHuman:
             y = [v, y[0], y[1], y[2]]
             out[k] = v
         return out
+
+
+def side_by_side(traces):
+    """The traces as the columns of one ``(longest, len(traces))`` array, each padded after its end with its
+    last sample: a batch that a causal recursion runs in one pass (the padding never reaches a trace's own samples).
+
+    Examples
+    --------
+    >>> side_by_side([[1.0, 2.0, 3.0], [4.0]]).tolist()
+    [[1.0, 4.0], [2.0, 4.0], [3.0, 4.0]]
+    """
+    out = np.empty((max((len(x) for x in traces), default=0), len(traces)))
+    for j, x in enumerate(traces):
+        out[:len(x), j] = x
+        out[len(x):, j] = x[-1] if len(x) else 0.0
+    return out
 
 
 def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):

@@ -92,7 +92,7 @@ def _controller(name):
     them, ``same_as`` in ``summary.json``), so that they share a controller in the workers and in the tasks."""
     summary = PLANTS / "summary.json"
     if summary.exists():
-        name = _same_as(str(summary), summary.stat().st_mtime_ns).get(name, name)
+        name = _same_as(str(summary.resolve()), summary.stat().st_mtime_ns).get(name, name)
     return _stored(name, "exact")
 
 

@@ -181,6 +181,7 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     segments = tuple(tuple(x) for x in cl.segments(scenario))
     tasks = []
     draws = plants.population_draws(mc.seed, count, len(folds)) if plant.get("model") == "population" else None
+    correlation = plants.plant_correlation(plant)
     groups = {}   # (kind, settings, controller model) -> [(rollout, fold, plant model)], in the folds' order
     for f, (fold, cm, pm) in enumerate(folds):
         kind, variant = cl.variant(controller, fold)
@@ -194,7 +195,7 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
         for part in chunked(members, chunk or mc.chunk):
             alone = len({(fold, pm) for _, fold, pm in part}) == 1
             tasks.append(Task(scenario, plant_name, kind, s, cm, part[0][2], segments, cl.duration,
-                              cl.initial_spacing, cl.exclude_start, plants.plant_correlation(plant), mc.include_noise,
+                              cl.initial_spacing, cl.exclude_start, correlation, mc.include_noise,
                               mc.seed, tuple(i for i, _, _ in part), part[0][1], options,
                               label or (controller if controller != kind else None), calibrate,
                               None if alone else tuple((fold, pm) for _, fold, pm in part)))

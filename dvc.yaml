@@ -377,6 +377,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -388,6 +389,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
       - pipeline/stages/__init__.py
@@ -475,6 +477,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -486,6 +489,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/mpc_profiles.py
@@ -546,6 +550,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -557,6 +562,7 @@ stages:
       - pipeline/mpc/replay.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -773,6 +779,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -784,6 +791,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
       - pipeline/stages/__init__.py
@@ -886,6 +894,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -897,6 +906,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
       - pipeline/stages/__init__.py
@@ -995,6 +1005,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -1006,6 +1017,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/stages/__init__.py
       - pipeline/stages/montecarlo_profiles.py
       - pipeline/study/__init__.py

@@ -96,6 +96,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -106,6 +107,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_mpc.py
       - pipeline/study/__init__.py
@@ -193,6 +195,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -204,6 +207,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py
       - pipeline/study/__init__.py
@@ -291,6 +295,7 @@ stages:
       - pipeline/mpc/__init__.py
       - pipeline/mpc/chance.py
       - pipeline/mpc/condense.py
+      - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
       - pipeline/mpc/gp_casadi.py
       - pipeline/mpc/linearise.py
@@ -302,6 +307,7 @@ stages:
       - pipeline/mpc/qp.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
+      - pipeline/mpc/sqp.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_scale.py
       - pipeline/study/__init__.py

@@ -45,7 +45,7 @@ from the same plan (counted as a fallback).
 import daqp
 import numpy as np
 
-from pipeline.mpc import chance
+from pipeline.mpc import chance, daqp_c
 from pipeline.mpc.condense import Problem
 from pipeline.mpc.linearise import (
     first_qp,
@@ -57,6 +57,7 @@ from pipeline.mpc.linearise import (
     sqp_prepare,
 )
 from pipeline.mpc.observer import PredictionStart
+from pipeline.mpc.sqp import gp_advance, gp_first, plain_step, step_terms
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
 LINE_SEARCH = 12   # halvings of an SQP step at most
@@ -89,7 +90,7 @@ class QPController:
     ((1, 2), True)
     """
 
-    def __init__(self, kind, settings, arx=None, gp=None, spacing=None):
+    def __init__(self, kind, settings, arx=None, gp=None, spacing=None, compiled=False):
         if settings.solver != "qp":
             raise ValueError("QPController needs settings.solver = 'qp' (use Controller for sqp/ipopt)")
         if kind == "gp" and gp is None:
@@ -117,15 +118,32 @@ class QPController:
             self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
             self._margins = chance.Margins(settings, P.z) if settings.correlated else None
         self._reference = None
+        # DAQP called from compiled code (pipeline.mpc.daqp_c), on request: off by default until a renewed
+        # workspace (after an IPOPT fallback) gives daqp.Model's last bits too (docs/mpc.md)
+        self.compiled = bool(compiled) and daqp_c.available()[0]
+        if self.compiled and kind == "gp":
+            self._gp_args = (self._Zs, self._w, float(gp.mean_constant), P.RaX, self._Ax_hv, float(settings.T),
+                             self._gw)
+            self._prob_args = (P.H, P.Ax, P.sense, int(P.hv.start), int(P.soft.start), float(settings.slack_l1),
+                               float(settings.slack_l2))
+        self._ws = None
+        self._no_plan = np.zeros((0, self.problem.nx))
         self.reset(1)
 
     # -- rollouts ------------------------------------------------------------
     def reset(self, batch):
         """Start ``batch`` new rollouts: no warm start, fresh DAQP workspaces."""
         self.batch = int(batch)
+        if self.compiled:
+            if self._ws is not None:
+                self._ws.close()
+            P = self.problem
+            self._ws = daqp_c.Workspaces(self.batch, P.nx, P.nx + P.ng, DAQP_SETTINGS, 0.5 / self.s.slack_l2,
+                                         self.s.slack_l1)
         self._models = [None] * self.batch
         self._h_changed = [False] * self.batch
         self._A_buf = None          # (B, ng, nx): the GP-MPC's constraint rows, HV rows rewritten every QP
+        self._sqp = None            # the compiled SQP's per-rollout state
         self._prev = None
         self._plan_of = None
         self.effective = None       # the last step's measurements as the prediction uses them
@@ -172,6 +190,8 @@ class QPController:
         B = len(m)
         if B != self.batch:
             self.reset(B)
+        if self.compiled:
+            return self._solve_compiled(m)
         m = self._start.prepare(m)      # the controller's own ARX states, the measured spacing errors
         self.effective = m
         mv = m.vector
@@ -243,6 +263,88 @@ class QPController:
             lin = {"ax": ax, "grad": grad, "hess": hess, "curved": np.zeros(B, dtype=bool)}
             ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
         return ok, margin, var_d
+
+    def _solve_compiled(self, m):
+        """:meth:`solve` with the QPs in compiled code (:mod:`pipeline.mpc.sqp`): the same steps and numbers as
+        the ``daqp.Model`` path, in a few calls."""
+        P, s = self.problem, self.s
+        B = len(m)
+        m = self._start.prepare(m)
+        self.effective = m
+        mv = m.vector
+        self._plan_of = self._prev
+        f, offs, self._aM, lo, hi = step_terms(mv, P.WmR, P.nx, P.nfo, P.lo0, P.hi0)
+        x = np.empty((B, P.nx))
+        status = np.empty(B, dtype=np.int64)
+        iters = np.ones(B, dtype=np.int64)
+        if self.kind == "gp":
+            ok, margin, var_d = self._solve_gp_compiled(m, f, offs, lo, hi, x, status, iters)
+            A = self._A_buf
+        else:
+            plain_step(self._ws.state, f, hi, lo, P.H, P.Ax, P.sense, x, status)
+            ok, A, margin, var_d = status > 0, P.Ax[None], P.delta_margin, None
+        return self._finish(m, x, ok, status, iters, lo, offs, A, margin, var_d)
+
+    def _solve_gp_compiled(self, m, f, offs, lo, hi, x, status, iters):
+        """:meth:`_solve_gp` with the first linearisation and every QP in compiled code; ``(ok, margin, var_d)``."""
+        P, s = self.problem, self.s
+        B, hvb = len(x), P.hvb
+        if self._A_buf is None:
+            self._A_buf = np.repeat(P.Ax[None], B, axis=0)
+            self._sqp = (np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
+                         np.zeros((B, s.N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool), np.full(B, np.nan),
+                         np.empty((B, P.nx, P.nx)), np.arange(B))
+        A, aM = self._A_buf, self._aM
+        prev = self._prev if self._prev is not None else self._no_plan
+        ax, grad, hess, var_d, margin, base = gp_first(prev, P.shift, P.RaX, aM, offs, self._Zs, self._w,
+                                                       self.gp.mean_constant, self._A, self._prior, self._Ax_hv, s.T,
+                                                       self._gw, P.z, s.delta + s.delta_ext, s.tightening == "std", A,
+                                                       lo, P.hv.start, P.nx)
+        self.chance = None
+        if s.correlated:     # the chance constraint of pipeline.mpc.chance replaces eq. (21f)'s independent sum
+            z_now = self._measured_residual(m) if s.residual_measured else None
+            margin, shift = self._margins(var_d, self.gp.noise, z_now)
+            cb = lo[:, hvb] + base                              # the linearisation's bound terms
+            base = offs[:, hvb] - margin - shift
+            lo[:, hvb] = cb - base
+            self.chance = (margin, shift, z_now)
+        stage, ok, done, mu, curved, full, phi_at, Wp, rollouts = self._sqp
+        ws = self._ws.state
+        stage[:] = 0
+        while True:
+            parked = gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo, base, aM, ax, grad,
+                                hess, curved, full, phi_at, Wp, self._gp_args, self._prob_args, s.qp_max_iter, s.qp_tol,
+                                self._tol_r, LINE_SEARCH)
+            if not parked:
+                break
+            rollouts = np.flatnonzero(stage == 2)
+            for b in rollouts:      # not positive definite: its eigenvalues below 0.1 h_min raised to it
+                Wp[b] = _clipped(Wp[b], P.h_min)
+        return (ok & done if s.qp_max_iter > 1 else ok.copy()), margin, var_d
+
+    def _finish(self, m, x, ok, status, iters, lo, offs, A, margin, var_d):
+        """The end of a step: IPOPT for the rollouts the QPs did not solve, the soft rows' violation, the info."""
+        P = self.problem
+        B = len(x)
+        success = np.ones(B, dtype=bool)
+        if not ok.all():
+            for b in np.flatnonzero(~ok):
+                ref = self._reference_controller()
+                ch = None if self.chance is None else tuple(c[b] for c in self.chance[:2])
+                xr, success[b] = ref.solve_from(m.row(b), self.plan[b], None if var_d is None else var_d[b], ch)
+                x[b] = xr[:P.nx]
+                status[b] = 0
+                self._models[b] = None
+                if self.compiled:
+                    self._ws.renew(b)     # the next step sets its DAQP workspace up afresh
+        self._prev = x
+        self._last = (m.vector, x, offs, var_d)
+        # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
+        slack_sum, slack_max = soft_violation(x, A, lo, P.soft.start, P.nx)
+        info = {"iterations": iters, "success": success, "fallback": ~ok, "slack_sum": slack_sum,
+                "slack_max": slack_max, "margin_1": margin[:, 0] if margin.shape[0] == B else np.full(B, margin[0, 0]),
+                "status": status}
+        return x[:, P.first], info
 
     def predict_hv(self):
         """The HV position the last step predicts at stages 1..N and its standard deviation, each (B, N).

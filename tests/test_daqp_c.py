@@ -10,7 +10,7 @@ from pipeline.mpc.engine import run
 from pipeline.mpc.plant import Plant, initial_positions
 from pipeline.mpc.qp import DAQP_SETTINGS, QPController
 from pipeline.mpc.settings import Settings
-from conftest import ARX, CONTROL_TOL, make_exact_gp, make_gp
+from conftest import ARX, make_exact_gp, make_gp
 from test_engine import GP_AR1, SCENARIOS, rngs
 
 pytestmark = pytest.mark.skipif(not daqp_c.available()[0], reason=f"compiled DAQP path: {daqp_c.available()[1]}")
@@ -67,11 +67,12 @@ def test_qp_equals_daqp_model_bit_for_bit():
 FALLBACKS = {"qp_max_iter": 2, "qp_tol": 1e-30}
 
 
-@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("csm", {}), ("gp", {}), ("gp", GP_AR1)],
-                         ids=["nominal", "csm", "gp", "gp_ar1"])
+@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("csm", {}), ("gp", {}), ("gp", GP_AR1), ("gp", FALLBACKS)],
+                         ids=["nominal", "csm", "gp", "gp_ar1", "gp_fallbacks"])
 def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
     """A lockstep batch of closed loops (the Monte Carlo's case) with the compiled QPs equals the daqp.Model path
-    bit for bit: controls, iterations, slacks, margins, with the GP-MPC's SQP iterating on the way."""
+    bit for bit: controls, iterations, slacks, margins, with the GP-MPC's SQP iterating on the way, and with
+    IPOPT fallbacks, after which a rollout's workspace is set up afresh."""
     ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
     s = Settings(**extra)
     p_av, p_h = initial_positions(2, 20.0)
@@ -86,21 +87,8 @@ def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
         np.testing.assert_array_equal(new[key], old[key], err_msg=key)
     if kind == "gp":        # the SQP iterated
         assert old["iterations"].max() >= 2
-
-
-def test_compiled_closed_loops_with_fallbacks_agree_with_the_daqp_model_path():
-    """With IPOPT fallbacks (a workspace set up afresh after each) the compiled path agrees with daqp.Model to the
-    controller tolerance, not bit for bit: the known gap that keeps the compiled path off by default."""
-    ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
-    s = Settings(**FALLBACKS)
-    p_av, p_h = initial_positions(2, 20.0)
-    recs = [run(QPController("gp", s, arx=ARX, gp=ctrl_gp, compiled=compiled),
-                Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(4)), correlation=0.9),
-                SCENARIOS["braking"], 25.0, 0.1, s.N) for compiled in (False, True)]
-    old, new = recs
-    assert 0 < old["fallback"].sum() < old["fallback"].size
-    np.testing.assert_array_equal(new["fallback"], old["fallback"])
-    np.testing.assert_allclose(new["acc"], old["acc"], rtol=0, atol=CONTROL_TOL)
+    if extra is FALLBACKS:  # some steps fell back to IPOPT, and their workspaces were set up afresh
+        assert 0 < old["fallback"].sum() < old["fallback"].size
 
 
 def test_unavailable_path_is_refused_with_the_reason(monkeypatch):

@@ -146,6 +146,7 @@ class Workspaces:
         self.prob = np.zeros((B, PROBLEM_WORDS), dtype=np.int64)
         self.res = np.zeros((B, RESULT_WORDS), dtype=np.int64)
         self.scratch = np.zeros(1)                          # setup_time
+        self.settings_image = np.zeros(SETTINGS_SIZE // 8)  # the settings struct with these values (see _new)
         ints = self.prob.view(np.int32)
         for b in range(B):
             ints[b, 0], ints[b, 1], ints[b, 2] = nx, m, nx
@@ -166,6 +167,7 @@ class Workspaces:
         _f64.from_address(sp + SET_PRIMAL_TOL).value = s["primal_tol"]
         _f64.from_address(sp + SET_DUAL_TOL).value = s["dual_tol"]
         _i32.from_address(sp + SET_ITER_LIMIT).value = s["iter_limit"]
+        ctypes.memmove(self.settings_image.ctypes.data, sp, SETTINGS_SIZE)
         return work
 
     def _free(self, work):
@@ -198,7 +200,7 @@ class Workspaces:
     def state(self):
         """The arrays :func:`qp` takes, in its order."""
         return (self.work, self.flags, self.H, self.f, self.A, self.bu, self.bl, self.sense, self.x, self.lam,
-                self.soft, self.prob, self.res, self.scratch)
+                self.soft, self.prob, self.res, self.scratch, self.settings_image)
 
 
 @njit(cache=True)
@@ -211,7 +213,7 @@ def qp(ws, b, f, A, own_A, hi, lo, H, own_H, H0, sense0):
     and ``H`` when ``own_H`` or after a QP with its own (then back to ``H0``, with ``A``).  The
     solution is in ``ws[8][b]`` (x) and ``ws[9][b]`` (the multipliers).
     """
-    work, flags, Hs, fs, As, bus, bls, senses, xs, lams, wsoft, prob, res, scratch = ws
+    work, flags, Hs, fs, As, bus, bls, senses, xs, lams, wsoft, prob, res, scratch, settings_image = ws
     fs[b, :] = f
     bus[b, :] = hi
     bls[b, :] = lo
@@ -221,6 +223,11 @@ def qp(ws, b, f, A, own_A, hi, lo, H, own_H, H0, sense0):
         senses[b, :] = sense0
         prob[b, P_SENSE] = senses[b].ctypes.data     # not a freed workspace's (after renew)
         flag = setup_daqp_main(prob[b].ctypes.data, work[b], scratch.ctypes.data, 0)
+        # the settings as they were before the setup (the wrapper restores them: setup may change them)
+        pointer = np.zeros(1, dtype=np.uint64)
+        memcpy(pointer.ctypes.data, work[b] + np.uint64(WORK_SETTINGS), 8)
+        if pointer[0] != 0:
+            memcpy(pointer[0], settings_image.ctypes.data, SETTINGS_SIZE)
         daqp_set_soft_weights(work[b], wsoft[0].ctypes.data, wsoft[1].ctypes.data, wsoft[2].ctypes.data, wsoft[3].ctypes.data)
         flags[b, 0], flags[b, 2] = True, own_H
         if flag < 0:

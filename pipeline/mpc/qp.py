@@ -79,6 +79,10 @@ class QPController:
         The discrepancy GP (required by ``gp``; SE kernel, the latent variance from ``A`` or ``L``).
     spacing : DiscreteHuman, optional
         The HV answers the gap in the prediction (21d) (:mod:`pipeline.mpc.condense`); its ARX is ``arx``.
+    compiled : bool, optional
+        Solve the QPs from compiled code (:mod:`pipeline.mpc.daqp_c`, :mod:`pipeline.mpc.sqp`) rather than
+        through ``daqp.Model``; the numbers are the same bit for bit.  Default: wherever
+        :func:`pipeline.mpc.daqp_c.available` says it can; ``False`` forces ``daqp.Model``.
 
     Examples
     --------
@@ -90,7 +94,7 @@ class QPController:
     ((1, 2), True)
     """
 
-    def __init__(self, kind, settings, arx=None, gp=None, spacing=None, compiled=False):
+    def __init__(self, kind, settings, arx=None, gp=None, spacing=None, compiled=None):
         if settings.solver != "qp":
             raise ValueError("QPController needs settings.solver = 'qp' (use Controller for sqp/ipopt)")
         if kind == "gp" and gp is None:
@@ -118,9 +122,8 @@ class QPController:
             self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
             self._margins = chance.Margins(settings, P.z) if settings.correlated else None
         self._reference = None
-        # DAQP called from compiled code (pipeline.mpc.daqp_c), on request: off by default until a renewed
-        # workspace (after an IPOPT fallback) gives daqp.Model's last bits too (docs/mpc.md)
-        self.compiled = bool(compiled) and daqp_c.available()[0]
+        # DAQP called from compiled code (pipeline.mpc.daqp_c) where it can be, else through daqp.Model
+        self.compiled = daqp_c.available()[0] if compiled is None else bool(compiled) and daqp_c.available()[0]
         if self.compiled and kind == "gp":
             self._gp_args = (self._Zs, self._w, float(gp.mean_constant), P.RaX, self._Ax_hv, float(settings.T),
                              self._gw)

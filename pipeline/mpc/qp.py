@@ -57,7 +57,7 @@ from pipeline.mpc.linearise import (
     sqp_prepare,
 )
 from pipeline.mpc.observer import PredictionStart
-from pipeline.mpc.sqp import gp_advance, gp_first, plain_step, step_terms
+from pipeline.mpc.sqp import conditioned_bounds, gp_advance, gp_first, plain_step, step_tail, step_terms
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
 LINE_SEARCH = 12   # halvings of an SQP step at most
@@ -272,7 +272,7 @@ class QPController:
         the ``daqp.Model`` path, in a few calls."""
         P, s = self.problem, self.s
         B = len(m)
-        m = self._start.prepare(m)
+        m = self._start.prepare_compiled(m)
         self.effective = m
         mv = m.vector
         self._plan_of = self._prev
@@ -307,9 +307,7 @@ class QPController:
         if s.correlated:     # the chance constraint of pipeline.mpc.chance replaces eq. (21f)'s independent sum
             z_now = self._measured_residual(m) if s.residual_measured else None
             margin, shift = self._margins(var_d, self.gp.noise, z_now)
-            cb = lo[:, hvb] + base                              # the linearisation's bound terms
-            base = offs[:, hvb] - margin - shift
-            lo[:, hvb] = cb - base
+            base = conditioned_bounds(lo, base, offs, margin, shift, hvb.start)
             self.chance = (margin, shift, z_now)
         stage, ok, done, mu, curved, full, phi_at, Wp, rollouts = self._sqp
         ws = self._ws.state
@@ -343,11 +341,10 @@ class QPController:
         self._prev = x
         self._last = (m.vector, x, offs, var_d)
         # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
-        slack_sum, slack_max = soft_violation(x, A, lo, P.soft.start, P.nx)
-        info = {"iterations": iters, "success": success, "fallback": ~ok, "slack_sum": slack_sum,
-                "slack_max": slack_max, "margin_1": margin[:, 0] if margin.shape[0] == B else np.full(B, margin[0, 0]),
-                "status": status}
-        return x[:, P.first], info
+        acc, slack_sum, slack_max, fallback, margin_1 = step_tail(x, A, lo, P.soft.start, P.nx, P.first, ok, margin)
+        info = {"iterations": iters, "success": success, "fallback": fallback, "slack_sum": slack_sum,
+                "slack_max": slack_max, "margin_1": margin_1, "status": status}
+        return acc, info
 
     def predict_hv(self):
         """The HV position the last step predicts at stages 1..N and its standard deviation, each (B, N).

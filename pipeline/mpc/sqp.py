@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from pipeline.mpc.daqp_c import CBLAS_COL_MAJOR, CBLAS_TRANS, cblas_dgemv, qp
-from pipeline.mpc.linearise import first_qp, line_search, rows_times, sqp_prepare
+from pipeline.mpc.linearise import first_qp, line_search, rows_times, soft_violation, sqp_prepare
 
 
 @njit(cache=True)
@@ -151,3 +151,36 @@ def gp_first(prev, shift, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw, z, d
     grad, hess, var, margin, base = first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, gw, z, dd, std, A, lo,
                                              hv0, nx)
     return ax, grad, hess, var, margin, base
+
+
+@njit(cache=True)
+def conditioned_bounds(lo, base, offs, margin, shift, hvb0):
+    """The HV rows' bounds of a correlated chance constraint (``QPController._solve_gp``): with ``cb = lo + base``
+    (the linearisation's bound terms), the new ``base = offs - margin - shift`` and ``lo = cb - base``, in place
+    for ``lo``; returns the new ``base``."""
+    B, N = base.shape
+    out = np.empty((B, N))
+    for b in range(B):
+        for j in range(N):
+            cb = lo[b, hvb0 + j] + base[b, j]
+            nb = offs[b, hvb0 + j] - margin[b, j] - shift[b, j]
+            lo[b, hvb0 + j] = cb - nb
+            out[b, j] = nb
+    return out
+
+
+@njit(cache=True)
+def step_tail(x, A, lo, soft0, nx, first, ok, margin):
+    """A step's outputs after its QPs (and any IPOPT fallbacks): the first controls ``x[:, first]``, the soft rows'
+    violation (:func:`~pipeline.mpc.linearise.soft_violation`), ``~ok`` and the first stage's margin per rollout."""
+    B = x.shape[0]
+    slack_sum, slack_max = soft_violation(x, A, lo, soft0, nx)
+    acc = np.empty((B, first.shape[0]))
+    fallback = np.empty(B, dtype=np.bool_)
+    margin_1 = np.empty(B)
+    for b in range(B):
+        for i in range(first.shape[0]):
+            acc[b, i] = x[b, first[i]]
+        fallback[b] = not ok[b]
+        margin_1[b] = margin[b, 0] if margin.shape[0] == B else margin[0, 0]
+    return acc, slack_sum, slack_max, fallback, margin_1

@@ -48,12 +48,10 @@ import numpy as np
 from pipeline.mpc import chance, daqp_c
 from pipeline.mpc.condense import Problem
 from pipeline.mpc.linearise import (
-    first_qp,
     line_search,
     linearise,
     measured_deviation,
     rows_times,
-    soft_violation,
     sqp_prepare,
 )
 from pipeline.mpc.observer import PredictionStart
@@ -193,28 +191,24 @@ class QPController:
         B = len(m)
         if B != self.batch:
             self.reset(B)
-        if self.compiled:
-            return self._solve_compiled(m)
-        m = self._start.prepare(m)      # the controller's own ARX states, the measured spacing errors
+        # the controller's own ARX states, the measured spacing errors
+        m = self._start.prepare_compiled(m) if self.compiled else self._start.prepare(m)
         self.effective = m
-        mv = m.vector
         self._plan_of = self._prev
-        fo = rows_times(mv, P.WmR)
-        f = fo[:, :P.nx]
-        offs = fo[:, P.nx:P.nfo]
-        self._aM = np.ascontiguousarray(fo[:, P.nfo:])   # the GP inputs' measurement terms (GP-MPC)
-        lo = P.lo0 - offs
-        hi = P.hi0 - offs
+        f, offs, self._aM, lo, hi = step_terms(m.vector, P.WmR, P.nx, P.nfo, P.lo0, P.hi0)
         x = np.empty((B, P.nx))
-        status = np.empty(B, dtype=int)
-        iters = np.ones(B, dtype=int)
+        status = np.empty(B, dtype=np.int64)
+        iters = np.ones(B, dtype=np.int64)
         if self.kind == "gp":
             ok, margin, var_d = self._solve_gp(m, f, offs, lo, hi, x, status, iters)
             A = self._A_buf
         else:
-            for b in range(B):
-                x[b], status[b], _ = self._qp(b, f[b], None, hi[b], lo[b])
-            ok, A, margin, var_d = status > 0, None, P.delta_margin, None
+            if self.compiled:
+                plain_step(self._ws.state, f, hi, lo, P.H, P.Ax, P.sense, x, status)
+            else:
+                for b in range(B):
+                    x[b], status[b], _ = self._qp(b, f[b], None, hi[b], lo[b])
+            ok, A, margin, var_d = status > 0, P.Ax[None], P.delta_margin, None
         success = np.ones(B, dtype=bool)
         if not ok.all():
             for b in np.flatnonzero(~ok):
@@ -223,80 +217,25 @@ class QPController:
                 xr, success[b] = ref.solve_from(m.row(b), self.plan[b], None if var_d is None else var_d[b], ch)
                 x[b] = xr[:P.nx]
                 status[b] = 0
-                self._models[b] = None        # the next step sets its DAQP workspace up afresh
+                # the next step sets its DAQP workspace up afresh
+                if self.compiled:
+                    self._ws.renew(b)
+                else:
+                    self._models[b] = None
         self._prev = x
-        self._last = (mv, x, offs, var_d)
+        self._last = (m.vector, x, offs, var_d)
         # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
-        if A is None:
-            slack_sum, slack_max = soft_violation(x, P.Ax[None], lo, P.soft.start, P.nx)
-        else:
-            slack_sum, slack_max = soft_violation(x, A, lo, P.soft.start, P.nx)
-        info = {"iterations": iters, "success": success, "fallback": ~ok, "slack_sum": slack_sum,
-                "slack_max": slack_max, "margin_1": margin[:, 0] if margin.shape[0] == B else np.full(B, margin[0, 0]),
-                "status": status}
-        return x[:, P.first], info
+        acc, slack_sum, slack_max, fallback, margin_1 = step_tail(x, A, lo, P.soft.start, P.nx, P.first, ok, margin)
+        info = {"iterations": iters, "success": success, "fallback": fallback, "slack_sum": slack_sum,
+                "slack_max": slack_max, "margin_1": margin_1, "status": status}
+        return acc, info
 
     def _solve_gp(self, m, f, offs, lo, hi, x, status, iters):
         """The GP-MPC's QPs (module doc); fills ``x``, ``status``, ``iters``; ``(ok, margin, var_d)``."""
         P, s = self.problem, self.s
-        mv = m.vector
-        B, hvb = len(mv), P.hvb
-        if self._A_buf is None:
-            self._A_buf = np.repeat(P.Ax[None], B, axis=0)
-        A = self._A_buf
-        aM = self._aM
-        ax = rows_times(self.plan, P.RaX)
-        grad, hess, var_d, margin, base = first_qp(ax, aM, offs, self._Zs, self._w, self.gp.mean_constant, self._A,
-                                                   self._prior, P.RaX, self._Ax_hv, s.T, self._gw, P.z,
-                                                   s.delta + s.delta_ext, s.tightening == "std", A, lo, P.hv.start, P.nx)
-        self.chance = None
-        if s.correlated:     # the chance constraint of pipeline.mpc.chance replaces eq. (21f)'s independent sum
-            z_now = self._measured_residual(m) if s.residual_measured else None
-            margin, shift = self._margins(var_d, self.gp.noise, z_now)
-            cb = lo[:, hvb] + base                              # the linearisation's bound terms
-            base = offs[:, hvb] - margin - shift
-            lo[:, hvb] = cb - base
-            self.chance = (margin, shift, z_now)
-        lams = [None] * B
-        for b in range(B):
-            x[b], status[b], lams[b] = self._qp(b, f[b], A[b], hi[b], lo[b])
-        ok = status > 0
-        if s.qp_max_iter > 1:
-            mu = np.maximum(-np.array(lams)[:, hvb], 0.0)
-            lin = {"ax": ax, "grad": grad, "hess": hess, "curved": np.zeros(B, dtype=bool)}
-            ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
-        return ok, margin, var_d
-
-    def _solve_compiled(self, m):
-        """:meth:`solve` with the QPs in compiled code (:mod:`pipeline.mpc.sqp`): the same steps and numbers as
-        the ``daqp.Model`` path, in a few calls."""
-        P, s = self.problem, self.s
-        B = len(m)
-        m = self._start.prepare_compiled(m)
-        self.effective = m
-        mv = m.vector
-        self._plan_of = self._prev
-        f, offs, self._aM, lo, hi = step_terms(mv, P.WmR, P.nx, P.nfo, P.lo0, P.hi0)
-        x = np.empty((B, P.nx))
-        status = np.empty(B, dtype=np.int64)
-        iters = np.ones(B, dtype=np.int64)
-        if self.kind == "gp":
-            ok, margin, var_d = self._solve_gp_compiled(m, f, offs, lo, hi, x, status, iters)
-            A = self._A_buf
-        else:
-            plain_step(self._ws.state, f, hi, lo, P.H, P.Ax, P.sense, x, status)
-            ok, A, margin, var_d = status > 0, P.Ax[None], P.delta_margin, None
-        return self._finish(m, x, ok, status, iters, lo, offs, A, margin, var_d)
-
-    def _solve_gp_compiled(self, m, f, offs, lo, hi, x, status, iters):
-        """:meth:`_solve_gp` with the first linearisation and every QP in compiled code; ``(ok, margin, var_d)``."""
-        P, s = self.problem, self.s
         B, hvb = len(x), P.hvb
         if self._A_buf is None:
             self._A_buf = np.repeat(P.Ax[None], B, axis=0)
-            self._sqp = (np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
-                         np.zeros((B, s.N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool), np.full(B, np.nan),
-                         np.empty((B, P.nx, P.nx)), np.arange(B))
         A, aM = self._A_buf, self._aM
         prev = self._prev if self._prev is not None else self._no_plan
         ax, grad, hess, var_d, margin, base = gp_first(prev, P.shift, P.RaX, aM, offs, self._Zs, self._w,
@@ -309,6 +248,27 @@ class QPController:
             margin, shift = self._margins(var_d, self.gp.noise, z_now)
             base = conditioned_bounds(lo, base, offs, margin, shift, hvb.start)
             self.chance = (margin, shift, z_now)
+        if self.compiled:
+            return self._advance(f, A, hi, lo, base, aM, x, status, iters, ax, grad, hess), margin, var_d
+        lams = [None] * B
+        for b in range(B):
+            x[b], status[b], lams[b] = self._qp(b, f[b], A[b], hi[b], lo[b])
+        ok = status > 0
+        if s.qp_max_iter > 1:
+            mu = np.maximum(-np.array(lams)[:, hvb], 0.0)
+            lin = {"ax": ax, "grad": grad, "hess": hess, "curved": np.zeros(B, dtype=bool)}
+            ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
+        return ok, margin, var_d
+
+    def _advance(self, f, A, hi, lo, base, aM, x, status, iters, ax, grad, hess):
+        """The GP-MPC's QPs in compiled code (:func:`pipeline.mpc.sqp.gp_advance`): the algorithm of :meth:`_iterate`
+        and its numbers, the eigenvalue clips in Python between calls; the rollouts solved (``ok``)."""
+        P, s = self.problem, self.s
+        B = len(x)
+        if self._sqp is None:       # the per-rollout state, set at each rollout's first QP
+            self._sqp = (np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
+                         np.zeros((B, s.N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool), np.full(B, np.nan),
+                         np.empty((B, P.nx, P.nx)), np.arange(B))
         stage, ok, done, mu, curved, full, phi_at, Wp, rollouts = self._sqp
         ws = self._ws.state
         stage[:] = 0
@@ -321,30 +281,7 @@ class QPController:
             rollouts = np.flatnonzero(stage == 2)
             for b in rollouts:      # not positive definite: its eigenvalues below 0.1 h_min raised to it
                 Wp[b] = _clipped(Wp[b], P.h_min)
-        return (ok & done if s.qp_max_iter > 1 else ok.copy()), margin, var_d
-
-    def _finish(self, m, x, ok, status, iters, lo, offs, A, margin, var_d):
-        """The end of a step: IPOPT for the rollouts the QPs did not solve, the soft rows' violation, the info."""
-        P = self.problem
-        B = len(x)
-        success = np.ones(B, dtype=bool)
-        if not ok.all():
-            for b in np.flatnonzero(~ok):
-                ref = self._reference_controller()
-                ch = None if self.chance is None else tuple(c[b] for c in self.chance[:2])
-                xr, success[b] = ref.solve_from(m.row(b), self.plan[b], None if var_d is None else var_d[b], ch)
-                x[b] = xr[:P.nx]
-                status[b] = 0
-                self._models[b] = None
-                if self.compiled:
-                    self._ws.renew(b)     # the next step sets its DAQP workspace up afresh
-        self._prev = x
-        self._last = (m.vector, x, offs, var_d)
-        # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
-        acc, slack_sum, slack_max, fallback, margin_1 = step_tail(x, A, lo, P.soft.start, P.nx, P.first, ok, margin)
-        info = {"iterations": iters, "success": success, "fallback": fallback, "slack_sum": slack_sum,
-                "slack_max": slack_max, "margin_1": margin_1, "status": status}
-        return acc, info
+        return ok & done if s.qp_max_iter > 1 else ok.copy()
 
     def predict_hv(self):
         """The HV position the last step predicts at stages 1..N and its standard deviation, each (B, N).

@@ -285,3 +285,95 @@ def test_sqp_line_search_halves_a_step_until_the_penalty_objective_does_not_incr
     # the whole step is the QP's solution itself, as when that rollout runs alone: not 0.7 + (0.1 - 0.7), which
     # is 0.09999999999999998 (a batch whose other rollout halved its step used to form it so)
     assert 0.7 + 1.0 * (0.1 - 0.7) != 0.1
+
+
+def test_psd_part_is_the_eigen_projection():
+    """The 2x2 closed form against numpy's eigh: ``V max(lam, 0) V^T``, for definite, indefinite and negative
+    matrices."""
+    from pipeline.mpc.linearise import psd_part
+
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(500):
+        M = rng.normal(size=(2, 2)) * rng.uniform(0.1, 10.0)
+        S = 0.5 * (M + M.T)
+        lam, V = np.linalg.eigh(S)
+        ref = (V * np.maximum(lam, 0.0)) @ V.T
+        p00, p01, p11 = psd_part(S[0, 0], S[0, 1], S[1, 0], S[1, 1])
+        np.testing.assert_allclose([[p00, p01], [p01, p11]], ref, atol=1e-12 * np.abs(lam).max())
+        seen.add(int((lam > 0).sum()))
+    assert seen == {0, 1, 2}
+
+
+def test_convexified_hessian_is_definite_and_leaves_convex_stages_alone():
+    """``H + convex_curvature`` has no eigenvalue below ``H``'s least (the stages' parts are semidefinite); where
+    every stage's Hessian is semidefinite it is :func:`curvature` bit for bit; ``convexified`` keeps the largest
+    fraction of the rest (to the bisection's resolution) that leaves every eigenvalue at the floor."""
+    from pipeline.mpc.linearise import convex_curvature, convexified, curvature
+
+    s = Settings()
+    P = Problem("gp", s, ARX, lengthscale=(3.0, 3.0))
+    rng = np.random.default_rng(8)
+    mu = rng.uniform(0.0, 2.0, size=(1, s.N))
+    M = rng.normal(size=(1, s.N, 2, 2))
+    indefinite = M + np.swapaxes(M, 2, 3)
+    C = curvature(indefinite, mu, P.RaX, s.T)[0]
+    indefinite *= 10.0 * np.linalg.eigvalsh(P.H)[-1] / np.abs(np.linalg.eigvalsh(C)).max()
+    W = P.H + curvature(indefinite, mu, P.RaX, s.T)[0]
+    assert np.linalg.eigvalsh(W)[0] < 0.0                       # the case the convexification is for
+    Cp = convex_curvature(indefinite, mu, P.RaX, s.T)[0]
+    assert np.linalg.eigvalsh(P.H + Cp)[0] >= P.h_min * (1.0 - 1e-9)
+    # as much of the negative curvature as keeps the eigenvalues at the floor or above
+    Wt, floor = np.empty_like(W), 0.1 * P.h_min
+    t = convexified(P.H, W - P.H, Cp, floor, Wt)
+    assert 0.0 < t < 1.0
+    assert np.linalg.eigvalsh(Wt)[0] >= floor * (1.0 - 1e-9)
+    assert np.linalg.eigvalsh(P.H + Cp + (t + 2.0**-8) * (W - P.H - Cp))[0] < floor   # the bisection's next step
+    semidefinite = M @ np.swapaxes(M, 2, 3)
+    np.testing.assert_array_equal(convex_curvature(semidefinite, mu, P.RaX, s.T), curvature(semidefinite, mu, P.RaX, s.T))
+
+
+def _curved_gp(scale=8.0, ls0=3.0, seed=0):
+    """A GP mean with strong curvature on a 7 x 7 grid of support points (an SQP meets indefinite Hessians)."""
+    rng = np.random.default_rng(seed)
+    g = np.linspace(0.0, 30.0, 7)
+    Z = np.array([(a, b) for a in g for b in g])
+    ls, s2 = np.array([ls0, ls0 * 1.3]), 0.8
+    d = (Z[:, None, :] - Z[None, :, :]) / ls
+    K = s2 * np.exp(-0.5 * (d**2).sum(-1)) + 1e-8 * np.eye(len(Z))
+    return PortableGP("sparse", Z=Z, w=scale * rng.standard_normal(len(Z)), mean_constant=0.1, outputscale=s2,
+                      lengthscale=ls, noise=0.05, A=0.5 * np.linalg.inv(K))
+
+
+def test_sqp_through_indefinite_hessians_reaches_the_ipopt_controls(monkeypatch):
+    """Where the Lagrangian's Hessian is indefinite (kind 2) the SQP convexifies it (``convexified``); it still
+    converges to the controls IPOPT finds from the same states, and the compiled path gives the same numbers."""
+    import pipeline.mpc.qp as qp_module
+
+    kinds = []
+    prepare = qp_module.sqp_prepare
+
+    def counting(*args):
+        out = prepare(*args)
+        kinds.extend(out[2][out[1]].tolist())
+        return out
+
+    monkeypatch.setattr(qp_module, "sqp_prepare", counting)
+    gp, s = _curved_gp(), Settings()
+    loops = {}
+    for compiled in (False, True):
+        p_av, p_h = initial_positions(2, 20.0)
+        ctrl = qp_module.QPController("gp", s, arx=ARX, gp=gp, compiled=compiled)
+        loops[compiled] = run_one(ctrl, Plant(ARX, make_gp(), 0.1, p_av, p_h), SCENARIOS["braking"], 25.0, 0.1, s.N,
+                                  keep_measurements=True)
+    rec = loops[False]
+    assert np.bincount(kinds, minlength=3)[2] >= 5 and rec["fallback"].sum() == 0
+    for key in ("acc", "iterations", "vh"):
+        np.testing.assert_array_equal(loops[True][key], rec[key])
+    ipopt = Controller("gp", Settings(solver="ipopt"), arx=ARX, gp=gp)
+    diffs = []
+    for m, plan, acc in zip(rec["measurements"], rec["plans"], rec["acc"]):
+        x, ok = ipopt.solve_from(m, plan)
+        assert ok
+        diffs.append(np.max(np.abs(x[[0, 10]] - acc)))
+    assert max(diffs) <= CONTROL_TOL

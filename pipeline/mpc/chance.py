@@ -163,13 +163,13 @@ class Margins:
             raise ValueError("this chance constraint is conditioned on the measured deviation: pass z_now")
         var_d = np.ascontiguousarray(var_d, dtype=float).reshape(-1, self.C.shape[0])
         z = np.zeros(len(var_d)) if z_now is None else np.ascontiguousarray(z_now, dtype=float).reshape(-1)
-        return _margins(var_d, noise if s.deviation_noise else 0.0, s.T, self.C, self.rho_j, self.first,
+        return margin_loop(var_d, noise if s.deviation_noise else 0.0, s.T, self.C, self.rho_j, self.first,
                         s.residual_measured, z, s.delta + s.delta_ext, self.z_p, s.residual_tail, self.rho_N,
                         1.0 - s.residual_rho)
 
 
 @njit(cache=True)
-def _margins(var_d, noise, T, C, rho_j, first, conditional, z, dd, z_p, tail, rho_N, one_minus_rho):
+def margin_loop(var_d, noise, T, C, rho_j, first, conditional, z, dd, z_p, tail, rho_N, one_minus_rho):
     """:func:`margins` for ``B`` rollouts (``var_d`` (B, N)): ``(margin, shift)``, the operations in numpy's order."""
     B, N = var_d.shape
     margin, shift = np.empty((B, N)), np.zeros((B, N))

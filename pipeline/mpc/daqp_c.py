@@ -155,6 +155,9 @@ class Workspaces:
                 self.prob[b, word] = arr[b].ctypes.data
             self.res[b, R_X], self.res[b, R_LAM] = self.x[b].ctypes.data, self.lam[b].ctypes.data
             self.work[b] = self._new()
+        # the arrays qp() takes, in its order (the same arrays for the workspaces' life: renew writes into work)
+        self.state = (self.work, self.flags, self.H, self.f, self.A, self.bu, self.bl, self.sense, self.x, self.lam,
+                      self.soft, self.prob, self.res, self.scratch, self.settings_image)
 
     def _new(self):
         fns = self._fns
@@ -195,12 +198,6 @@ class Workspaces:
             self.close()
         except Exception:   # interpreter shutdown: the process's memory goes anyway
             pass
-
-    @property
-    def state(self):
-        """The arrays :func:`qp` takes, in its order."""
-        return (self.work, self.flags, self.H, self.f, self.A, self.bu, self.bl, self.sense, self.x, self.lam,
-                self.soft, self.prob, self.res, self.scratch, self.settings_image)
 
 
 @njit(cache=True)

@@ -169,6 +169,45 @@ def check(x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_
 @njit(cache=True)
 def curvature(hess, mu, RaX, T):
     """``sum_i mu_i nabla^2_x (-c_i) = T sum_j kappa_j RaX_j hess_j RaX_j^T`` (B, nx, nx), ``kappa_j = sum_{i>=j} mu_i``."""
+    return _curvature(hess, mu, RaX, T, False)
+
+
+@njit(cache=True)
+def convex_curvature(hess, mu, RaX, T):
+    """:func:`curvature` with each stage's ``hess_j`` replaced by its positive semidefinite part (its negative
+    eigenvalue set to 0): ``H`` plus this is positive definite, with ``H``'s least eigenvalue or more."""
+    return _curvature(hess, mu, RaX, T, True)
+
+
+@njit(cache=True)
+def psd_part(h00, h01, h10, h11):
+    """The positive semidefinite part of the 2x2 ``[[h00, h01], [h10, h11]]`` (symmetrised), ``(p00, p01, p11)``.
+
+    Examples
+    --------
+    >>> psd_part(1.0, 0.0, 0.0, -2.0)
+    (1.0, 0.0, 0.0)
+    """
+    b = 0.5 * (h01 + h10)
+    m, d = 0.5 * (h00 + h11), 0.5 * (h00 - h11)
+    r = np.sqrt(d * d + b * b)
+    hi, lo = m + r, m - r
+    if lo >= 0.0:
+        return h00, b, h11
+    if hi <= 0.0:
+        return 0.0, 0.0, 0.0
+    # the eigenvector of ``hi``: (b, hi - h00) or (hi - h11, b), whichever is the longer (both when b == 0, d != 0)
+    u0, u1 = b, hi - h00
+    v0, v1 = hi - h11, b
+    if v0 * v0 + v1 * v1 > u0 * u0 + u1 * u1:
+        u0, u1 = v0, v1
+    n2 = u0 * u0 + u1 * u1
+    s = hi / n2
+    return s * u0 * u0, s * u0 * u1, s * u1 * u1
+
+
+@njit(cache=True)
+def _curvature(hess, mu, RaX, T, convex):
     B, N = mu.shape
     nx = RaX.shape[0]
     C = np.zeros((B, nx, nx))
@@ -179,9 +218,13 @@ def curvature(hess, mu, RaX, T):
             if kappa == 0.0:
                 continue
             s = T * kappa
+            h00, h01, h10, h11 = hess[b, j, 0, 0], hess[b, j, 0, 1], hess[b, j, 1, 0], hess[b, j, 1, 1]
+            if convex:
+                h00, h01, h11 = psd_part(h00, h01, h10, h11)
+                h10 = h01
             for p in range(nx):
-                u0 = s * (hess[b, j, 0, 0] * RaX[p, 2 * j] + hess[b, j, 1, 0] * RaX[p, 2 * j + 1])
-                u1 = s * (hess[b, j, 0, 1] * RaX[p, 2 * j] + hess[b, j, 1, 1] * RaX[p, 2 * j + 1])
+                u0 = s * (h00 * RaX[p, 2 * j] + h10 * RaX[p, 2 * j + 1])
+                u1 = s * (h01 * RaX[p, 2 * j] + h11 * RaX[p, 2 * j + 1])
                 if u0 == 0.0 and u1 == 0.0:
                     continue
                 for q in range(nx):
@@ -190,26 +233,52 @@ def curvature(hess, mu, RaX, T):
 
 
 @njit(cache=True)
+def convexified(H, C, Cp, floor, W, halvings=8):
+    """A positive definite stand-in for the indefinite ``H + C``: ``W = H + Cp + t (C - Cp)`` with ``Cp`` the
+    stages' semidefinite parts (:func:`convex_curvature`) and ``t`` in [0, 1) the largest of a bisection
+    (``halvings`` steps) for which ``W - floor I`` is positive definite: as much of the negative curvature as
+    keeps every eigenvalue at ``floor`` or above (``t = 0``, ``H + Cp``, always does for ``floor`` below
+    ``H``'s least eigenvalue).  Fills ``W``; returns ``t``."""
+    n = H.shape[0]
+    lo, hi = 0.0, 1.0
+    for _ in range(halvings):
+        t = 0.5 * (lo + hi)
+        for p in range(n):
+            for q in range(n):
+                W[p, q] = H[p, q] + Cp[p, q] + t * (C[p, q] - Cp[p, q])
+            W[p, p] -= floor
+        if positive_definite(W):
+            lo = t
+        else:
+            hi = t
+    for p in range(n):
+        for q in range(n):
+            W[p, q] = H[p, q] + Cp[p, q] + lo * (C[p, q] - Cp[p, q])
+    return lo
+
+
+@njit(cache=True)
 def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_grad, lin_hess, curved, full,
-                iters, max_iter, tol, tol_r, H, nx):
+                iters, max_iter, tol, tol_r, H, nx, floor):
     """One SQP iteration up to its QPs, for the rollouts ``todo`` (:meth:`pipeline.mpc.qp.QPController._iterate`).
 
     For each rollout ``b`` of ``todo``: :func:`check` at its QP's solution ``x[b]`` (with ``full[b]``: the last
     step was the QP's own solution); when that does not solve the step and ``iters[b] < max_iter``, the mean is
     linearised there again: the HV rows of ``A[b]`` and their bounds in ``lo[b]`` are rewritten, the linearisation
     point goes into ``lin_*[b]`` and ``curved[b]``, and the Lagrangian's Hessian ``W = H + C`` (:func:`curvature`
-    weighted by ``mu[b]``) is tested for positive definiteness.  Each rollout's arithmetic is the one of
-    :func:`check` and :func:`curvature` on that rollout alone.
+    weighted by ``mu[b]``) is tested for positive definiteness; where it is not, ``W`` is its
+    :func:`convexified` stand-in (``floor``: its least eigenvalue).  Each rollout's arithmetic is the one of :func:`check` and
+    :func:`curvature` on that rollout alone.
 
     Returns
     -------
     done, go : (n,) bool
         The step is solved; the rollout takes another QP.
     kind : (n,) int
-        For a rollout that goes on: 0 its curvature is zero (the QP keeps ``H``), 1 ``W`` is positive definite,
-        2 it is not (the caller convexifies ``W``).
+        For a rollout that goes on: 0 its curvature is zero (the QP keeps ``H``), 1 ``H + C`` is positive
+        definite, 2 it is not (``W`` is :func:`convexified`'s).
     W, C : (n, nx, nx)
-        ``H + C`` and, for kind 1, ``W - H`` (the curvature the QP's linear term corrects for).
+        The QP's Hessian and, for kinds 1 and 2, ``W - H`` (the curvature the QP's linear term corrects for).
     """
     n = todo.shape[0]
     N = Ax_hv.shape[0]
@@ -252,11 +321,12 @@ def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, 
                 W[r, p, q] = H[p, q] + C[p, q]
         if positive_definite(W[r]):
             kind[r] = 1
-            for p in range(nx):
-                for q in range(nx):
-                    Cw[r, p, q] = W[r, p, q] - H[p, q]
-        else:
+        else:               # not positive definite: as much of C as keeps the eigenvalues at the floor
             kind[r] = 2
+            convexified(H, C, convex_curvature(hess, mu[b:b + 1], RaX, T)[0], floor, W[r])
+        for p in range(nx):
+            for q in range(nx):
+                Cw[r, p, q] = W[r, p, q] - H[p, q]
     return done, go, kind, W, Cw
 
 

@@ -22,7 +22,7 @@ from numba import njit
 from pipeline.hv.arx import recursion
 from pipeline.hv.spacing import error as spacing_error
 
-_recursion = njit(cache=True)(recursion)     # the one recursion of eq. (3), compiled for _prepare
+arx_recursion = njit(cache=True)(recursion)     # the one recursion of eq. (3), compiled for prepare_vectors
 _spacing_error = njit(cache=True)(spacing_error)
 
 
@@ -122,25 +122,6 @@ class PredictionStart:
             m = m.with_spacing(e)
         return m
 
-    def prepare_compiled(self, m):
-        """:meth:`prepare` in one compiled call (the QP engine's compiled path): the same numbers."""
-        hist, obs = self.history, self.observer
-        if hist is None and obs is None:
-            return m
-        sp = self.spacing
-        vector, measured, e, states = _prepare(
-            m.vector, m.n_av, hist.e if hist is not None else _NONE, obs.states if obs is not None else _NONE,
-            np.asarray(self.arx.c, dtype=float), np.asarray(self.arx.b, dtype=float),
-            np.asarray(sp.s, dtype=float) if sp is not None else _NONE4, float(sp.g0) if sp is not None else 0.0,
-            float(sp.h) if sp is not None else 0.0, hist is not None, obs is not None)
-        out = m._copy(vector)
-        if obs is not None:
-            obs.states = states
-            out._measured = measured
-        if hist is not None:
-            hist.e = e
-        return out
-
     def one_step(self, vh, vl, e=None):
         """One step of eq. (3) from measured velocities: ``vh`` (..., 5) = ``v^H_k..v^H_{k-4}``, ``vl`` (..., 4),
         and with a spacing model ``e`` (..., 5) = ``e_k..e_{k-4}``: the model's ``v^H_k``."""
@@ -152,11 +133,8 @@ class PredictionStart:
                          [e[..., 1], e[..., 2], e[..., 3], e[..., 4]])
 
 
-_NONE, _NONE4 = np.zeros((0, 5)), np.zeros(4)
-
-
 @njit(cache=True)
-def _prepare(vector, n_av, e, states, c, b, s, g0, h, spacing, observer):
+def prepare_vectors(vector, n_av, e, states, c, b, s, g0, h, spacing, observer):
     """:meth:`PredictionStart.prepare` on the measurement vectors (B, nm): ``(vector, measured, e, states)``, the
     prediction's measurement vectors (the observer's states for ``vh_hist``, then the spacing errors and a 1), the
     measured HV velocities, the spacing-error history and the observer's states (:class:`SpacingHistory`,
@@ -179,9 +157,9 @@ def _prepare(vector, n_av, e, states, c, b, s, g0, h, spacing, observer):
             vl = (vector[r, vh0 + 5], vector[r, vh0 + 6], vector[r, vh0 + 7], vector[r, vh0 + 8])
             if spacing:
                 ep = (e_new[r, 1], e_new[r, 2], e_new[r, 3], e_new[r, 4])
-                v = _recursion(c, b, vh, vl, s, ep)
+                v = arx_recursion(c, b, vh, vl, s, ep)
             else:
-                v = _recursion(c, b, vh, vl)
+                v = arx_recursion(c, b, vh, vl)
             new_states[r, 0] = v
             for i in range(4):
                 new_states[r, i + 1] = states[r, i]

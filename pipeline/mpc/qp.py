@@ -55,10 +55,11 @@ from pipeline.mpc.linearise import (
     sqp_prepare,
 )
 from pipeline.mpc.observer import PredictionStart
-from pipeline.mpc.sqp import conditioned_bounds, gp_advance, gp_first, plain_step, step_tail, step_terms
+from pipeline.mpc.sqp import conditioned_bounds, gp_first, gp_fused, plain_fused, step_tail, step_terms
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
 LINE_SEARCH = 12   # halvings of an SQP step at most
+_NO5 = np.zeros((0, 5))
 
 
 
@@ -122,14 +123,37 @@ class QPController:
         self._reference = None
         # DAQP called from compiled code (pipeline.mpc.daqp_c) where it can be, else through daqp.Model
         self.compiled = daqp_c.available()[0] if compiled is None else bool(compiled) and daqp_c.available()[0]
-        if self.compiled and kind == "gp":
-            self._gp_args = (self._Zs, self._w, float(gp.mean_constant), P.RaX, self._Ax_hv, float(settings.T),
-                             self._gw)
-            self._prob_args = (P.H, P.Ax, P.sense, int(P.hv.start), int(P.soft.start), float(settings.slack_l1),
-                               float(settings.slack_l2))
+        if self.compiled:     # the compiled step's constant arguments (_solve_compiled)
+            self._compiled_args(gp)
         self._ws = None
         self._no_plan = np.zeros((0, self.problem.nx))
         self.reset(1)
+
+    def _compiled_args(self, gp):
+        P, s = self.problem, self.s
+        arx, sp = self._start.arx, self.spacing
+        self._c = np.asarray(arx.c, dtype=float) if arx is not None else np.zeros(4)
+        self._b = np.asarray(arx.b, dtype=float) if arx is not None else np.zeros(4)
+        self._s4 = np.asarray(sp.s, dtype=float) if sp is not None else np.zeros(4)
+        self._terms = (P.WmR, P.nx, P.nfo, P.lo0, P.hi0)
+        self._A3 = P.Ax[None]
+        if self.kind != "gp":
+            return
+        self._gp_args = (self._Zs, self._w, float(gp.mean_constant), P.RaX, self._Ax_hv, float(s.T), self._gw)
+        self._prob_args = (P.H, P.Ax, P.sense, int(P.hv.start), int(P.soft.start), float(s.slack_l1),
+                           float(s.slack_l2), 0.1 * P.h_min)
+        self._first_args = (P.shift, self._A, float(self._prior), float(P.z), float(s.delta + s.delta_ext),
+                            s.tightening == "std")
+        noise = float(gp.noise) if s.deviation_noise else 0.0
+        mg, N = self._margins, s.N
+        if mg is None:
+            C, rho_j, first, rho_N, z_p = np.zeros((N, N)), np.zeros(N), 0, 0.0, 0.0
+        else:
+            C, rho_j, first, rho_N, z_p = mg.C, mg.rho_j, mg.first, float(mg.rho_N), mg.z_p
+        self._corr_args = (bool(s.correlated), bool(s.residual_measured), s.prediction_start == "arx", self._ls, noise,
+                           noise, C, rho_j, int(first), bool(s.residual_measured), bool(s.residual_tail), rho_N,
+                           float(1.0 - s.residual_rho) if mg is not None else 1.0, float(z_p),
+                           float(s.delta + s.delta_ext))
 
     # -- rollouts ------------------------------------------------------------
     def reset(self, batch):
@@ -141,15 +165,25 @@ class QPController:
             P = self.problem
             self._ws = daqp_c.Workspaces(self.batch, P.nx, P.nx + P.ng, DAQP_SETTINGS, 0.5 / self.s.slack_l2,
                                          self.s.slack_l1)
+            B, nb, N = self.batch, P.nfo - P.nx, self.s.N
+            # the compiled step's buffers: f, offs, aM, lo, hi; the GP-MPC's rows, var_d, margin, base, shift, z_now
+            self._bufs = (np.empty((B, P.nx)), np.empty((B, nb)), np.empty((B, P.WmR.shape[1] - P.nfo)),
+                          np.empty((B, nb)), np.empty((B, nb)))
+            if self.kind == "gp":
+                self._gbufs = (np.repeat(P.Ax[None], B, axis=0), np.empty((B, N)), np.empty((B, N)),
+                               np.empty((B, N)), np.zeros((B, N)), np.zeros(B))
+                self._sqp = (np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
+                             np.zeros((B, N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool), np.full(B, np.nan),
+                             np.arange(B))
         self._models = [None] * self.batch
         self._h_changed = [False] * self.batch
         self._A_buf = None          # (B, ng, nx): the GP-MPC's constraint rows, HV rows rewritten every QP
-        self._sqp = None            # the compiled SQP's per-rollout state
         self._prev = None
         self._plan_of = None
         self.effective = None       # the last step's measurements as the prediction uses them
         self.chance = None          # the last step's (margin, shift, z_now) of a correlated chance constraint
         self._start.reset(self.batch)
+        self._pre = None            # the compiled step's prediction-start arguments (its history, its observer)
 
     @property
     def plan(self):
@@ -191,26 +225,28 @@ class QPController:
         B = len(m)
         if B != self.batch:
             self.reset(B)
-        # the controller's own ARX states, the measured spacing errors
-        m = self._start.prepare_compiled(m) if self.compiled else self._start.prepare(m)
-        self.effective = m
         self._plan_of = self._prev
-        f, offs, self._aM, lo, hi = step_terms(m.vector, P.WmR, P.nx, P.nfo, P.lo0, P.hi0)
         x = np.empty((B, P.nx))
         status = np.empty(B, dtype=np.int64)
         iters = np.ones(B, dtype=np.int64)
-        if self.kind == "gp":
-            ok, margin, var_d = self._solve_gp(m, f, offs, lo, hi, x, status, iters)
-            A = self._A_buf
+        tail = None
+        if self.compiled:
+            m, ok, bad, tail, offs, lo, A, margin, var_d = self._solve_compiled(m, x, status, iters)
         else:
-            if self.compiled:
-                plain_step(self._ws.state, f, hi, lo, P.H, P.Ax, P.sense, x, status)
+            # the controller's own ARX states, the measured spacing errors
+            m = self._start.prepare(m)
+            f, offs, self._aM, lo, hi = step_terms(m.vector, P.WmR, P.nx, P.nfo, P.lo0, P.hi0)
+            if self.kind == "gp":
+                ok, margin, var_d = self._solve_gp(m, f, offs, lo, hi, x, status, iters)
+                A = self._A_buf
             else:
                 for b in range(B):
                     x[b], status[b], _ = self._qp(b, f[b], None, hi[b], lo[b])
-            ok, A, margin, var_d = status > 0, P.Ax[None], P.delta_margin, None
+                ok, A, margin, var_d = status > 0, P.Ax[None], P.delta_margin, None
+            bad = not ok.all()
+        self.effective = m
         success = np.ones(B, dtype=bool)
-        if not ok.all():
+        if bad:
             for b in np.flatnonzero(~ok):
                 ref = self._reference_controller()
                 ch = None if self.chance is None else tuple(c[b] for c in self.chance[:2])
@@ -222,13 +258,65 @@ class QPController:
                     self._ws.renew(b)
                 else:
                     self._models[b] = None
+            tail = None
         self._prev = x
         self._last = (m.vector, x, offs, var_d)
         # violation of the soft gap rows at the solution (the slacks of the CasADi formulation)
-        acc, slack_sum, slack_max, fallback, margin_1 = step_tail(x, A, lo, P.soft.start, P.nx, P.first, ok, margin)
+        if tail is None:
+            tail = step_tail(x, A, lo, P.soft.start, P.nx, P.first, ok, margin)
+        acc, slack_sum, slack_max, fallback, margin_1 = tail
         info = {"iterations": iters, "success": success, "fallback": fallback, "slack_sum": slack_sum,
                 "slack_max": slack_max, "margin_1": margin_1, "status": status}
         return acc, info
+
+    def _solve_compiled(self, m, x, status, iters):
+        """:meth:`solve`'s work up to the IPOPT fallbacks in one compiled call (:func:`pipeline.mpc.sqp.plain_fused`,
+        :func:`~pipeline.mpc.sqp.gp_fused`), the calls the ``daqp.Model`` path makes, in its order.
+
+        Returns ``(m, ok, bad, tail, offs, lo, A, margin, var_d)``: the measurements as the prediction uses
+        them, the rollouts solved and how many were not, :func:`~pipeline.mpc.sqp.step_tail`'s outputs, and what
+        a fallback needs to recompute them (the step's buffers, overwritten by the next step)."""
+        P, s, st = self.problem, self.s, self._start
+        B = len(m)
+        hist, obs = st.history, st.observer
+        if hist is None and obs is None:
+            vec = m.vector
+        else:
+            vec = np.empty((B, m.vector.shape[1] + (6 if hist is not None else 0)))
+        if obs is not None:
+            measured = np.empty((B, 5))
+        elif self.kind == "gp" and s.residual_measured:
+            measured = np.ascontiguousarray(m.measured)
+        else:
+            measured = _NO5
+        sp = self.spacing
+        if self._pre is None:       # the same arrays until the next reset (the compiled step updates them in place)
+            self._pre = (m.n_av, hist.e if hist is not None else _NO5, obs.states if obs is not None else _NO5,
+                         self._c, self._b, self._s4, float(sp.g0) if sp is not None else 0.0,
+                         float(sp.h) if sp is not None else 0.0, hist is not None, obs is not None)
+            if self.kind == "gp":
+                self._corr = self._corr_args + (2 * m.n_av + 1, 2 * m.n_av + 10 + m.n_ref, sp is not None)
+        pre = self._pre
+        ok = np.empty(B, dtype=bool)
+        outs = (np.empty((B, len(P.first))), np.empty(B), np.empty(B), np.empty(B, dtype=bool), np.empty(B))
+        bufs = self._bufs
+        if self.kind == "gp":
+            prev = self._prev if self._prev is not None else self._no_plan
+            bad = gp_fused(self._ws.state, self._sqp, m.vector, vec, measured, pre, self._terms, bufs, self._gbufs,
+                           prev, self._first_args, self._gp_args, self._prob_args, self._corr, P.first, x, status,
+                           iters, ok, outs, s.qp_max_iter, s.qp_tol, self._tol_r, LINE_SEARCH)
+            A, var_d, margin, _, shift, z = self._gbufs
+            if self._corr_args[0]:
+                self.chance = (margin, shift, z if s.residual_measured else None)
+        else:
+            bad = plain_fused(self._ws.state, m.vector, vec, measured, pre, self._terms, bufs, P.H, P.Ax, self._A3,
+                              P.sense, P.soft.start, P.first, P.delta_margin, x, status, ok, outs)
+            A, margin, var_d = self._A3, P.delta_margin, None
+        if vec is not m.vector:
+            m = m._copy(vec)
+            if obs is not None:
+                m._measured = measured
+        return m, ok, bad, outs, bufs[1], bufs[3], A, margin, var_d
 
     def _solve_gp(self, m, f, offs, lo, hi, x, status, iters):
         """The GP-MPC's QPs (module doc); fills ``x``, ``status``, ``iters``; ``(ok, margin, var_d)``."""
@@ -248,8 +336,6 @@ class QPController:
             margin, shift = self._margins(var_d, self.gp.noise, z_now)
             base = conditioned_bounds(lo, base, offs, margin, shift, hvb.start)
             self.chance = (margin, shift, z_now)
-        if self.compiled:
-            return self._advance(f, A, hi, lo, base, aM, x, status, iters, ax, grad, hess), margin, var_d
         lams = [None] * B
         for b in range(B):
             x[b], status[b], lams[b] = self._qp(b, f[b], A[b], hi[b], lo[b])
@@ -259,29 +345,6 @@ class QPController:
             lin = {"ax": ax, "grad": grad, "hess": hess, "curved": np.zeros(B, dtype=bool)}
             ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
         return ok, margin, var_d
-
-    def _advance(self, f, A, hi, lo, base, aM, x, status, iters, ax, grad, hess):
-        """The GP-MPC's QPs in compiled code (:func:`pipeline.mpc.sqp.gp_advance`): the algorithm of :meth:`_iterate`
-        and its numbers, the eigenvalue clips in Python between calls; the rollouts solved (``ok``)."""
-        P, s = self.problem, self.s
-        B = len(x)
-        if self._sqp is None:       # the per-rollout state, set at each rollout's first QP
-            self._sqp = (np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
-                         np.zeros((B, s.N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool), np.full(B, np.nan),
-                         np.empty((B, P.nx, P.nx)), np.arange(B))
-        stage, ok, done, mu, curved, full, phi_at, Wp, rollouts = self._sqp
-        ws = self._ws.state
-        stage[:] = 0
-        while True:
-            parked = gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo, base, aM, ax, grad,
-                                hess, curved, full, phi_at, Wp, self._gp_args, self._prob_args, s.qp_max_iter, s.qp_tol,
-                                self._tol_r, LINE_SEARCH)
-            if not parked:
-                break
-            rollouts = np.flatnonzero(stage == 2)
-            for b in rollouts:      # not positive definite: its eigenvalues below 0.1 h_min raised to it
-                Wp[b] = _clipped(Wp[b], P.h_min)
-        return ok & done if s.qp_max_iter > 1 else ok.copy()
 
     def predict_hv(self):
         """The HV position the last step predicts at stages 1..N and its standard deviation, each (B, N).
@@ -329,8 +392,9 @@ class QPController:
         solution with the QP's multipliers ``mu`` (:func:`pipeline.mpc.linearise.solved`): the step is
         solved when every HV row's exact value is the one the QP enforced (or both hold with room) and
         the stationarity residual vanishes, to ``qp_tol``.  Otherwise the mean is linearised again
-        there, its curvature weighted by ``mu`` added to the Hessian (the Lagrangian's) whenever that
-        keeps it positive definite, and the QP's step is taken as far as it decreases the exact-penalty
+        there, its curvature weighted by ``mu`` added to the Hessian (the Lagrangian's; where that is not
+        positive definite, as much of it as keeps the eigenvalues at ``0.1 h_min``:
+        :func:`pipeline.mpc.linearise.convexified`), and the QP's step is taken as far as it decreases the exact-penalty
         objective (:func:`pipeline.mpc.linearise.merit`: halving it up to ``LINE_SEARCH`` times), which keeps
         the iteration from cycling where the soft HV constraint switches between held and violated.
         An iteration is two compiled calls (:func:`~pipeline.mpc.linearise.sqp_prepare` before the QPs,
@@ -346,7 +410,7 @@ class QPController:
             done, go, kind, W, C = sqp_prepare(todo, x, aM, self._Zs, self._w, self.gp.mean_constant, P.RaX,
                                                self._Ax_hv, s.T, self._gw, A, P.hv.start, lo, base, mu, lin["ax"],
                                                lin["grad"], lin["hess"], lin["curved"], full, iters, s.qp_max_iter,
-                                               s.qp_tol, self._tol_r, P.H, P.nx)
+                                               s.qp_tol, self._tol_r, P.H, P.nx, 0.1 * P.h_min)
             done_all[todo[done]] = True
             rs = np.flatnonzero(go)
             if rs.size == 0:
@@ -356,10 +420,7 @@ class QPController:
             for i, (r, b) in enumerate(zip(rs, tg)):
                 if kind[r] == 0:     # no curvature: the problem's Hessian
                     xq[i], status[b], lam = self._qp(b, f[b], A[b], hi[b], lo[b])
-                else:
-                    if kind[r] == 2:   # not positive definite: its eigenvalues below 0.1 h_min raised to it
-                        W[r] = _clipped(W[r], P.h_min)
-                        C[r] = W[r] - P.H
+                else:                # H + C, or where that is not positive definite its convexification
                     xq[i], status[b], lam = self._qp(b, f[b] - C[r] @ x[b], A[b], hi[b], lo[b], W[r])
                 iters[b] += 1
                 if status[b] <= 0:
@@ -397,14 +458,6 @@ class QPController:
             model.update(f=f, A=A, bupper=hi, blower=lo)
         x, _, flag, info = model.solve()
         return x, flag, info["lam"]
-
-
-def _clipped(W, h_min):
-    """The symmetric ``W`` with its eigenvalues below ``0.1 h_min`` raised to it: the directions of positive
-    curvature keep their Newton step (a shift of the whole spectrum would shorten every step and make the
-    iteration linear)."""
-    lam, V = np.linalg.eigh(W)
-    return (V * np.maximum(lam, 0.1 * h_min)) @ V.T
 
 
 def _inverse_from_cholesky(L):

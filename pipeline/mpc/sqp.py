@@ -1,28 +1,28 @@
-"""A controller step's QPs in one compiled call: DAQP through :mod:`pipeline.mpc.daqp_c`, the GP-MPC's SQP around it.
+"""A controller step in one compiled call: DAQP through :mod:`pipeline.mpc.daqp_c`, the GP-MPC's SQP around it.
 
-:meth:`pipeline.mpc.qp.QPController.solve` computes the QP data of every rollout (the linear terms,
-the bounds, the GP-MPC's first linearisation) and then hands the QPs to this module:
+:meth:`pipeline.mpc.qp.QPController.solve` hands a step to :func:`plain_fused` (nominal, CSM) or
+:func:`gp_fused` (GP-MPC), which make the calls of its ``daqp.Model`` path in the same order:
 
+* the prediction's start and the step's QP data (:func:`step_terms`);
 * :func:`plain_step`: the nominal and CSM controllers, one QP per rollout;
-* :func:`gp_advance`: the GP-MPC, each rollout's first QP and then its SQP iterations (the algorithm of
-  :meth:`pipeline.mpc.qp.QPController._iterate`: :func:`~pipeline.mpc.linearise.sqp_prepare`, a QP,
-  :func:`~pipeline.mpc.linearise.line_search`), rollout by rollout.  A rollout's numbers never depend
-  on the other rollouts', so solving them one after the other gives the lockstep loop's numbers.
+* for the GP-MPC the first linearisation (:func:`gp_first`), a correlated chance constraint's margins
+  (:func:`conditioned_bounds`), then :func:`gp_advance`: each rollout's first QP and its SQP iterations
+  (the algorithm of :meth:`pipeline.mpc.qp.QPController._iterate`: :func:`~pipeline.mpc.linearise.sqp_prepare`,
+  a QP, :func:`~pipeline.mpc.linearise.line_search`), rollout by rollout.  A rollout's numbers never
+  depend on the other rollouts', so solving them one after the other gives the lockstep loop's numbers;
+* the step's outputs (:func:`step_tail`).
 
-An iteration whose Lagrangian Hessian is not positive definite needs its eigenvalues clipped
-(``QPController._clipped``, numpy's ``eigh``); compiled code would not give numpy's last bits there,
-so :func:`gp_advance` parks such a rollout (``stage`` 2, the Hessian in ``Wp``), the caller clips it in
-Python and calls again with the parked rollouts, which go on from that QP.
-
-Rollout state, arrays indexed by rollout: ``stage`` 0 (first QP to solve), 1 (iterating), 2 (parked
-for a clipped Hessian), 3 (finished); ``ok`` every QP succeeded; ``done`` the step is solved.
+Rollout state, arrays indexed by rollout: ``stage`` 0 (first QP to solve), 1 (iterating), 3 (finished);
+``ok`` every QP succeeded; ``done`` the step is solved.
 """
 
 import numpy as np
 from numba import njit
 
+from pipeline.mpc.chance import margin_loop
 from pipeline.mpc.daqp_c import CBLAS_COL_MAJOR, CBLAS_TRANS, cblas_dgemv, qp
-from pipeline.mpc.linearise import first_qp, line_search, rows_times, soft_violation, sqp_prepare
+from pipeline.mpc.linearise import first_qp, line_search, measured_deviation, rows_times, soft_violation, sqp_prepare
+from pipeline.mpc.observer import arx_recursion, prepare_vectors
 
 
 @njit(cache=True)
@@ -50,17 +50,16 @@ def _multipliers(lam, hvb0, mu):
 
 @njit(cache=True)
 def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo, base, aM, lin_ax, lin_grad,
-               lin_hess, curved, full, phi_at, Wp, gp, prob, max_iter, tol, tol_r, halvings):
-    """Advance each rollout of ``rollouts`` until it is finished or parked (module doc).
+               lin_hess, curved, full, phi_at, gp, prob, max_iter, tol, tol_r, halvings):
+    """Advance each rollout of ``rollouts`` until it is finished (module doc).
 
     ``gp`` = ``(Zs, w, c, RaX, Ax_hv, T, gw)`` (the GP in lengthscale units and the HV rows, as in
     :mod:`pipeline.mpc.linearise`); ``prob`` = ``(H, Ax, sense, hv0, soft0, l1, l2)``.  ``A``, ``lo``
     hold the first QP's linearised HV rows and bounds and ``lin_*`` its linearisation point; they are
-    rewritten as the SQP goes.  A parked rollout's ``Wp[b]`` must be clipped before the next call.
-    Returns the number of rollouts parked.
+    rewritten as the SQP goes.
     """
     Zs, w, c, RaX, Ax_hv, T, gw = gp
-    H, Ax, sense, hv0, soft0, l1, l2 = prob
+    H, Ax, sense, hv0, soft0, l1, l2, floor = prob
     nx = x.shape[1]
     hvb0 = nx + hv0
     lams, xs = ws[9], ws[8]
@@ -68,7 +67,6 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
     fb = np.empty(nx)
     Cx = np.empty(nx)
     xq = np.empty((1, nx))
-    parked = 0
     for b in rollouts:
         one[0] = b
         if stage[b] == 0:
@@ -81,32 +79,22 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
                 stage[b] = 3
                 continue
             stage[b] = 1
-        while stage[b] == 1 or stage[b] == 2:
-            if stage[b] == 1:
-                solved, go, kind, W, C = sqp_prepare(one, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu,
-                                                     lin_ax, lin_grad, lin_hess, curved, full, iters, max_iter, tol,
-                                                     tol_r, H, nx)
-                if solved[0]:
-                    done[b] = True
-                if not go[0]:
-                    stage[b] = 3
-                    break
-                if kind[0] == 2:            # not positive definite: the caller clips its eigenvalues
-                    Wp[b, :, :] = W[0]
-                    stage[b] = 2
-                    parked += 1
-                    break
-                k, Wb, Cb = kind[0], W[0], C[0]
-            else:                           # parked, now clipped
-                k, Wb = 2, Wp[b]
-                Cb = Wb - H
-            if k == 0:                      # no curvature: the problem's Hessian
+        while stage[b] == 1:
+            solved, go, kind, W, C = sqp_prepare(one, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu,
+                                                 lin_ax, lin_grad, lin_hess, curved, full, iters, max_iter, tol,
+                                                 tol_r, H, nx, floor)
+            if solved[0]:
+                done[b] = True
+            if not go[0]:
+                stage[b] = 3
+                break
+            if kind[0] == 0:                # no curvature: the problem's Hessian
                 flag = qp(ws, b, f[b], A[b], True, hi[b], lo[b], H, False, H, sense)
             else:
-                _matvec(Cb, x[b], Cx)
+                _matvec(C[0], x[b], Cx)
                 for q in range(nx):
                     fb[q] = f[b, q] - Cx[q]
-                flag = qp(ws, b, fb, A[b], True, hi[b], lo[b], Wb, True, H, sense)
+                flag = qp(ws, b, fb, A[b], True, hi[b], lo[b], W[0], True, H, sense)
             status[b] = flag
             xq[0, :] = xs[b]
             iters[b] += 1
@@ -116,7 +104,6 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
             line_search(one, x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1,
                         l2, halvings)
             stage[b] = 1 if ok[b] else 3
-    return parked
 
 
 @njit(cache=True)
@@ -184,3 +171,118 @@ def step_tail(x, A, lo, soft0, nx, first, ok, margin):
         fallback[b] = not ok[b]
         margin_1[b] = margin[b, 0] if margin.shape[0] == B else margin[0, 0]
     return acc, slack_sum, slack_max, fallback, margin_1
+
+
+# -- a whole controller step in one compiled call ------------------------------------------------------------
+# QPController.solve's compiled path: the calls above in the order solve makes them, with the arrays that
+# outlive the step passed in (numba returns a new array slowly: a few microseconds each, more than the work
+# of most of these calls).  Each piece is the function the daqp.Model path calls, so the numbers are the same.
+
+@njit(cache=True)
+def _front(mv, vec, measured, pre, terms, bufs):
+    """The prediction's start (``PredictionStart.prepare``'s numbers, :func:`pipeline.mpc.observer.prepare_vectors`)
+    into ``vec`` and ``measured`` (the spacing history and observer states updated in place), then :func:`step_terms`
+    into ``bufs``' five arrays."""
+    n_av, e, states, c, bb, s, g0, h, spacing, observer = pre
+    if spacing or observer:
+        out, meas, e_new, new_states = prepare_vectors(mv, n_av, e, states, c, bb, s, g0, h, spacing, observer)
+        vec[:, :] = out
+        if observer:
+            measured[:, :] = meas
+            states[:, :] = new_states
+        if spacing:
+            e[:, :] = e_new
+    WmR, nx, nfo, lo0, hi0 = terms
+    f, offs, aM, lo, hi = step_terms(vec, WmR, nx, nfo, lo0, hi0)
+    bufs[0][:, :] = f
+    bufs[1][:, :] = offs
+    bufs[2][:, :] = aM
+    bufs[3][:, :] = lo
+    bufs[4][:, :] = hi
+
+
+@njit(cache=True)
+def _tail_into(x, A, lo, soft0, nx, first, ok, margin, outs):
+    acc, slack_sum, slack_max, fallback, margin_1 = step_tail(x, A, lo, soft0, nx, first, ok, margin)
+    outs[0][:, :] = acc
+    outs[1][:] = slack_sum
+    outs[2][:] = slack_max
+    outs[3][:] = fallback
+    outs[4][:] = margin_1
+
+
+@njit(cache=True)
+def plain_fused(ws, mv, vec, measured, pre, terms, bufs, H, Ax, A3, sense, soft0, first, margin, x, status, ok, outs):
+    """A nominal or CSM step: the prediction's start, :func:`step_terms`, :func:`plain_step`, :func:`step_tail`; the
+    number of rollouts whose QP failed."""
+    _front(mv, vec, measured, pre, terms, bufs)
+    f, lo, hi = bufs[0], bufs[3], bufs[4]
+    plain_step(ws, f, hi, lo, H, Ax, sense, x, status)
+    bad = 0
+    for b in range(x.shape[0]):
+        ok[b] = status[b] > 0
+        bad += not ok[b]
+    _tail_into(x, A3, lo, soft0, x.shape[1], first, ok, margin, outs)
+    return bad
+
+
+@njit(cache=True)
+def gp_fused(ws, state, mv, vec, measured, pre, terms, bufs, gbufs, prev, fst, gp, prob, corr, first, x, status,
+             iters, okv, outs, max_iter, tol, tol_r, halvings):
+    """A GP-MPC step (``QPController._solve_gp`` and ``_advance`` in one call): the prediction's start,
+    :func:`step_terms`, :func:`gp_first`, for a correlated chance constraint the measured deviation, the
+    margins (:func:`pipeline.mpc.chance.margin_loop`) and :func:`conditioned_bounds`, then :func:`gp_advance`
+    and :func:`step_tail`; the number of rollouts not solved.
+
+    ``gbufs`` = ``(A, var_d, margin, base, shift, z_now)`` receive the step's rows and chance-constraint
+    terms; ``corr`` = ``(correlated, measured_z, arx_start, ls, noise_z, noise_m, C, rho_j, first, conditional,
+    tail, rho_N, one_minus_rho, z_p, dd, vh0, e0, spacing)``.
+    """
+    _front(mv, vec, measured, pre, terms, bufs)
+    f, offs, aM, lo, hi = bufs
+    A, var_b, margin_b, base_b, shift_b, z_b = gbufs
+    Zs, w, c, RaX, Ax_hv, T, gw = gp
+    H, Ax, sense, hv0, soft0, l1, l2, floor = prob
+    shift_idx, A2, prior, zq, dd0, std = fst
+    nx = x.shape[1]
+    ax, grad, hess, var_d, margin, base = gp_first(prev, shift_idx, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw,
+                                                   zq, dd0, std, A, lo, hv0, nx)
+    (correlated, measured_z, arx_start, ls, noise_z, noise_m, C, rho_j, first_stage, conditional, tail, rho_N,
+     one_minus_rho, z_p, dd, vh0, e0, spacing) = corr
+    B = x.shape[0]
+    if correlated:
+        z = np.zeros(B)
+        if measured_z:
+            model = np.empty(B)
+            for b in range(B):
+                if arx_start:
+                    model[b] = vec[b, vh0]
+                else:
+                    vh = (vec[b, vh0 + 1], vec[b, vh0 + 2], vec[b, vh0 + 3], vec[b, vh0 + 4])
+                    vl = (vec[b, vh0 + 5], vec[b, vh0 + 6], vec[b, vh0 + 7], vec[b, vh0 + 8])
+                    if spacing:
+                        ep = (vec[b, e0 + 1], vec[b, e0 + 2], vec[b, e0 + 3], vec[b, e0 + 4])
+                        model[b] = arx_recursion(pre[3], pre[4], vh, vl, pre[5], ep)
+                    else:
+                        model[b] = arx_recursion(pre[3], pre[4], vh, vl)
+            z = measured_deviation(np.ascontiguousarray(measured[:, 0]), model,
+                                   np.ascontiguousarray(vec[:, vh0 + 1]), np.ascontiguousarray(vec[:, vh0 + 5]), ls,
+                                   Zs, w, c, A2, prior, noise_z)
+            z_b[:] = z
+        margin, shift = margin_loop(var_d, noise_m, T, C, rho_j, first_stage, conditional, z, dd, z_p, tail, rho_N,
+                                 one_minus_rho)
+        base = conditioned_bounds(lo, base, offs, margin, shift, nx + hv0)
+        shift_b[:, :] = shift
+    var_b[:, :] = var_d
+    margin_b[:, :] = margin
+    base_b[:, :] = base
+    stage, ok, done, mu, curved, full, phi_at, rollouts = state
+    stage[:] = 0
+    gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo, base, aM, ax, grad, hess, curved,
+               full, phi_at, gp, prob, max_iter, tol, tol_r, halvings)
+    bad = 0
+    for b in range(B):
+        okv[b] = (ok[b] and done[b]) if max_iter > 1 else ok[b]
+        bad += not okv[b]
+    _tail_into(x, A, lo, soft0, nx, first, okv, margin, outs)
+    return bad

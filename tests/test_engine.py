@@ -305,14 +305,11 @@ def test_psd_part_is_the_eigen_projection():
     assert seen == {0, 1, 2}
 
 
-def test_convexified_hessian_raises_only_the_low_eigenvalues_in_the_metric_of_its_convex_part():
-    """``H + C+`` (each stage's semidefinite part) has no eigenvalue below ``H``'s least, and equals ``H + C`` bit for
-    bit where every stage is semidefinite; ``C+ - U U^T`` is the curvature; ``convexified`` leaves the generalised
-    eigenvalues of ``(W, H + C+)`` as they are but raises those below the floor to it (scipy's ``eigh`` of the
-    pencil as the reference), so the directions it does not need keep their curvature."""
-    from scipy.linalg import eigh
-
-    from pipeline.mpc.linearise import METRIC_FLOOR, convex_curvature, convexified, curvature, negative_directions
+def test_convexified_hessian_is_definite_and_leaves_convex_stages_alone():
+    """``H + convex_curvature`` has no eigenvalue below ``H``'s least (the stages' parts are semidefinite); where
+    every stage's Hessian is semidefinite it is :func:`curvature` bit for bit; ``convexified`` keeps the largest
+    fraction of the rest (to the bisection's resolution) that leaves every eigenvalue at the floor."""
+    from pipeline.mpc.linearise import convex_curvature, convexified, curvature
 
     s = Settings()
     P = Problem("gp", s, ARX, lengthscale=(3.0, 3.0))
@@ -322,22 +319,18 @@ def test_convexified_hessian_raises_only_the_low_eigenvalues_in_the_metric_of_it
     indefinite = M + np.swapaxes(M, 2, 3)
     C = curvature(indefinite, mu, P.RaX, s.T)[0]
     indefinite *= 10.0 * np.linalg.eigvalsh(P.H)[-1] / np.abs(np.linalg.eigvalsh(C)).max()
-    C = curvature(indefinite, mu, P.RaX, s.T)[0]
-    W = P.H + C
+    W = P.H + curvature(indefinite, mu, P.RaX, s.T)[0]
     assert np.linalg.eigvalsh(W)[0] < 0.0                       # the case the convexification is for
     Cp = convex_curvature(indefinite, mu, P.RaX, s.T)[0]
-    Wp = P.H + Cp
-    assert np.linalg.eigvalsh(Wp)[0] >= P.h_min * (1.0 - 1e-9)
-    U = negative_directions(indefinite[0], mu[0], P.RaX, s.T)
-    np.testing.assert_allclose(Cp - U @ U.T, C, atol=1e-9 * np.abs(C).max())
-    out = np.empty_like(W)
-    assert convexified(W, Wp, U, METRIC_FLOOR, out)
-    before, after = eigh(W, Wp, eigvals_only=True), eigh(out, Wp, eigvals_only=True)
-    assert (before < METRIC_FLOOR).sum() >= 1
-    np.testing.assert_allclose(after, np.sort(np.maximum(before, METRIC_FLOOR)), atol=1e-9)
+    assert np.linalg.eigvalsh(P.H + Cp)[0] >= P.h_min * (1.0 - 1e-9)
+    # as much of the negative curvature as keeps the eigenvalues at the floor or above
+    Wt, floor = np.empty_like(W), 0.1 * P.h_min
+    t = convexified(P.H, W - P.H, Cp, floor, Wt)
+    assert 0.0 < t < 1.0
+    assert np.linalg.eigvalsh(Wt)[0] >= floor * (1.0 - 1e-9)
+    assert np.linalg.eigvalsh(P.H + Cp + (t + 2.0**-8) * (W - P.H - Cp))[0] < floor   # the bisection's next step
     semidefinite = M @ np.swapaxes(M, 2, 3)
     np.testing.assert_array_equal(convex_curvature(semidefinite, mu, P.RaX, s.T), curvature(semidefinite, mu, P.RaX, s.T))
-    assert negative_directions(semidefinite[0], mu[0], P.RaX, s.T).shape[1] == 0
 
 
 def _curved_gp(scale=8.0, ls0=3.0, seed=0):

@@ -19,8 +19,6 @@ from numba import njit
 
 from pipeline.gp.kernels import se_gp, se_point
 
-METRIC_FLOOR = 0.01    # an indefinite Lagrangian Hessian's eigenvalues in the metric of H + C+ raised to this at least
-
 
 @njit(cache=True)
 def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, K):
@@ -235,140 +233,33 @@ def _curvature(hess, mu, RaX, T, convex):
 
 
 @njit(cache=True)
-def negative_directions(hess, mu, RaX, T):
-    """The stages' negative curvature as ``-U U^T``: ``U`` (nx, k), a column ``sqrt(T kappa_j |lam|) R_j v`` for each
-    negative eigenpair ``(lam, v)`` of a stage's 2x2 ``hess_j`` (``R_j`` its two columns of ``RaX``)."""
-    N = mu.shape[0]
-    nx = RaX.shape[0]
-    U = np.zeros((nx, 2 * N))
-    k = 0
-    kappa = 0.0
-    for j in range(N - 1, -1, -1):
-        kappa += mu[j]
-        if kappa == 0.0:
-            continue
-        s = T * kappa
-        a, d = hess[j, 0, 0], hess[j, 1, 1]
-        b = 0.5 * (hess[j, 0, 1] + hess[j, 1, 0])
-        m, h = 0.5 * (a + d), 0.5 * (a - d)
-        r = np.sqrt(h * h + b * b)
-        for lam in (m - r, m + r):
-            if lam >= 0.0:
-                continue
-            u0, u1 = b, lam - a
-            v0, v1 = lam - d, b
-            if v0 * v0 + v1 * v1 > u0 * u0 + u1 * u1:
-                u0, u1 = v0, v1
-            n2 = u0 * u0 + u1 * u1
-            if n2 == 0.0:          # a multiple of the identity: any basis
-                u0, u1, n2 = (1.0, 0.0, 1.0) if lam == m - r else (0.0, 1.0, 1.0)
-            g = np.sqrt(s * -lam / n2)
-            for p in range(nx):
-                U[p, k] = g * (RaX[p, 2 * j] * u0 + RaX[p, 2 * j + 1] * u1)
-            k += 1
-    return U[:, :k]
-
-
-@njit(cache=True)
-def _jacobi(G, Q):
-    """Cyclic Jacobi: the symmetric ``G`` (k, k) to its eigenvalues on the diagonal, ``Q`` its eigenvectors."""
-    k = G.shape[0]
-    for i in range(k):
-        for j in range(k):
-            Q[i, j] = 1.0 if i == j else 0.0
-    for sweep in range(60):
-        off = 0.0
-        scale = 0.0
-        for i in range(k):
-            scale += G[i, i] * G[i, i]
-            for j in range(i + 1, k):
-                off += G[i, j] * G[i, j]
-        if off <= 1e-30 * scale or off == 0.0:
-            return
-        for p in range(k - 1):
-            for q in range(p + 1, k):
-                if G[p, q] == 0.0:
-                    continue
-                theta = (G[q, q] - G[p, p]) / (2.0 * G[p, q])
-                t = (1.0 if theta >= 0.0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                c = 1.0 / np.sqrt(t * t + 1.0)
-                sn = t * c
-                for r in range(k):
-                    gp, gq = G[r, p], G[r, q]
-                    G[r, p], G[r, q] = c * gp - sn * gq, sn * gp + c * gq
-                for r in range(k):
-                    gp, gq = G[p, r], G[q, r]
-                    G[p, r], G[q, r] = c * gp - sn * gq, sn * gp + c * gq
-                for r in range(k):
-                    qp, qq = Q[r, p], Q[r, q]
-                    Q[r, p], Q[r, q] = c * qp - sn * qq, sn * qp + c * qq
-
-
-@njit(cache=True)
-def convexified(W, Wp, U, eps, out):
-    """The indefinite ``W = Wp - U U^T`` (``Wp`` positive definite) with its eigenvalues below ``eps`` in ``Wp``'s
-    metric raised to ``eps``, the rest of it kept: into ``out``; False if ``Wp`` is not positive definite.
-
-    With ``Wp = L L^T``, ``L^-1 W L^-T = I - B B^T`` (``B = L^-1 U``) has the eigenvalues ``1 - sigma_i`` on
-    ``B q_i`` (``sigma_i, q_i`` the eigenpairs of ``G = B^T B``, k x k: cyclic Jacobi) and 1 elsewhere, so raising
-    the low ones is ``out = W + sum_i max(0, sigma_i - 1 + eps) / sigma_i (U q_i)(U q_i)^T``: a rank-k correction
-    along the stages' negative-curvature directions only, where an eigen-decomposition of ``W`` itself would
-    touch every direction's arithmetic.  The generalised eigenvalues of ``(out, Wp)`` are those of ``(W, Wp)``
-    with the ones below ``eps`` raised to it (``tests/test_engine.py`` against scipy's)."""
-    n, k = U.shape
-    L = np.zeros((n, n))
-    for j in range(n):
-        dd = Wp[j, j]
-        for t in range(j):
-            dd -= L[j, t] * L[j, t]
-        if not dd > 0.0:
-            return False
-        L[j, j] = np.sqrt(dd)
-        for i in range(j + 1, n):
-            v = Wp[i, j]
-            for t in range(j):
-                v -= L[i, t] * L[j, t]
-            L[i, j] = v / L[j, j]
-    Y = np.empty((n, k))            # L^-1 U
-    for c in range(k):
-        for i in range(n):
-            v = U[i, c]
-            for t in range(i):
-                v -= L[i, t] * Y[t, c]
-            Y[i, c] = v / L[i, i]
-    G = np.empty((k, k))
-    for a in range(k):
-        for b in range(k):
-            v = 0.0
-            for i in range(n):
-                v += Y[i, a] * Y[i, b]
-            G[a, b] = v
-    Q = np.empty((k, k))
-    _jacobi(G, Q)
-    for p in range(n):
-        for q in range(n):
-            out[p, q] = W[p, q]
-    z = np.empty(n)
-    for i in range(k):
-        sigma = G[i, i]
-        delta = sigma - 1.0 + eps
-        if delta <= 0.0 or sigma <= 0.0:
-            continue
-        for p in range(n):
-            v = 0.0
-            for c in range(k):
-                v += U[p, c] * Q[c, i]
-            z[p] = v
-        f = delta / sigma
+def convexified(H, C, Cp, floor, W, halvings=8):
+    """A positive definite stand-in for the indefinite ``H + C``: ``W = H + Cp + t (C - Cp)`` with ``Cp`` the
+    stages' semidefinite parts (:func:`convex_curvature`) and ``t`` in [0, 1) the largest of a bisection
+    (``halvings`` steps) for which ``W - floor I`` is positive definite: as much of the negative curvature as
+    keeps every eigenvalue at ``floor`` or above (``t = 0``, ``H + Cp``, always does for ``floor`` below
+    ``H``'s least eigenvalue).  Fills ``W``; returns ``t``."""
+    n = H.shape[0]
+    lo, hi = 0.0, 1.0
+    for _ in range(halvings):
+        t = 0.5 * (lo + hi)
         for p in range(n):
             for q in range(n):
-                out[p, q] += f * z[p] * z[q]
-    return True
+                W[p, q] = H[p, q] + Cp[p, q] + t * (C[p, q] - Cp[p, q])
+            W[p, p] -= floor
+        if positive_definite(W):
+            lo = t
+        else:
+            hi = t
+    for p in range(n):
+        for q in range(n):
+            W[p, q] = H[p, q] + Cp[p, q] + lo * (C[p, q] - Cp[p, q])
+    return lo
 
 
 @njit(cache=True)
 def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_grad, lin_hess, curved, full,
-                iters, max_iter, tol, tol_r, H, nx):
+                iters, max_iter, tol, tol_r, H, nx, floor):
     """One SQP iteration up to its QPs, for the rollouts ``todo`` (:meth:`pipeline.mpc.qp.QPController._iterate`).
 
     For each rollout ``b`` of ``todo``: :func:`check` at its QP's solution ``x[b]`` (with ``full[b]``: the last
@@ -376,7 +267,7 @@ def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, 
     linearised there again: the HV rows of ``A[b]`` and their bounds in ``lo[b]`` are rewritten, the linearisation
     point goes into ``lin_*[b]`` and ``curved[b]``, and the Lagrangian's Hessian ``W = H + C`` (:func:`curvature`
     weighted by ``mu[b]``) is tested for positive definiteness; where it is not, ``W`` is its
-    :func:`convexified` stand-in (``W = H + C+ - U U^T``, :func:`convex_curvature`, :func:`negative_directions`).  Each rollout's arithmetic is the one of :func:`check` and
+    :func:`convexified` stand-in (``floor``: its least eigenvalue).  Each rollout's arithmetic is the one of :func:`check` and
     :func:`curvature` on that rollout alone.
 
     Returns
@@ -430,15 +321,9 @@ def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, 
                 W[r, p, q] = H[p, q] + C[p, q]
         if positive_definite(W[r]):
             kind[r] = 1
-        else:               # not positive definite: its low eigenvalues in the metric of H + C+ raised
+        else:               # not positive definite: as much of C as keeps the eigenvalues at the floor
             kind[r] = 2
-            Wp = H + convex_curvature(hess, mu[b:b + 1], RaX, T)[0]
-            Wc = np.empty((nx, nx))
-            if convexified(W[r], Wp, negative_directions(hess[0], mu[b], RaX, T), METRIC_FLOOR, Wc) and \
-                    positive_definite(Wc):
-                W[r, :, :] = Wc
-            else:           # not met in exact arithmetic (Wp >= H); H + C+ is positive definite
-                W[r, :, :] = Wp
+            convexified(H, C, convex_curvature(hess, mu[b:b + 1], RaX, T)[0], floor, W[r])
         for p in range(nx):
             for q in range(nx):
                 Cw[r, p, q] = W[r, p, q] - H[p, q]

@@ -141,7 +141,7 @@ class QPController:
             return
         self._gp_args = (self._Zs, self._w, float(gp.mean_constant), P.RaX, self._Ax_hv, float(s.T), self._gw)
         self._prob_args = (P.H, P.Ax, P.sense, int(P.hv.start), int(P.soft.start), float(s.slack_l1),
-                           float(s.slack_l2))
+                           float(s.slack_l2), 0.1 * P.h_min)
         self._first_args = (P.shift, self._A, float(self._prior), float(P.z), float(s.delta + s.delta_ext),
                             s.tightening == "std")
         noise = float(gp.noise) if s.deviation_noise else 0.0
@@ -393,7 +393,7 @@ class QPController:
         solved when every HV row's exact value is the one the QP enforced (or both hold with room) and
         the stationarity residual vanishes, to ``qp_tol``.  Otherwise the mean is linearised again
         there, its curvature weighted by ``mu`` added to the Hessian (the Lagrangian's; where that is not
-        positive definite, its low eigenvalues raised along the stages' negative-curvature directions:
+        positive definite, as much of it as keeps the eigenvalues at ``0.1 h_min``:
         :func:`pipeline.mpc.linearise.convexified`), and the QP's step is taken as far as it decreases the exact-penalty
         objective (:func:`pipeline.mpc.linearise.merit`: halving it up to ``LINE_SEARCH`` times), which keeps
         the iteration from cycling where the soft HV constraint switches between held and violated.
@@ -410,7 +410,7 @@ class QPController:
             done, go, kind, W, C = sqp_prepare(todo, x, aM, self._Zs, self._w, self.gp.mean_constant, P.RaX,
                                                self._Ax_hv, s.T, self._gw, A, P.hv.start, lo, base, mu, lin["ax"],
                                                lin["grad"], lin["hess"], lin["curved"], full, iters, s.qp_max_iter,
-                                               s.qp_tol, self._tol_r, P.H, P.nx)
+                                               s.qp_tol, self._tol_r, P.H, P.nx, 0.1 * P.h_min)
             done_all[todo[done]] = True
             rs = np.flatnonzero(go)
             if rs.size == 0:

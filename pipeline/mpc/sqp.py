@@ -59,7 +59,7 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
     rewritten as the SQP goes.
     """
     Zs, w, c, RaX, Ax_hv, T, gw = gp
-    H, Ax, sense, hv0, soft0, l1, l2 = prob
+    H, Ax, sense, hv0, soft0, l1, l2, floor = prob
     nx = x.shape[1]
     hvb0 = nx + hv0
     lams, xs = ws[9], ws[8]
@@ -82,7 +82,7 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
         while stage[b] == 1:
             solved, go, kind, W, C = sqp_prepare(one, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu,
                                                  lin_ax, lin_grad, lin_hess, curved, full, iters, max_iter, tol,
-                                                 tol_r, H, nx)
+                                                 tol_r, H, nx, floor)
             if solved[0]:
                 done[b] = True
             if not go[0]:
@@ -242,7 +242,7 @@ def gp_fused(ws, state, mv, vec, measured, pre, terms, bufs, gbufs, prev, fst, g
     f, offs, aM, lo, hi = bufs
     A, var_b, margin_b, base_b, shift_b, z_b = gbufs
     Zs, w, c, RaX, Ax_hv, T, gw = gp
-    H, Ax, sense, hv0, soft0, l1, l2 = prob
+    H, Ax, sense, hv0, soft0, l1, l2, floor = prob
     shift_idx, A2, prior, zq, dd0, std = fst
     nx = x.shape[1]
     ax, grad, hess, var_d, margin, base = gp_first(prev, shift_idx, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw,

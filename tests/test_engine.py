@@ -25,18 +25,23 @@ def recorded_loop(kind, scenario, gp, **kw):
     return ctrl, rec
 
 
-@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
-@pytest.mark.parametrize("kind", ["nominal", "gp", "csm"])
-def test_qp_controls_equal_ipopt_on_the_recorded_states(kind, scenario):
-    gp = make_gp()
-    _, rec = recorded_loop(kind, scenario, gp)
+def ipopt_control_difference(kind, gp, rec):
+    """The largest |first controls - IPOPT's| over a recorded loop, IPOPT solving each step from its states and plan."""
     ipopt = Controller(kind, Settings(solver="ipopt"), arx=ARX, gp=gp)
     diffs = []
     for m, plan, acc in zip(rec["measurements"], rec["plans"], rec["acc"]):
         x, ok = ipopt.solve_from(m, plan)
         assert ok
         diffs.append(np.max(np.abs(x[[0, 10]] - acc)))
-    assert max(diffs) <= CONTROL_TOL
+    return max(diffs)
+
+
+@pytest.mark.parametrize("scenario", sorted(SCENARIOS))
+@pytest.mark.parametrize("kind", ["nominal", "gp", "csm"])
+def test_qp_controls_equal_ipopt_on_the_recorded_states(kind, scenario):
+    gp = make_gp()
+    _, rec = recorded_loop(kind, scenario, gp)
+    assert ipopt_control_difference(kind, gp, rec) <= CONTROL_TOL
     assert rec["fallback"].sum() == 0
     if kind == "gp" and scenario == "braking":
         # the HV constraint binds on part of the run, so the linearisation was iterated there
@@ -370,10 +375,4 @@ def test_sqp_through_indefinite_hessians_reaches_the_ipopt_controls(monkeypatch)
     assert np.bincount(kinds, minlength=3)[2] >= 5 and rec["fallback"].sum() == 0
     for key in ("acc", "iterations", "vh"):
         np.testing.assert_array_equal(loops[True][key], rec[key])
-    ipopt = Controller("gp", Settings(solver="ipopt"), arx=ARX, gp=gp)
-    diffs = []
-    for m, plan, acc in zip(rec["measurements"], rec["plans"], rec["acc"]):
-        x, ok = ipopt.solve_from(m, plan)
-        assert ok
-        diffs.append(np.max(np.abs(x[[0, 10]] - acc)))
-    assert max(diffs) <= CONTROL_TOL
+    assert ipopt_control_difference("gp", gp, rec) <= CONTROL_TOL

@@ -267,8 +267,8 @@ def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, 
     linearised there again: the HV rows of ``A[b]`` and their bounds in ``lo[b]`` are rewritten, the linearisation
     point goes into ``lin_*[b]`` and ``curved[b]``, and the Lagrangian's Hessian ``W = H + C`` (:func:`curvature`
     weighted by ``mu[b]``) is tested for positive definiteness; where it is not, ``W`` is its
-    :func:`convexified` stand-in (``floor``: its least eigenvalue).  Each rollout's arithmetic is the one of :func:`check` and
-    :func:`curvature` on that rollout alone.
+    :func:`convexified` stand-in (``floor``: its least eigenvalue).  Each rollout's arithmetic is the one of
+    :func:`check` and :func:`curvature` on that rollout alone.
 
     Returns
     -------

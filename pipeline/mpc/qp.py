@@ -147,13 +147,12 @@ class QPController:
         noise = float(gp.noise) if s.deviation_noise else 0.0
         mg, N = self._margins, s.N
         if mg is None:
-            C, rho_j, first, rho_N, z_p = np.zeros((N, N)), np.zeros(N), 0, 0.0, 0.0
-        else:
-            C, rho_j, first, rho_N, z_p = mg.C, mg.rho_j, mg.first, float(mg.rho_N), mg.z_p
+            C, rho_j, first, rho_N = np.zeros((N, N)), np.zeros(N), 0, 0.0
+        else:               # the margins' z_p is P.z and their dd delta + delta_ext: _first_args' (Margins(s, P.z))
+            C, rho_j, first, rho_N = mg.C, mg.rho_j, mg.first, float(mg.rho_N)
         self._corr_args = (bool(s.correlated), bool(s.residual_measured), s.prediction_start == "arx", self._ls, noise,
-                           noise, C, rho_j, int(first), bool(s.residual_measured), bool(s.residual_tail), rho_N,
-                           float(1.0 - s.residual_rho) if mg is not None else 1.0, float(z_p),
-                           float(s.delta + s.delta_ext))
+                           C, rho_j, int(first), bool(s.residual_tail), rho_N,
+                           float(1.0 - s.residual_rho) if mg is not None else 1.0)
 
     # -- rollouts ------------------------------------------------------------
     def reset(self, batch):
@@ -394,9 +393,10 @@ class QPController:
         the stationarity residual vanishes, to ``qp_tol``.  Otherwise the mean is linearised again
         there, its curvature weighted by ``mu`` added to the Hessian (the Lagrangian's; where that is not
         positive definite, as much of it as keeps the eigenvalues at ``0.1 h_min``:
-        :func:`pipeline.mpc.linearise.convexified`), and the QP's step is taken as far as it decreases the exact-penalty
-        objective (:func:`pipeline.mpc.linearise.merit`: halving it up to ``LINE_SEARCH`` times), which keeps
-        the iteration from cycling where the soft HV constraint switches between held and violated.
+        :func:`pipeline.mpc.linearise.convexified`), and the QP's step is taken as far as it decreases the
+        exact-penalty objective (:func:`pipeline.mpc.linearise.merit`: halving it up to ``LINE_SEARCH``
+        times), which keeps the iteration from cycling where the soft HV constraint switches between held
+        and violated.
         An iteration is two compiled calls (:func:`~pipeline.mpc.linearise.sqp_prepare` before the QPs,
         :func:`~pipeline.mpc.linearise.line_search` after them) around the rollouts' DAQP solves.
         """

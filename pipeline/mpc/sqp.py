@@ -235,8 +235,9 @@ def gp_fused(ws, state, mv, vec, measured, pre, terms, bufs, gbufs, prev, fst, g
     and :func:`step_tail`; the number of rollouts not solved.
 
     ``gbufs`` = ``(A, var_d, margin, base, shift, z_now)`` receive the step's rows and chance-constraint
-    terms; ``corr`` = ``(correlated, measured_z, arx_start, ls, noise_z, noise_m, C, rho_j, first, conditional,
-    tail, rho_N, one_minus_rho, z_p, dd, vh0, e0, spacing)``.
+    terms; ``corr`` = ``(correlated, measured_z, arx_start, ls, noise, C, rho_j, first, tail, rho_N,
+    one_minus_rho, vh0, e0, spacing)`` (``measured_z`` is also the margins' ``conditional``; their ``z_p`` and
+    ``dd`` are ``fst``'s).
     """
     _front(mv, vec, measured, pre, terms, bufs)
     f, offs, aM, lo, hi = bufs
@@ -247,8 +248,8 @@ def gp_fused(ws, state, mv, vec, measured, pre, terms, bufs, gbufs, prev, fst, g
     nx = x.shape[1]
     ax, grad, hess, var_d, margin, base = gp_first(prev, shift_idx, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw,
                                                    zq, dd0, std, A, lo, hv0, nx)
-    (correlated, measured_z, arx_start, ls, noise_z, noise_m, C, rho_j, first_stage, conditional, tail, rho_N,
-     one_minus_rho, z_p, dd, vh0, e0, spacing) = corr
+    (correlated, measured_z, arx_start, ls, noise, C, rho_j, first_stage, tail, rho_N, one_minus_rho, vh0, e0,
+     spacing) = corr
     B = x.shape[0]
     if correlated:
         z = np.zeros(B)
@@ -267,10 +268,10 @@ def gp_fused(ws, state, mv, vec, measured, pre, terms, bufs, gbufs, prev, fst, g
                         model[b] = arx_recursion(pre[3], pre[4], vh, vl)
             z = measured_deviation(np.ascontiguousarray(measured[:, 0]), model,
                                    np.ascontiguousarray(vec[:, vh0 + 1]), np.ascontiguousarray(vec[:, vh0 + 5]), ls,
-                                   Zs, w, c, A2, prior, noise_z)
+                                   Zs, w, c, A2, prior, noise)
             z_b[:] = z
-        margin, shift = margin_loop(var_d, noise_m, T, C, rho_j, first_stage, conditional, z, dd, z_p, tail, rho_N,
-                                 one_minus_rho)
+        margin, shift = margin_loop(var_d, noise, T, C, rho_j, first_stage, measured_z, z, dd0, zq, tail, rho_N,
+                                    one_minus_rho)
         base = conditioned_bounds(lo, base, offs, margin, shift, nx + hv0)
         shift_b[:, :] = shift
     var_b[:, :] = var_d

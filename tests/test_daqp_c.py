@@ -91,6 +91,41 @@ def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
         assert 0 < old["fallback"].sum() < old["fallback"].size
 
 
+class _OtherLayouts:
+    """A plant whose measurements come as a Fortran-ordered array every other step (what a caller may hand in)."""
+
+    def __init__(self, plant):
+        self.plant, self.k = plant, 0
+
+    def __getattr__(self, name):
+        return getattr(self.plant, name)
+
+    def measure(self, v_ref):
+        m = self.plant.measure(v_ref)
+        self.k += 1
+        if self.k % 2:
+            m.vector = np.asfortranarray(m.vector)
+        return m
+
+
+@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("gp", GP_AR1)], ids=["nominal", "gp_ar1"])
+def test_compiled_step_takes_measurements_in_any_memory_layout(kind, extra):
+    """The compiled step calls the overload it resolved at the first step (``sqp.resolved``), which reads its
+    arguments as the types it was compiled for; a batch whose measurements change memory layout from step to
+    step still gives the daqp.Model path's numbers bit for bit."""
+    ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
+    s = Settings(**extra)
+    p_av, p_h = initial_positions(2, 20.0)
+    recs = []
+    for compiled in (False, True):
+        plant = Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(5)), correlation=0.9)
+        recs.append(run(QPController(kind, s, arx=ARX, gp=ctrl_gp, compiled=compiled),
+                        _OtherLayouts(plant) if compiled else plant, SCENARIOS["braking"], 10.0, 0.1, s.N))
+    old, new = recs
+    for key in ("acc", "p_av", "ph", "iterations", "slack_sum", "margin", "status"):
+        np.testing.assert_array_equal(new[key], old[key], err_msg=key)
+
+
 def test_unavailable_path_is_refused_with_the_reason(monkeypatch):
     monkeypatch.setitem(daqp_c._STATE, "why", "daqp 9.9 installed")
     monkeypatch.delitem(daqp_c._STATE, "fns", raising=False)

@@ -55,11 +55,12 @@ from pipeline.mpc.linearise import (
     sqp_prepare,
 )
 from pipeline.mpc.observer import PredictionStart
-from pipeline.mpc.sqp import conditioned_bounds, gp_first, gp_fused, plain_fused, step_tail, step_terms
+from pipeline.mpc.sqp import conditioned_bounds, gp_first, gp_fused, plain_fused, resolved, step_tail, step_terms
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
 LINE_SEARCH = 12   # halvings of an SQP step at most
 _NO5 = np.zeros((0, 5))
+_F8 = np.dtype(np.float64)
 
 
 
@@ -183,6 +184,7 @@ class QPController:
         self.chance = None          # the last step's (margin, shift, z_now) of a correlated chance constraint
         self._start.reset(self.batch)
         self._pre = None            # the compiled step's prediction-start arguments (its history, its observer)
+        self._fused = None          # the compiled step's overload for this batch's argument types (sqp.resolved)
 
     @property
     def plan(self):
@@ -227,7 +229,8 @@ class QPController:
         self._plan_of = self._prev
         x = np.empty((B, P.nx))
         status = np.empty(B, dtype=np.int64)
-        iters = np.ones(B, dtype=np.int64)
+        iters = np.empty(B, dtype=np.int64)
+        iters.fill(1)               # (np.ones costs 2 us: 5 times np.empty and fill)
         tail = None
         if self.compiled:
             m, ok, bad, tail, offs, lo, A, margin, var_d = self._solve_compiled(m, x, status, iters)
@@ -244,7 +247,8 @@ class QPController:
                 ok, A, margin, var_d = status > 0, P.Ax[None], P.delta_margin, None
             bad = not ok.all()
         self.effective = m
-        success = np.ones(B, dtype=bool)
+        success = np.empty(B, dtype=bool)
+        success.fill(True)
         if bad:
             for b in np.flatnonzero(~ok):
                 ref = self._reference_controller()
@@ -276,16 +280,19 @@ class QPController:
         them, the rollouts solved and how many were not, :func:`~pipeline.mpc.sqp.step_tail`'s outputs, and what
         a fallback needs to recompute them (the step's buffers, overwritten by the next step)."""
         P, s, st = self.problem, self.s, self._start
-        B = len(m)
+        mv = m.vector
+        if not (mv.dtype is _F8 and mv.flags.c_contiguous):    # the types the step's overload was resolved for
+            mv = np.ascontiguousarray(mv, dtype=np.float64)
+        B = len(mv)
         hist, obs = st.history, st.observer
         if hist is None and obs is None:
-            vec = m.vector
+            vec = mv
         else:
-            vec = np.empty((B, m.vector.shape[1] + (6 if hist is not None else 0)))
+            vec = np.empty((B, mv.shape[1] + (6 if hist is not None else 0)))
         if obs is not None:
             measured = np.empty((B, 5))
         elif self.kind == "gp" and s.residual_measured:
-            measured = np.ascontiguousarray(m.measured)
+            measured = np.ascontiguousarray(m.measured, dtype=np.float64)
         else:
             measured = _NO5
         sp = self.spacing
@@ -301,15 +308,22 @@ class QPController:
         bufs = self._bufs
         if self.kind == "gp":
             prev = self._prev if self._prev is not None else self._no_plan
-            bad = gp_fused(self._ws.state, self._sqp, m.vector, vec, measured, pre, self._terms, bufs, self._gbufs,
-                           prev, self._first_args, self._gp_args, self._prob_args, self._corr, P.first, x, status,
-                           iters, ok, outs, s.qp_max_iter, s.qp_tol, self._tol_r, LINE_SEARCH)
+            args = (self._ws.state, self._sqp, mv, vec, measured, pre, self._terms, bufs, self._gbufs, prev,
+                    self._first_args, self._gp_args, self._prob_args, self._corr, P.first, x, status, iters, ok, outs,
+                    s.qp_max_iter, s.qp_tol, self._tol_r, LINE_SEARCH)
+            fused = gp_fused
+        else:
+            args = (self._ws.state, mv, vec, measured, pre, self._terms, bufs, P.H, P.Ax, self._A3, P.sense,
+                    P.soft.start, P.first, P.delta_margin, x, status, ok, outs)
+            fused = plain_fused
+        if self._fused is None:     # every argument keeps its type until the next reset (the guard on mv above)
+            self._fused = resolved(fused, args)
+        bad = self._fused(*args)
+        if self.kind == "gp":
             A, var_d, margin, _, shift, z = self._gbufs
             if self._corr_args[0]:
                 self.chance = (margin, shift, z if s.residual_measured else None)
         else:
-            bad = plain_fused(self._ws.state, m.vector, vec, measured, pre, self._terms, bufs, P.H, P.Ax, self._A3,
-                              P.sense, P.soft.start, P.first, P.delta_margin, x, status, ok, outs)
             A, margin, var_d = self._A3, P.delta_margin, None
         if vec is not m.vector:
             m = m._copy(vec)

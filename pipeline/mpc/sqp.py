@@ -178,6 +178,17 @@ def step_tail(x, A, lo, soft0, nx, first, ok, margin):
 # outlive the step passed in (numba returns a new array slowly: a few microseconds each, more than the work
 # of most of these calls).  Each piece is the function the daqp.Model path calls, so the numbers are the same.
 
+def resolved(dispatcher, args):
+    """The compiled overload of the numba ``dispatcher`` for the types of ``args`` (compiled or loaded from the cache
+    when missing), to call directly: a call through the dispatcher first types every argument and tuple member to
+    pick the overload, about 6 us of a :func:`gp_fused` call's 14 us of argument handling (102 of them).  The caller
+    keeps the arguments' types fixed (:meth:`pipeline.mpc.qp.QPController.reset` resolves it again)."""
+    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+    if sig not in dispatcher.overloads:
+        dispatcher.compile(sig)
+    return dispatcher.get_overload(sig)
+
+
 @njit(cache=True)
 def _front(mv, vec, measured, pre, terms, bufs):
     """The prediction's start (``PredictionStart.prepare``'s numbers, :func:`pipeline.mpc.observer.prepare_vectors`)

@@ -67,12 +67,9 @@ def test_qp_equals_daqp_model_bit_for_bit():
 FALLBACKS = {"qp_max_iter": 2, "qp_tol": 1e-30}
 
 
-@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("csm", {}), ("gp", {}), ("gp", GP_AR1), ("gp", FALLBACKS)],
-                         ids=["nominal", "csm", "gp", "gp_ar1", "gp_fallbacks"])
-def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
-    """A lockstep batch of closed loops (the Monte Carlo's case) with the compiled QPs equals the daqp.Model path
-    bit for bit: controls, iterations, slacks, margins, with the GP-MPC's SQP iterating on the way, and with
-    IPOPT fallbacks, after which a rollout's workspace is set up afresh."""
+def both_paths(kind, extra, rollouts, duration, wrap=lambda plant: plant):
+    """Closed loops of a lockstep batch of ``rollouts`` through the daqp.Model path and the compiled path (whose
+    plant is ``wrap(plant)``), braking, the same draws: ``(daqp.Model record, compiled record)``."""
     ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
     s = Settings(**extra)
     p_av, p_h = initial_positions(2, 20.0)
@@ -80,9 +77,18 @@ def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
     for compiled in (False, True):
         ctrl = QPController(kind, s, arx=ARX, gp=ctrl_gp, compiled=compiled)
         assert ctrl.compiled is compiled
-        recs.append(run(ctrl, Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(6)), correlation=0.9),
-                        SCENARIOS["braking"], 25.0, 0.1, s.N))
-    old, new = recs
+        plant = Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(rollouts)), correlation=0.9)
+        recs.append(run(ctrl, wrap(plant) if compiled else plant, SCENARIOS["braking"], duration, 0.1, s.N))
+    return recs
+
+
+@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("csm", {}), ("gp", {}), ("gp", GP_AR1), ("gp", FALLBACKS)],
+                         ids=["nominal", "csm", "gp", "gp_ar1", "gp_fallbacks"])
+def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
+    """A lockstep batch of closed loops (the Monte Carlo's case) with the compiled QPs equals the daqp.Model path
+    bit for bit: controls, iterations, slacks, margins, with the GP-MPC's SQP iterating on the way, and with
+    IPOPT fallbacks, after which a rollout's workspace is set up afresh."""
+    old, new = both_paths(kind, extra, 6, 25.0)
     for key in ("acc", "p_av", "ph", "iterations", "slack_sum", "margin", "status", "fallback"):
         np.testing.assert_array_equal(new[key], old[key], err_msg=key)
     if kind == "gp":        # the SQP iterated
@@ -113,15 +119,7 @@ def test_compiled_step_takes_measurements_in_any_memory_layout(kind, extra):
     """The compiled step calls the overload it resolved at the first step (``sqp.resolved``), which reads its
     arguments as the types it was compiled for; a batch whose measurements change memory layout from step to
     step still gives the daqp.Model path's numbers bit for bit."""
-    ctrl_gp, plant_gp = make_gp(), tabulate(make_exact_gp(), spacing=0.5)[0]
-    s = Settings(**extra)
-    p_av, p_h = initial_positions(2, 20.0)
-    recs = []
-    for compiled in (False, True):
-        plant = Plant(ARX, plant_gp, 0.1, p_av, p_h, rngs=rngs(range(5)), correlation=0.9)
-        recs.append(run(QPController(kind, s, arx=ARX, gp=ctrl_gp, compiled=compiled),
-                        _OtherLayouts(plant) if compiled else plant, SCENARIOS["braking"], 10.0, 0.1, s.N))
-    old, new = recs
+    old, new = both_paths(kind, extra, 5, 10.0, wrap=_OtherLayouts)
     for key in ("acc", "p_av", "ph", "iterations", "slack_sum", "margin", "status"):
         np.testing.assert_array_equal(new[key], old[key], err_msg=key)
 

@@ -18,6 +18,9 @@ def ft_csv(path):
 
 @pytest.mark.slow
 def test_csv_in_ft_per_s_reaches_identification(repo, tmp_path):
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    params["identify"].update(n_starts=1, max_nfev=30)   # that bob's run is identified, not how well the TF fits
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     src = ft_csv(tmp_path / "bob_run.csv")
     proc = cli(repo, "add-dataset", str(src), "--driver", "bob", "--scenario", "9", "--units", "ft/s",
                "--columns", "time=clock,v_leader=front_fps,v_follower=me_fps")

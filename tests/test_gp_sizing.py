@@ -26,7 +26,7 @@ MEASURE = textwrap.dedent("""
     rng = np.random.default_rng(0)
     X = rng.uniform(0, 30, (n, 2))
     y = np.sin(X[:, 0] / 3) + 0.1 * rng.standard_normal(n)
-    p = {"optimizer": "adam", "lr": 0.05, "iterations": 3, "tolerance": 0.0, "init": {},
+    p = {"optimizer": "adam", "lr": 0.05, "iterations": 3 if path == "cholesky" else 1, "tolerance": 0.0, "init": {},
          "max_cholesky_size": n if path == "cholesky" else 0}
     before = peak_rss_bytes()   # VmHWM: ru_maxrss would carry pytest's own peak across exec
     fit("exact", X, y, p, seed=0)
@@ -41,7 +41,9 @@ def test_memory_estimate_matches_the_allocation_of_a_real_evaluation(path, n):
     out = subprocess.run([sys.executable, "-c", MEASURE, str(n), path], capture_output=True, text=True, check=True,
                          cwd=REPO)
     m = json.loads(out.stdout.strip().splitlines()[-1])
-    measured = m["after"] - m["before"]            # peak growth over three optimiser steps of the real training
+    # peak growth over the real training's optimiser steps: three, one on the CG path (each of its evaluations
+    # holds the same buffers, and one takes 15 s)
+    measured = m["after"] - m["before"]
     estimated = sizing.training_bytes("exact", n, path=path) - sizing.PROCESS_BYTES
     # the estimate may be generous (it is for refusing what cannot fit), never short by more than a little.  Since the
     # exact GP's gradient is computed in closed form (pipeline/gp/marginal.py) training holds fewer N x N buffers than
@@ -100,9 +102,11 @@ def test_conjugate_gradients_give_dense_choleskys_fit():
     assert np.sqrt(np.mean((mc - md) ** 2)) < 0.1 * 0.5            # the two predictors, against the noise sd
     assert hc["noise"] == pytest.approx(hd["noise"], rel=0.03)
     assert hc["lengthscale"][0] == pytest.approx(hd["lengthscale"][0], rel=0.10)
-    # fixed probes: the same seed, the same model (a few steps show it: any randomness would show in the first)
-    short = {**p, "max_cholesky_size": 0, "iterations": 3}
-    first, again = (fit("exact", X, y, short, seed=0) for _ in range(2))
+    # fixed probes: the same seed, the same model.  One L-BFGS step (up to 20 evaluations) on a third of the rows
+    # shows it: probes drawn afresh would move the first evaluation already
+    short = {**p, "max_cholesky_size": 0, "iterations": 1}
+    first, again = (fit("exact", X[:500], y[:500], short, seed=0) for _ in range(2))
+    assert len(first.losses) > 1
     assert hyperparameters(again.model, again.likelihood) == hyperparameters(first.model, first.likelihood)
 
 

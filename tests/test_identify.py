@@ -145,7 +145,7 @@ def test_group_fits_in_worker_processes_equal_the_serial_fits_and_k_fold_leaves_
     from pipeline.stages.identify import fit_groups
 
     runs = five_drivers()
-    p = {"bounds": BOUNDS, "max_nfev": 60, "groups": {"n_starts": 1, "kfold_above": 4, "folds": 2}}
+    p = {"bounds": BOUNDS, "max_nfev": 20, "groups": {"n_starts": 1, "kfold_above": 4, "folds": 2}}   # equal, not good, fits
     serial = fit_groups(runs, HumanTF(**PAPER), HumanTF(**PAPER), 0.1, p, seed=0, pade_order=2)
     parallel = fit_groups(runs, HumanTF(**PAPER), HumanTF(**PAPER), 0.1, p, seed=0, pade_order=2, workers=2)
     assert parallel == serial                    # bit for bit, whatever order the workers finish in

@@ -31,7 +31,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import BadCoefficients
 
 from pipeline.hv.arx import ARX, ORDER, recursion
 from pipeline.hv.tf import HumanTF
@@ -110,6 +109,8 @@ class HumanModel:
         elif self.form == "command":
             s = tuple(k_g * x for x in arx.b)
         else:
+            from scipy.signal import BadCoefficients   # with python-control, only where a model is discretised
+
             with warnings.catch_warnings():   # scipy flags the zero leading numerator coefficient (Tz = 0)
                 warnings.simplefilter("ignore", BadCoefficients)
                 lag = HumanTF(K=k_g, Tz=0.0, gamma=self.tf.gamma, Tw=self.tf.Tw, Td=self.tf.Td).discretise(dt, pade_order)

@@ -4,11 +4,13 @@ The delay is replaced by a Pade approximant and the product is sampled with a
 zero-order hold, giving the ARX model of eq. (3).  Identification fits the
 parameters through the same map, so the fitted delay means the same thing in
 continuous and discrete time.
+
+``control`` (python-control, which imports scipy.signal and matplotlib's pyplot: about 2 s) is
+imported by the methods that use it, so that a stage which only reads a fitted model does not pay it.
 """
 
 from dataclasses import asdict, dataclass
 
-import control
 import numpy as np
 
 from pipeline.hv.arx import ARX, ORDER
@@ -53,10 +55,14 @@ class HumanTF:
 
     def rational(self):
         """The rational part of eq. (1) as a :class:`control.TransferFunction`."""
+        import control
+
         return control.tf([self.K * self.Tz, self.K], [self.Tw**2, 2.0 * self.gamma * self.Tw, 1.0])
 
     def pade_delay(self, order=2):
         """Pade approximant of :math:`e^{-T_d s}` as a transfer function."""
+        import control
+
         num, den = control.pade(self.Td, order)
         return control.tf(num, den)
 
@@ -80,6 +86,8 @@ class HumanTF:
         """
         if pade_order != 2:
             raise ValueError("eq. (3) is fourth order: it needs a second-order Pade approximant")
+        import control
+
         gd = control.sample_system(self.continuous(pade_order), dt, method="zoh")
         num = np.atleast_1d(np.squeeze(gd.num[0][0])).astype(float)
         den = np.atleast_1d(np.squeeze(gd.den[0][0])).astype(float)

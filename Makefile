@@ -13,9 +13,13 @@ export VIRTUAL_ENV := $(CURDIR)/$(VENV)
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	# CPU-only torch first, from its exact pin: a looser spec pulls a multi-GB CUDA build.
+	# CPU-only torch first, from its exact pin and with pip: a looser spec pulls a multi-GB CUDA build.
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -c constraints.txt -e '.[dev,bench]'
+	# The rest, at the versions of constraints.txt, with uv's pip interface: the same packages pip installs,
+	# bytecode compiled as pip does, in a third of the time (62 s against 180-225 s here with an empty uv
+	# cache). torch is already there at its pin, so uv downloads no other build of it.
+	$(BIN)/pip install --quiet uv==0.13.8
+	$(BIN)/uv pip install --quiet --python $(BIN)/python --compile-bytecode -c constraints.txt -e '.[dev,bench]'
 	touch $(STAMP)
 
 env: $(STAMP)

@@ -75,6 +75,38 @@ def test_free_run_equals_the_closed_loop_filter(form):
     np.testing.assert_allclose(ph, 100.0 + np.concatenate([[0.0], np.cumsum(0.5 * (vh[1:] + vh[:-1])) * DT]), atol=1e-8)
 
 
+def python_free_run(d, v, p, p0):
+    """The spacing model's free run as a plain Python loop over the samples (the reference of the compiled one)."""
+    vh, ph, hist, lead, err, pos = [], [], [0.0] * 4, [0.0] * 4, [0.0] * 4, p0
+    for k in range(len(v)):
+        y = recursion(d.arx.c, d.arx.b, hist, lead, d.s, err)
+        if k:
+            pos = pos + 0.5 * DT * (hist[0] + y)
+        vh.append(y)
+        ph.append(pos)
+        hist, lead = [y] + hist[:3], [v[k]] + lead[:3]
+        err = [(p[k] - pos) - d.g0 - d.h * y] + err[:3]
+    return np.array(vh), np.array(ph)
+
+
+def test_batched_free_runs_are_each_runs_python_loop_bit_for_bit():
+    # Batch.simulate: runs of different lengths x models side by side in one compiled call; each (run, model)
+    # equals the plain Python loop of that model on that run alone, to the last bit
+    models = [HumanModel(HumanTF(K=1.0, Tz=2.5 + i, gamma=1.2, Tw=1.8, Td=0.9), Spacing(k_g=0.1 * i, g0=6.0, h=1.5))
+              for i in range(3)]
+    traces = []
+    for j, n in enumerate((600, 450, 600)):
+        v, p = leader(j % 2 + 1, n=n, seed=j)
+        traces.append(GapTrace(v, p, v, p - 40.0 - j, None))
+    vh, ph = Batch(traces).simulate(models, DT)
+    for i, m in enumerate(models):
+        d = m.discretise(DT)
+        for j, tr in enumerate(traces):
+            ref_v, ref_p = python_free_run(d, tr.v_leader, tr.p_leader, tr.p_follower[0])
+            n = len(tr.v_leader)
+            assert vh[:n, j, i].tolist() == ref_v.tolist() and ph[:n, j, i].tolist() == ref_p.tolist()
+
+
 def test_the_spacing_model_holds_the_gap_the_velocity_model_loses():
     # Steady state: a gap-keeping driver settles at g0 + h v behind a constant-speed leader; eq. (1) with K < 1 drifts
     v = np.full(3000, 15.0)

@@ -45,15 +45,14 @@ def test_simulate_batch_is_simulate_bit_for_bit():
         np.testing.assert_allclose(sim, ref, rtol=0, atol=1e-10)
 
 
-def test_output_error_is_the_same_batched_or_not(monkeypatch):
-    from pipeline.hv import arx, identify
-
+def test_compiled_free_run_is_the_python_loop_bit_for_bit():
+    # the compiled loop (pipeline.hv.freerun) against ARX.simulate_python, the same recursion called from Python
+    # at each sample: equal floats, for one trace, many side by side, and traces of different lengths
+    arx = HumanTF(K=0.93, Tz=5.1, gamma=0.71, Tw=3.9, Td=0.47).discretise(0.1)
     rng = np.random.default_rng(3)
-    traces = [(rng.normal(10, 2, 300), rng.normal(10, 2, 300), rng.random(300) > 0.2) for _ in range(25)]
-    batched = identify.output_error(EQ11, traces, 0.1)
-    monkeypatch.setattr(arx, "BATCH_TRACES", 10**6)
-    looped = identify.output_error(EQ11, traces, 0.1)
-    assert all(np.array_equal(a, b) for a, b in zip(batched, looped))
+    us = [rng.normal(10, 3, n) for n in (1800, 1799, 2, 1800)] * 7
+    assert all(np.array_equal(arx.simulate(u), arx.simulate_python(u)) for u in us[:4])
+    assert all(np.array_equal(a, arx.simulate_python(u)) for a, u in zip(arx.simulate_many(us), us))
 
 
 def test_step_response_matches_continuous_model():

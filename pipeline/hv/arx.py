@@ -2,7 +2,8 @@
 
 This module holds the only implementation of the ARX recursion in the code
 base.  Identification, GP discrepancy data, the MPC prediction (with CasADi
-symbols) and the closed-loop plant all call :meth:`ARX.step`.
+symbols) and the closed-loop plant all call :func:`recursion` (through :meth:`ARX.step`,
+or compiled by numba: the free runs of :mod:`pipeline.hv.freerun`, the controller's filter).
 """
 
 from dataclasses import dataclass
@@ -10,10 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 
 ORDER = 4
-
-#: traces from which :meth:`ARX.simulate_many` simulates them side by side (measured: 5.6x faster at 270 traces
-#: of 1,800 samples, slower below about 20)
-BATCH_TRACES = 20
 
 
 def recursion(c, b, vh_past, vl_past, s=None, e_past=None):
@@ -102,7 +99,8 @@ class ARX:
         """Open-loop (free-run) simulation driven by the leader velocity.
 
         Histories before the first sample are zero, the paper's convention for
-        runs that start at rest.
+        runs that start at rest.  Without ``correction`` the loop is compiled
+        (:func:`pipeline.hv.freerun.columns`, the same floats as :meth:`simulate_python`).
 
         Parameters
         ----------
@@ -123,6 +121,12 @@ class ARX:
         >>> m.simulate([1.0, 1.0, 1.0]).tolist()
         [0.0, 0.5, 0.75]
         """
+        if correction is not None:
+            return self.simulate_python(v_leader, correction)
+        return self.simulate_batch([v_leader])[0]
+
+    def simulate_python(self, v_leader, correction=None):
+        """:meth:`simulate` as a Python loop over the samples, calling :meth:`step` (and ``correction``) at each."""
         u = np.asarray(v_leader, dtype=float).tolist()
         out = [0.0] * len(u)
         vh = [0.0] * ORDER
@@ -137,12 +141,11 @@ class ARX:
         return np.asarray(out)
 
     def simulate_batch(self, v_leaders):
-        """:meth:`simulate` of several traces at once (no correction), one array step per sample.
+        """:meth:`simulate` of several traces at once (no correction), compiled, one trace after the other.
 
-        Each trace runs the recursion of :meth:`step` in its own column (the shorter ones padded after their
-        end, which a causal recursion never reads back), with the same operations in the same order as
-        :meth:`simulate`: the same floats, bit for bit.  Faster from about 20 traces on (a k-fold
-        identification fit holds hundreds).
+        Each trace runs the recursion of :meth:`step` in its own column of a padded array
+        (:func:`pipeline.hv.freerun.columns`), with the same operations in the same order as
+        :meth:`simulate_python`: the same floats, bit for bit.
 
         Parameters
         ----------
@@ -160,24 +163,17 @@ class ARX:
         >>> [v.tolist() for v in m.simulate_batch([[1.0, 1.0, 1.0], [2.0]])]
         [[0.0, 0.5, 0.75], [0.0]]
         """
+        from pipeline.hv.freerun import columns
+
         lengths = [len(u) for u in v_leaders]
         u = np.zeros((max(lengths, default=0), len(lengths)))
         for j, trace in enumerate(v_leaders):
             u[:lengths[j], j] = trace
-        out = np.empty_like(u)
-        zero = np.zeros(len(lengths))
-        vh = [zero] * ORDER
-        vl = [zero] * ORDER
-        for k in range(len(u)):
-            yk = self.step(vh, vl)
-            out[k] = yk
-            vh = [yk, vh[0], vh[1], vh[2]]
-            vl = [u[k], vl[0], vl[1], vl[2]]
-        return [out[:n, j] for j, n in enumerate(lengths)]
+        out = columns(self.c, self.b, u)[0]
+        return [out[:n, j].copy() for j, n in enumerate(lengths)]
 
     def simulate_many(self, v_leaders):
-        """:meth:`simulate` of each trace: side by side (:meth:`simulate_batch`) from ``BATCH_TRACES`` traces on,
-        one by one below (the same floats either way).
+        """:meth:`simulate` of each trace (:meth:`simulate_batch`).
 
         Examples
         --------
@@ -185,9 +181,7 @@ class ARX:
         >>> [v.tolist() for v in m.simulate_many([[1.0, 1.0], [2.0]])]
         [[0.0, 0.5], [0.0]]
         """
-        if len(v_leaders) >= BATCH_TRACES:
-            return self.simulate_batch(v_leaders)
-        return [self.simulate(u) for u in v_leaders]
+        return self.simulate_batch(v_leaders)
 
     def to_dict(self):
         return {"c": list(self.c), "b": list(self.b)}

@@ -238,26 +238,21 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
     >>> v.tolist() == m.simulate([1.0, 1.0, 1.0]).tolist()
     True
     """
+    from pipeline.hv.freerun import columns
+
     vl = np.asarray(v_leader, dtype=float)
-    pl = np.asarray(p_leader, dtype=float)
-    c, b, s = ([np.asarray(x, dtype=float) for x in coef] for coef in (c, b, s))
-    zero = np.zeros(np.broadcast_shapes(vl.shape[1:], np.shape(c[0]), np.shape(s[0]), np.shape(g0)))
-    gain = any(np.any(x != 0.0) for x in s)
-    vh_hist = [zero] * ORDER
-    vl_hist = [zero] * ORDER
-    e_hist = [zero] * ORDER
-    p = zero + np.asarray(p_h0, dtype=float)
-    v_out = np.empty((len(vl),) + zero.shape)
-    p_out = np.empty_like(v_out)
-    half = 0.5 * dt
-    for k in range(len(vl)):
-        y = recursion(c, b, vh_hist, vl_hist, s, e_hist) if gain else recursion(c, b, vh_hist, vl_hist)
-        if k:
-            p = p + half * (vh_hist[0] + y)
-        v_out[k] = y
-        p_out[k] = p
-        vh_hist = [y, vh_hist[0], vh_hist[1], vh_hist[2]]
-        vl_hist = [vl[k], vl_hist[0], vl_hist[1], vl_hist[2]]
-        if gain:
-            e_hist = [error(pl[k] - p, y, g0, h), e_hist[0], e_hist[1], e_hist[2]]
-    return v_out, p_out
+    c, b, s = (np.asarray(np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in coef]), dtype=float)
+               for coef in (c, b, s))
+    shape = np.broadcast_shapes(vl.shape[1:], c.shape[1:], s.shape[1:], np.shape(g0))
+    n, m = len(vl), int(np.prod(shape, dtype=int))
+
+    def flat(x, lead):   # (lead,) + a shape broadcasting (trailing) to ``shape`` -> (lead, m)
+        x = x.reshape((lead,) + (1,) * (len(shape) + 1 - x.ndim) + x.shape[1:])
+        return np.broadcast_to(x, (lead,) + shape).reshape(lead, m)
+
+    v, p = columns(flat(c, 4), flat(b, 4), flat(vl, n), s=flat(s, 4),
+                   g0=np.broadcast_to(np.asarray(g0, dtype=float), shape).reshape(m),
+                   h=np.broadcast_to(np.asarray(h, dtype=float), shape).reshape(m),
+                   p_leader=flat(np.asarray(p_leader, dtype=float), n),
+                   p_h0=np.broadcast_to(np.asarray(p_h0, dtype=float), shape).reshape(m), dt=dt)
+    return v.reshape((n,) + shape), p.reshape((n,) + shape)

@@ -41,28 +41,32 @@ def discrepancy_frame(table, arx, subsample, offset=0, free_run=None):
         training set).  The first sample of each run has no ``a_{j-1}`` and is
         dropped.
     """
-    parts = []
-    groups = list(table.groupby("run_id", sort=True))
+    table = table.sort_values("run_id", kind="stable")   # the runs in run_id order, each run's rows as they came
+    ids = table.run_id.to_numpy()
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]]) if len(ids) else np.array([], dtype=int)
+    bounds = list(zip(starts, np.r_[starts[1:], len(ids)].astype(int)))
+    col = {c: table[c].to_numpy() for c in ("time", "v_leader", "v_follower", "valid", "split")}
     if free_run is None:
-        sims = arx.simulate_many([g.v_leader.to_numpy() for _, g in groups])
+        sims = arx.simulate_many([col["v_leader"][a:b] for a, b in bounds])
     else:
-        sims = free_run([g for _, g in groups])
-    for (run_id, g), v_arx in zip(groups, sims):
-        u, y = g.v_leader.to_numpy(), g.v_follower.to_numpy()
-        valid = g.valid.to_numpy()
+        sims = free_run([table.iloc[a:b] for a, b in bounds])
+    out = {k: [] for k in ("time", "vh_prev", "vl_prev", "v_arx", "v_follower", "d", "valid", "train_sample")}
+    for (a, b), v_arx in zip(bounds, sims):
+        u, y, valid = col["v_leader"][a:b], col["v_follower"][a:b], col["valid"][a:b]
         v_arx = np.asarray(v_arx, dtype=float)
-        n = len(y)
-        f = pd.DataFrame({
-            "run_id": run_id, "split": g.split.iloc[0], "time": g.time.to_numpy()[1:],
-            "vh_prev": y[:-1], "vl_prev": u[:-1], "v_arx": v_arx[1:], "v_follower": y[1:],
-            "d": y[1:] - v_arx[1:], "valid": valid[1:] & valid[:-1],
-        })
-        pick = np.zeros(n - 1, dtype=bool)
-        if g.split.iloc[0] == "train":
+        ok = valid[1:] & valid[:-1]
+        pick = np.zeros(b - a - 1, dtype=bool)
+        if col["split"][a] == "train":
             pick[offset::subsample] = True
-        f["train_sample"] = pick & f.valid.to_numpy()
-        parts.append(f)
-    return pd.concat(parts, ignore_index=True)
+        for k, v in (("time", col["time"][a + 1:b]), ("vh_prev", y[:-1]), ("vl_prev", u[:-1]), ("v_arx", v_arx[1:]),
+                     ("v_follower", y[1:]), ("d", y[1:] - v_arx[1:]), ("valid", ok), ("train_sample", pick & ok)):
+            out[k].append(v)
+    rows = [b - a - 1 for a, b in bounds]
+    frame = pd.DataFrame({"run_id": np.repeat(ids[starts], rows), "split": np.repeat(col["split"][starts], rows)})
+    for k, parts in out.items():
+        frame[k] = np.concatenate(parts) if parts else np.array([], dtype=bool if k in ("valid", "train_sample")
+                                                                 else float)
+    return frame
 
 
 def training_arrays(frame):

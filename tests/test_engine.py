@@ -173,6 +173,19 @@ def test_speed_limit_clamps_the_actual_hv_velocity_and_nothing_else():
         PlantOptions(v_max=0.0)
 
 
+def test_a_deterministic_plant_without_its_variance_runs_the_same_loop_bit_for_bit():
+    # variance=False (mpc_profiles, which never reads it) skips the exact GP's quadratic form: the closed loop,
+    # which uses the GP's mean only, is the same to the last bit; the variance is then NaN, not a number
+    s = Settings()
+    p_av, p_h = initial_positions(2, 20.0)
+    out = [run_one(make_controller("gp", s, arx=ARX, gp=make_gp()),
+                   Plant(ARX, make_exact_gp(), 0.1, p_av, p_h, variance=variance), SCENARIOS["braking"], 20.0, 0.1, s.N)
+           for variance in (True, False)]
+    for key in ("acc", "p_av", "ph", "vh", "v_av"):
+        np.testing.assert_array_equal(out[0][key], out[1][key], err_msg=key)
+    assert np.isfinite(out[0]["var"]).all() and out[0]["var"].max() > 0 and np.isnan(out[1]["var"]).all()
+
+
 def test_batched_plant_gp_equals_the_per_state_gp():
     exact = make_exact_gp()
     grid = tabulate(exact, spacing=0.5)[0]

@@ -119,6 +119,10 @@ class Plant:
         The HV answers the gap (:class:`pipeline.hv.spacing.DiscreteHuman`): eq. (3)'s recursion
         takes the exogenous input ``sum s_i e_{k-i}``, ``e_k = p_last_AV - p_H - g0 - h v~_k``,
         the actual gap and velocity (a sensor's view: what the human sees).  ``None``: eq. (13).
+    variance : bool
+        Compute the GP's latent variance at every step (``var``).  A plant without ``rngs`` uses only
+        the GP's mean; ``False`` there skips the variance (``var`` is NaN), for a caller that does not
+        read it (the exact GP's variance is a triangular solve with all its points per step).
 
     Attributes
     ----------
@@ -133,7 +137,7 @@ class Plant:
     """
 
     def __init__(self, arx, gp, T, p_av, p_h, v_av=None, batch=None, rngs=None, correlation=0.0,
-                 include_noise=True, options=PlantOptions(), spacing=None):
+                 include_noise=True, options=PlantOptions(), spacing=None, variance=True):
         p_av = np.asarray(p_av, dtype=float)
         if batch is None:
             batch = len(rngs) if rngs is not None else (p_av.shape[0] if p_av.ndim == 2 else 1)
@@ -152,6 +156,7 @@ class Plant:
         self.spacing = spacing
         self.e_hist = np.zeros((B, 4))          # spacing errors e_{k-1}, ..., e_{k-4}
         self.rngs, self.correlation, self.include_noise = rngs, float(correlation), include_noise
+        self.variance = bool(variance) or rngs is not None
         self.z = None
         self._draws, self._next = None, DRAW_BLOCK
         self._compensate()
@@ -170,8 +175,11 @@ class Plant:
         if self.gp is not None:
             o = self.options
             v_in = self.vh_hist[:, 1] if o.gp_input == "arx" else self.actual_hist[:, 0]
-            # rowwise: a rollout's numbers do not depend on the other rollouts of the batch
-            mean, var = self.gp.predict(np.column_stack([v_in, self.vl_hist[:, o.av_delay]]), rowwise=True)
+            a = np.column_stack([v_in, self.vl_hist[:, o.av_delay]])
+            if self.variance:   # rowwise: a rollout's numbers do not depend on the other rollouts of the batch
+                mean, var = self.gp.predict(a, rowwise=True)
+            else:               # the mean alone: the same expression as predict's
+                mean, var = self.gp.mean(a), np.full(self.batch, np.nan)
             corr = mean
             if self.rngs is not None:
                 e = self._draw()

@@ -44,8 +44,8 @@ def row(cl, scenario, controller, profile, arx, gps):
     s = cl.settings(kind=controller, profile=profile)
     ctrl = make_controller(controller, s, arx=arx, gp=gps["controller"] if controller == "gp" else None)
     p_av, p_h = cl.initial_state(s.n_av)
-    rec = run_one(ctrl, Plant(arx, gps["plant"], s.T, p_av, p_h, options=cl.plant_options(profile)),
-                  cl.segments(scenario), cl.duration, s.T, s.N)
+    plant = Plant(arx, gps["plant"], s.T, p_av, p_h, options=cl.plant_options(profile), variance=False)   # var unread
+    rec = run_one(ctrl, plant, cl.segments(scenario), cl.duration, s.T, s.N)
     m = metrics(rec, exclude_start=cl.exclude_start)
     return m["final_position_av"] + [m["final_position_hv"], round(m["min_gap_hv_av_after_5s"], 4)], m
 

@@ -72,7 +72,9 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/identify.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
@@ -112,6 +114,7 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/identify.py
       - pipeline/hv/identify_spacing.py
       - pipeline/hv/spacing.py
@@ -147,6 +150,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/paper.py
@@ -178,6 +182,8 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
+      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -207,6 +213,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
@@ -267,6 +274,7 @@ stages:
         - pipeline/gp/variants.py
         - pipeline/hv/__init__.py
         - pipeline/hv/arx.py
+        - pipeline/hv/freerun.py
         - pipeline/hv/spacing.py
         - pipeline/hv/tf.py
         - pipeline/report/__init__.py
@@ -306,6 +314,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
@@ -372,6 +381,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -472,6 +482,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -545,6 +556,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -634,6 +646,7 @@ stages:
       - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/identify.py
       - pipeline/hv/identify_spacing.py
       - pipeline/hv/spacing.py
@@ -677,6 +690,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/report/__init__.py
@@ -763,6 +777,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -878,6 +893,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -989,6 +1005,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -1082,6 +1099,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py

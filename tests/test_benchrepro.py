@@ -54,3 +54,10 @@ def test_stages_are_timed_and_their_memory_measured_in_dvc_order(repo):
     assert [s["stage"] for s in only["stages"]] == ["second"] and only["stages"][0]["returncode"] == 0
     with pytest.raises(PipelineError, match="no stage third"):
         benchrepro.main(params, repo / "x.json", stages=["third"])
+
+
+@pytest.mark.parametrize("seconds, text", [(119.6, "2 min 0 s"), (2034.3, "33 min 54 s"), (59.4, "59.4 s"),
+                                           (60.0, "1 min 0 s"), (3612.4, "60 min 12 s")])
+def test_durations_round_to_whole_seconds_before_splitting_minutes(seconds, text):
+    # 119.6 s was printed "1 min 60 s": the seconds were rounded after the split
+    assert benchrepro._duration(seconds) == text

@@ -148,5 +148,8 @@ def table(record):
 
 
 def _duration(seconds):
-    m, s = divmod(float(seconds), 60.0)
-    return f"{int(m)} min {s:.0f} s" if m else f"{s:.1f} s"
+    """``"33 min 54 s"`` (whole seconds from a minute on), ``"59.4 s"`` below."""
+    if float(seconds) < 60.0:
+        return f"{float(seconds):.1f} s"
+    m, s = divmod(round(float(seconds)), 60)
+    return f"{m} min {s} s"

@@ -72,9 +72,7 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/identify.py
-      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
@@ -114,7 +112,6 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/identify.py
       - pipeline/hv/identify_spacing.py
       - pipeline/hv/spacing.py
@@ -150,7 +147,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/paper.py
@@ -182,8 +178,6 @@ stages:
       - pipeline/common/scoring.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
-      - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -213,7 +207,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
@@ -274,7 +267,6 @@ stages:
         - pipeline/gp/variants.py
         - pipeline/hv/__init__.py
         - pipeline/hv/arx.py
-        - pipeline/hv/freerun.py
         - pipeline/hv/spacing.py
         - pipeline/hv/tf.py
         - pipeline/report/__init__.py
@@ -314,7 +306,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
@@ -381,7 +372,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -482,7 +472,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -556,7 +545,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -646,7 +634,6 @@ stages:
       - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/identify.py
       - pipeline/hv/identify_spacing.py
       - pipeline/hv/spacing.py
@@ -690,7 +677,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/report/__init__.py
@@ -777,7 +763,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -893,7 +878,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -1005,7 +989,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -1099,7 +1082,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py

@@ -46,7 +46,7 @@ def test_simulate_batch_is_simulate_bit_for_bit():
 
 
 def test_compiled_free_run_is_the_python_loop_bit_for_bit():
-    # the compiled loop (pipeline.hv.freerun) against ARX.simulate_python, the same recursion called from Python
+    # the compiled loop (pipeline.hv.arx.free_run_columns) against ARX.simulate_python, the same recursion called from Python
     # at each sample: equal floats, for one trace, many side by side, and traces of different lengths
     arx = HumanTF(K=0.93, Tz=5.1, gamma=0.71, Tw=3.9, Td=0.47).discretise(0.1)
     rng = np.random.default_rng(3)

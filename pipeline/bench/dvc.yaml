@@ -44,7 +44,6 @@ stages:
       - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/stages/__init__.py
@@ -89,7 +88,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -182,7 +180,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -283,7 +280,6 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
-      - pipeline/hv/freerun.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py

@@ -3,7 +3,7 @@
 This module holds the only implementation of the ARX recursion in the code
 base.  Identification, GP discrepancy data, the MPC prediction (with CasADi
 symbols) and the closed-loop plant all call :func:`recursion` (through :meth:`ARX.step`,
-or compiled by numba: the free runs of :mod:`pipeline.hv.freerun`, the controller's filter).
+or compiled by numba: the free runs of :func:`free_run_columns`, the controller's filter).
 """
 
 from dataclasses import dataclass
@@ -43,6 +43,109 @@ def recursion(c, b, vh_past, vl_past, s=None, e_past=None):
     if s is None:
         return y
     return y + (s[0] * e_past[0] + s[1] * e_past[1] + s[2] * e_past[2] + s[3] * e_past[3])
+
+
+def spacing_error(gap, v_h, g0, h):
+    """The spacing error ``e = gap - g0 - h v_H`` (m): the one formula the free run, the plant and the simulator use
+    (:mod:`pipeline.hv.spacing`'s ``error``).
+
+    Examples
+    --------
+    >>> spacing_error(25.0, 10.0, g0=5.0, h=1.5)
+    5.0
+    """
+    return gap - g0 - h * v_h
+
+
+def _columns(c, b, s, g0, h, p0, vl, pl, half, gain):
+    n, m = vl.shape
+    v_out = np.empty((n, m))
+    p_out = np.empty((n, m))
+    vh = np.zeros((4, m))       # v^H_{k-1} .. v^H_{k-4} of each column
+    ul = np.zeros((4, m))       # v^{N_a}_{k-1} ..
+    e = np.zeros((4, m))        # spacing errors e_{k-1} ..
+    p = 0.0 + p0
+    for k in range(n):          # the samples in order; the columns, independent, side by side
+        for j in range(m):
+            past_h = (vh[0, j], vh[1, j], vh[2, j], vh[3, j])
+            past_l = (ul[0, j], ul[1, j], ul[2, j], ul[3, j])
+            cj = (c[0, j], c[1, j], c[2, j], c[3, j])
+            bj = (b[0, j], b[1, j], b[2, j], b[3, j])
+            if gain:
+                y = _compiled_recursion(cj, bj, past_h, past_l, (s[0, j], s[1, j], s[2, j], s[3, j]),
+                               (e[0, j], e[1, j], e[2, j], e[3, j]))
+            else:
+                y = _compiled_recursion(cj, bj, past_h, past_l)
+            if k:
+                p[j] = p[j] + half * (past_h[0] + y)
+            v_out[k, j] = y
+            p_out[k, j] = p[j]
+            vh[3, j], vh[2, j], vh[1, j], vh[0, j] = past_h[2], past_h[1], past_h[0], y
+            ul[3, j], ul[2, j], ul[1, j], ul[0, j] = past_l[2], past_l[1], past_l[0], vl[k, j]
+            if gain:
+                e[3, j], e[2, j], e[1, j] = e[2, j], e[1, j], e[0, j]
+                e[0, j] = _compiled_error(pl[k, j] - p[j], y, g0[j], h[j])
+    return v_out, p_out
+
+
+_kernel = []
+
+
+def _compiled():
+    """:func:`_columns` compiled by numba (imported here, on the first free run), with the recursion and the spacing
+    error it calls: the same functions, compiled, so the same operations in the same order as the Python loop
+    (numba does not reorder or fuse floating-point operations unless asked to, and nothing here asks)."""
+    if not _kernel:
+        from numba import njit
+
+        global _compiled_recursion, _compiled_error
+        _compiled_recursion, _compiled_error = njit(cache=True)(recursion), njit(cache=True)(spacing_error)
+        _kernel.append(njit(cache=True)(_columns))
+    return _kernel[0]
+
+
+def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=0.0, dt=0.0):
+    """Free runs of eq. (3) from rest, one per column of ``v_leader``; with ``s``, the spacing input of
+    :func:`pipeline.hv.spacing.free_run` (which documents the arguments).
+
+    Parameters
+    ----------
+    c, b : array_like, shape (4,) or (4, m)
+        ARX coefficients, one column per column of ``v_leader`` (or the same for all).
+    v_leader : array_like, shape (n, m)
+        The velocity ahead of each column.
+    s : array_like, shape (4,) or (4, m), optional
+        The spacing input's coefficients; ``None`` or all zero: eq. (3) as printed.
+    g0, h, p_h0 : float or array_like, shape (m,)
+    p_leader : array_like, shape (n, m), optional
+        Needed with a non-zero ``s``.
+    dt : float
+        Sample time (the HV's position is the trapezoid of its velocity).
+
+    Returns
+    -------
+    v_h, p_h : ndarray, shape (n, m)
+
+    Examples
+    --------
+    >>> v, _ = free_run_columns([-0.5, 0, 0, 0], [0.5, 0, 0, 0], np.ones((3, 1)))
+    >>> v[:, 0].tolist()
+    [0.0, 0.5, 0.75]
+    """
+    def array(x, shape):   # C-ordered, writable float64 of ``shape``: one compiled signature for every caller
+        return np.require(np.broadcast_to(np.asarray(x, dtype=float), shape), np.float64, ["C", "A", "W"])
+
+    vl = np.asarray(v_leader, dtype=float)
+    n, m = vl.shape
+
+    def per_column(x):   # (4,) or (4, m) -> (4, m)
+        x = np.asarray(x, dtype=float)
+        return array(x.reshape(4, -1) if x.ndim else x, (4, m))
+
+    gain = s is not None and bool(np.any(np.asarray(s, dtype=float) != 0.0))
+    return _compiled()(per_column(c), per_column(b), per_column(0.0 if s is None else s), array(g0, (m,)), array(h, (m,)),
+                    array(p_h0, (m,)), array(vl, (n, m)), array(vl if p_leader is None else p_leader, (n, m)),
+                    float(0.5 * dt), gain)
 
 
 @dataclass(frozen=True)
@@ -100,7 +203,7 @@ class ARX:
 
         Histories before the first sample are zero, the paper's convention for
         runs that start at rest.  Without ``correction`` the loop is compiled
-        (:func:`pipeline.hv.freerun.columns`, the same floats as :meth:`simulate_python`).
+        (:func:`free_run_columns`, the same floats as :meth:`simulate_python`).
 
         Parameters
         ----------
@@ -144,7 +247,7 @@ class ARX:
         """:meth:`simulate` of several traces at once (no correction), compiled, one trace after the other.
 
         Each trace runs the recursion of :meth:`step` in its own column of a padded array
-        (:func:`pipeline.hv.freerun.columns`), with the same operations in the same order as
+        (:func:`free_run_columns`), with the same operations in the same order as
         :meth:`simulate_python`: the same floats, bit for bit.
 
         Parameters
@@ -163,13 +266,11 @@ class ARX:
         >>> [v.tolist() for v in m.simulate_batch([[1.0, 1.0, 1.0], [2.0]])]
         [[0.0, 0.5, 0.75], [0.0]]
         """
-        from pipeline.hv.freerun import columns
-
         lengths = [len(u) for u in v_leaders]
         u = np.zeros((max(lengths, default=0), len(lengths)))
         for j, trace in enumerate(v_leaders):
             u[:lengths[j], j] = trace
-        out = columns(self.c, self.b, u)[0]
+        out = free_run_columns(self.c, self.b, u)[0]
         return [out[:n, j].copy() for j, n in enumerate(lengths)]
 
     def simulate_many(self, v_leaders):

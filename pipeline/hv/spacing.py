@@ -32,19 +32,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pipeline.hv.arx import ARX, ORDER, recursion
+from pipeline.hv.arx import ARX, ORDER, free_run_columns, recursion
+from pipeline.hv.arx import spacing_error as error   # the one formula (pipeline.hv.arx)
 from pipeline.hv.tf import HumanTF
-
-
-def error(gap, v_h, g0, h):
-    """The spacing error ``e = gap - g0 - h v_H`` (m): the one formula the free run, the plant and the simulator use.
-
-    Examples
-    --------
-    >>> error(25.0, 10.0, g0=5.0, h=1.5)
-    5.0
-    """
-    return gap - g0 - h * v_h
 
 
 @dataclass(frozen=True)
@@ -238,8 +228,6 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
     >>> v.tolist() == m.simulate([1.0, 1.0, 1.0]).tolist()
     True
     """
-    from pipeline.hv.freerun import columns
-
     vl = np.asarray(v_leader, dtype=float)
     c, b, s = (np.asarray(np.broadcast_arrays(*[np.asarray(x, dtype=float) for x in coef]), dtype=float)
                for coef in (c, b, s))
@@ -250,7 +238,7 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
         x = x.reshape((lead,) + (1,) * (len(shape) + 1 - x.ndim) + x.shape[1:])
         return np.broadcast_to(x, (lead,) + shape).reshape(lead, m)
 
-    v, p = columns(flat(c, 4), flat(b, 4), flat(vl, n), s=flat(s, 4),
+    v, p = free_run_columns(flat(c, 4), flat(b, 4), flat(vl, n), s=flat(s, 4),
                    g0=np.broadcast_to(np.asarray(g0, dtype=float), shape).reshape(m),
                    h=np.broadcast_to(np.asarray(h, dtype=float), shape).reshape(m),
                    p_leader=flat(np.asarray(p_leader, dtype=float), n),

@@ -6,6 +6,7 @@ symbols) and the closed-loop plant all call :func:`recursion` (through :meth:`AR
 or compiled by numba: the free runs of :func:`free_run_columns`, the controller's filter).
 """
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,20 +89,20 @@ def _columns(c, b, s, g0, h, p0, vl, pl, half, gain):
     return v_out, p_out
 
 
-_kernel = []
+@functools.cache
+def compiled():
+    """``(recursion, spacing_error, columns)``: :func:`recursion`, :func:`spacing_error` and :func:`_columns` compiled
+    by numba (imported here, on the first call), once per process.
 
+    The same functions, compiled: the same operations in the same order as in Python (numba does not reorder or
+    fuse floating-point operations unless asked to, and nothing here asks).  The free runs and the controller's
+    filter (:mod:`pipeline.mpc.observer`) call these.
+    """
+    from numba import njit
 
-def _compiled():
-    """:func:`_columns` compiled by numba (imported here, on the first free run), with the recursion and the spacing
-    error it calls: the same functions, compiled, so the same operations in the same order as the Python loop
-    (numba does not reorder or fuse floating-point operations unless asked to, and nothing here asks)."""
-    if not _kernel:
-        from numba import njit
-
-        global _compiled_recursion, _compiled_error
-        _compiled_recursion, _compiled_error = njit(cache=True)(recursion), njit(cache=True)(spacing_error)
-        _kernel.append(njit(cache=True)(_columns))
-    return _kernel[0]
+    global _compiled_recursion, _compiled_error   # the names _columns calls, resolved when it is compiled
+    _compiled_recursion, _compiled_error = njit(cache=True)(recursion), njit(cache=True)(spacing_error)
+    return _compiled_recursion, _compiled_error, njit(cache=True)(_columns)
 
 
 def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=0.0, dt=0.0):
@@ -143,7 +144,7 @@ def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=
         return array(x.reshape(4, -1) if x.ndim else x, (4, m))
 
     gain = s is not None and bool(np.any(np.asarray(s, dtype=float) != 0.0))
-    return _compiled()(per_column(c), per_column(b), per_column(0.0 if s is None else s), array(g0, (m,)), array(h, (m,)),
+    return compiled()[2](per_column(c), per_column(b), per_column(0.0 if s is None else s), array(g0, (m,)), array(h, (m,)),
                     array(p_h0, (m,)), array(vl, (n, m)), array(vl if p_leader is None else p_leader, (n, m)),
                     float(0.5 * dt), gain)
 

@@ -238,9 +238,9 @@ def free_run(c, b, s, g0, h, v_leader, p_leader, p_h0, dt):
         x = x.reshape((lead,) + (1,) * (len(shape) + 1 - x.ndim) + x.shape[1:])
         return np.broadcast_to(x, (lead,) + shape).reshape(lead, m)
 
-    v, p = free_run_columns(flat(c, 4), flat(b, 4), flat(vl, n), s=flat(s, 4),
-                   g0=np.broadcast_to(np.asarray(g0, dtype=float), shape).reshape(m),
-                   h=np.broadcast_to(np.asarray(h, dtype=float), shape).reshape(m),
-                   p_leader=flat(np.asarray(p_leader, dtype=float), n),
-                   p_h0=np.broadcast_to(np.asarray(p_h0, dtype=float), shape).reshape(m), dt=dt)
+    def per_model(x):    # a float or a shape broadcasting to ``shape`` -> (m,)
+        return np.broadcast_to(np.asarray(x, dtype=float), shape).reshape(m)
+
+    v, p = free_run_columns(flat(c, 4), flat(b, 4), flat(vl, n), s=flat(s, 4), g0=per_model(g0), h=per_model(h),
+                            p_leader=flat(np.asarray(p_leader, dtype=float), n), p_h0=per_model(p_h0), dt=dt)
     return v.reshape((n,) + shape), p.reshape((n,) + shape)

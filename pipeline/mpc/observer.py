@@ -19,11 +19,10 @@ reproduces the states of a plant that answers the gap with the same model.
 import numpy as np
 from numba import njit
 
-from pipeline.hv.arx import recursion
+from pipeline.hv.arx import compiled, recursion
 from pipeline.hv.spacing import error as spacing_error
 
-arx_recursion = njit(cache=True)(recursion)     # the one recursion of eq. (3), compiled for prepare_vectors
-_spacing_error = njit(cache=True)(spacing_error)
+arx_recursion, _spacing_error, _ = compiled()   # the one recursion of eq. (3) and the spacing error, compiled
 
 
 class ARXObserver:

@@ -248,6 +248,39 @@ def test_bounded_plant_grid_alone_stays_within_its_stated_error(tmp_path):
             tmp_path / "narrow.npz")
 
 
+@pytest.mark.parametrize("include_noise", [False, True])
+def test_a_batch_of_drivers_tables_predicts_each_rollout_as_its_drivers_table_alone(include_noise):
+    """MixedGP of wide tables (the prior off each grid, no exact GP) takes one bounds check and one prior for the
+    batch: every rollout's mean and variance must be its own driver's GriddedGP.predict, bit for bit, on and off
+    each grid; a batch holding a narrow table (the exact GP off its grid) is predicted driver by driver."""
+    from pipeline.montecarlo.mixed import MixedGP
+
+    first, second = make_exact_gp(seed=1), make_exact_gp(seed=2)
+    second = PortableGP("exact", Z=second.Z + 6.0, w=2.0 * second.w, mean_constant=-0.4, outputscale=1.7,
+                        lengthscale=np.array([3.0, 2.5]), noise=0.05,
+                        L=np.linalg.cholesky(1.7 * np.exp(-0.5 * ((((second.Z[:, None] - second.Z[None]) /
+                                                                      np.array([3.0, 2.5])) ** 2).sum(-1)))
+                                             + 0.05 * np.eye(len(second.Z))))
+    tables = [tabulate(gp, spacing=1.0)[0] for gp in (first, second)]
+    assert all(t.gp is None for t in tables) and tables[0].bounds[1][0] != tables[1].bounds[1][0]
+    owner = np.random.default_rng(3).integers(0, 2, 400)
+    rng = np.random.default_rng(4)
+    pad = 8 * 5.0
+    a = rng.uniform(-pad - 15, 36 + pad + 15, (400, 2))        # on either grid, on one only, off both
+    inside = np.array([tables[k]._inside(a[i:i + 1])[0] for i, k in enumerate(owner)])
+    assert inside.sum() > 50 and (~inside).sum() > 50
+    for batch in (tables, [tables[0], tabulate(second, spacing=1.0, margin=2.0)[0]]):
+        mixed = MixedGP(batch, owner)
+        assert mixed._tables == (batch is tables)
+        mean, var = mixed.predict(a, include_noise=include_noise)
+        for k, gp in enumerate(batch):
+            rows = owner == k
+            m_k, v_k = gp.predict(a[rows], include_noise=include_noise)
+            assert np.array_equal(mean[rows], m_k) and np.array_equal(var[rows], v_k)
+        # and the drivers differ: the first driver's table elsewhere gives other numbers
+        assert not np.array_equal(mean[owner == 1], tables[0].predict(a[owner == 1])[0])
+
+
 def test_grid_spacing_is_halved_until_the_interpolation_error_is_within_tolerance():
     from pipeline.gp.grid import tabulate_within
 

@@ -83,6 +83,7 @@ class GriddedGP:
             raise ValueError(f"a grid of margin {self.margin:g} < {PRIOR_BEYOND:g} lengthscales needs the exact GP "
                              "off the grid (pass gp)")
         self.gp = gp
+        self.bounds = (np.array([self.gx[0], self.gy[0]]), np.array([self.gx[-1], self.gy[-1]]))
 
     @property
     def nbytes(self):
@@ -91,7 +92,16 @@ class GriddedGP:
         return int(sum(t.nbytes for t in self.table) + coefs + self.gx.nbytes + self.gy.nbytes)
 
     def _inside(self, a):
-        return ((a[:, 0] >= self.gx[0]) & (a[:, 0] <= self.gx[-1]) & (a[:, 1] >= self.gy[0]) & (a[:, 1] <= self.gy[-1]))
+        lo, hi = self.bounds
+        return ((a >= lo) & (a <= hi)).all(axis=1)
+
+    def interpolate(self, x, y):
+        """The table's mean and latent variance (clipped at 0) at the states ``(x[i], y[i])``, on the grid or not.
+
+        Each state is interpolated on its own (:meth:`scipy.interpolate.RectBivariateSpline.ev`), so a state's
+        numbers do not depend on the others; :meth:`predict` adds the prior (or the GP) off the grid.
+        """
+        return self._mean.ev(x, y), np.maximum(self._var.ev(x, y), 0.0)
 
     def predict(self, a, include_noise=False, rowwise=False):
         """Mean and latent variance (plus the noise with ``include_noise``), as :meth:`PortableGP.predict`.
@@ -99,8 +109,7 @@ class GriddedGP:
         Each point of the table is interpolated on its own; ``rowwise`` is passed to the GP off the grid.
         """
         a = np.atleast_2d(np.asarray(a, dtype=float))
-        mean = self._mean.ev(a[:, 0], a[:, 1])
-        var = np.maximum(self._var.ev(a[:, 0], a[:, 1]), 0.0)
+        mean, var = self.interpolate(a[:, 0], a[:, 1])
         out = ~self._inside(a)
         if out.any():
             if self.gp is not None:

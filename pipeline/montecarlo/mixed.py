@@ -15,6 +15,7 @@ are those of a batch of its own driver alone, bit for bit (``tests/test_distribu
 
 import numpy as np
 
+from pipeline.gp.grid import GriddedGP
 from pipeline.hv.arx import ORDER, recursion
 
 
@@ -53,15 +54,32 @@ class MixedGP:
         self.owner = np.asarray(owner, dtype=int)
         self._rows = [np.flatnonzero(self.owner == k) for k in range(len(self.gps))]
         self.noise = np.array([float(g.noise) for g in self.gps])[self.owner]
+        # tables that predict their prior off the grid (no exact GP there): one bounds check and one prior
+        # for the whole batch, per rollout, instead of one per driver (most of a step's plant cost with many drivers)
+        self._tables = all(isinstance(g, GriddedGP) and g.gp is None for g in self.gps)
+        if self._tables:
+            self._lo = np.array([g.bounds[0] for g in self.gps])[self.owner]
+            self._hi = np.array([g.bounds[1] for g in self.gps])[self.owner]
+            self._prior = (np.array([g.mean_constant for g in self.gps])[self.owner],
+                           np.array([g.prior_var for g in self.gps])[self.owner])
 
     def predict(self, a, include_noise=False, rowwise=False):
         a = np.atleast_2d(np.asarray(a, dtype=float))
         if len(a) != len(self.owner):
             raise ValueError(f"{len(a)} states for a batch of {len(self.owner)} rollouts")
         mean, var = np.empty(len(a)), np.empty(len(a))
+        if not self._tables:
+            for gp, rows in zip(self.gps, self._rows):
+                mean[rows], var[rows] = gp.predict(a[rows], include_noise=include_noise, rowwise=rowwise)
+            return mean, var
+        # GriddedGP.predict of each driver's rows, element by element: its table, its prior off its grid, its noise
+        x, y = a[:, 0].copy(), a[:, 1].copy()
         for gp, rows in zip(self.gps, self._rows):
-            mean[rows], var[rows] = gp.predict(a[rows], include_noise=include_noise, rowwise=rowwise)
-        return mean, var
+            mean[rows], var[rows] = gp.interpolate(x[rows], y[rows])
+        out = ~((a >= self._lo) & (a <= self._hi)).all(axis=1)
+        if out.any():
+            mean[out], var[out] = self._prior[0][out], self._prior[1][out]
+        return mean, (var + self.noise if include_noise else var)
 
 
 class MixedSpacing:

@@ -1,13 +1,18 @@
 """Command line: ``python -m pipeline <command>`` (one command per DVC stage, one module each, plus tools).
 
 Every problem with the input is reported on one line (``PATH: RUN: problem``)
-with exit code 1 and no traceback; ``--verbose`` adds the traceback.
+with exit code 1 and no traceback; ``--verbose`` adds the traceback.  A command
+stopped by Ctrl-C (SIGINT) or by ``kill`` (SIGTERM) unwinds the same way: its
+worker processes are stopped and its staged outputs discarded, and it exits with
+130 or 143.
 """
 
 import argparse
 import importlib
 import logging
+import signal
 import sys
+import threading
 import time
 
 from pipeline.common import config
@@ -217,11 +222,28 @@ def run(args):
     return 0
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the main thread is, as SIGINT raises KeyboardInterrupt.
+
+    Without it the process would end at once and leave its loky workers running their
+    tasks to the end (minutes each in ``plant_models`` or the Monte Carlo); unwound, the
+    worker pools are shut down (:func:`pipeline.common.pool.map_unordered`) and the
+    :class:`pipeline.common.atomic.Staged` outputs removed.  A ``BaseException``, so that
+    no ``except Exception`` on the way catches it.
+    """
+
+
+def _terminate(signum, frame):
+    raise Terminated(signum)
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="%(message)s")
     progress.ENABLED = not args.quiet
+    handler = threading.current_thread() is threading.main_thread()   # signal handlers: main thread only
+    previous = signal.signal(signal.SIGTERM, _terminate) if handler else None
     try:
         return run(args)
     except PipelineError as exc:
@@ -232,3 +254,9 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return 143
+    finally:
+        if handler:
+            signal.signal(signal.SIGTERM, previous)

@@ -6,6 +6,7 @@ per-dataset and leave-out fits of ``identify``.
 """
 
 import os
+import re
 
 from pipeline.common.errors import PipelineError
 
@@ -65,10 +66,18 @@ def map_unordered(fn, items, workers, backend="loky", scheduler=None):
             yield n, fn(item)
     elif backend == "loky":
         from joblib import Parallel, delayed, parallel_config
+        from joblib.externals.loky.process_executor import TerminatedWorkerError
 
-        with parallel_config(backend="loky", initializer=keep_workers):
-            yield from Parallel(n_jobs=workers, return_as="generator_unordered")(
-                delayed(_call)(fn, n, item) for n, item in enumerate(items))
+        try:
+            with parallel_config(backend="loky", initializer=keep_workers):
+                yield from Parallel(n_jobs=workers, return_as="generator_unordered")(
+                    delayed(_call)(fn, n, item) for n, item in enumerate(items))
+        except TerminatedWorkerError as exc:   # killed from outside, or by the kernel's out-of-memory killer
+            codes = re.search(r"exit codes of the workers are (\{[^}]*\})", str(exc))
+            codes = codes.group(1) if codes else "not reported"
+            raise PipelineError(f"a worker process of {fn.__module__}.{fn.__name__} was killed (exit codes {codes}): "
+                                "by another process, or for lack of memory (resources.memory_gb, fewer workers; "
+                                "docs/scaling.md)") from None
     else:
         yield from _dask(fn, items, workers, scheduler)
 

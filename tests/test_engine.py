@@ -197,13 +197,18 @@ def test_batched_plant_gp_equals_the_per_state_gp():
             assert abs(m1[0] - mean[i]) <= tol and abs(v1[0] - var[i]) <= tol
 
 
+def on_grid(grid, a):
+    """Whether each state lies within the grid lines of ``grid`` (from its lines, not from its own check)."""
+    return ((a[:, 0] >= grid.gx[0]) & (a[:, 0] <= grid.gx[-1]) & (a[:, 1] >= grid.gy[0]) & (a[:, 1] <= grid.gy[-1]))
+
+
 def test_grid_reports_its_interpolation_error_and_is_exact_off_the_grid():
     exact = make_exact_gp()
     grid, err = tabulate(exact, spacing=0.5, margin=2.0)     # the support +- 2 lengthscales: [-8, 38] x [-10, 40]
     probes = np.random.default_rng(4).uniform(-15, 45, (500, 2))
     mg, vg = grid.predict(probes)
     me, ve = exact.predict(probes)
-    inside = grid._inside(probes)
+    inside = on_grid(grid, probes)
     assert inside.any() and (~inside).any()
     np.testing.assert_array_equal(mg[~inside], me[~inside])
     # the reported error (measured at its own probes) bounds the error at other states, up to a factor
@@ -227,7 +232,7 @@ def test_bounded_plant_grid_alone_stays_within_its_stated_error(tmp_path):
     probes = np.random.default_rng(5).uniform(-pad - 20, 30 + pad + 20, (4000, 2))
     mg, vg = alone.predict(probes)
     me, ve = exact.predict(probes)
-    inside = alone._inside(probes)
+    inside = on_grid(alone, probes)
     assert inside.sum() > 100 and (~inside).sum() > 100
     assert np.abs(mg - me)[inside].max() <= 2 * err.mean_max_abs + 1e-12
     assert np.abs(vg - ve)[inside].max() <= 2 * err.var_max_abs + 1e-12
@@ -267,7 +272,7 @@ def test_a_batch_of_drivers_tables_predicts_each_rollout_as_its_drivers_table_al
     rng = np.random.default_rng(4)
     pad = 8 * 5.0
     a = rng.uniform(-pad - 15, 36 + pad + 15, (400, 2))        # on either grid, on one only, off both
-    inside = np.array([tables[k]._inside(a[i:i + 1])[0] for i, k in enumerate(owner)])
+    inside = np.array([on_grid(tables[k], a[i:i + 1])[0] for i, k in enumerate(owner)])
     assert inside.sum() > 50 and (~inside).sum() > 50
     for batch in (tables, [tables[0], tabulate(second, spacing=1.0, margin=2.0)[0]]):
         mixed = MixedGP(batch, owner)

@@ -46,6 +46,24 @@ class GridError:
         return dict(self.__dict__)
 
 
+def off_grid(a, lo, hi):
+    """Whether each state (row of ``a``) lies off the grid of bounds ``lo`` and ``hi``: one grid's (shape (2,)) or,
+    for a batch of several drivers' grids, one pair per state (shape (n, 2))."""
+    return ~((a >= lo) & (a <= hi)).all(axis=1)
+
+
+def with_prior(mean, var, out, prior_mean, prior_var, noise=None):
+    """A table's interpolated ``(mean, var)`` with the GP's prior at the states ``out`` (off its grid) and the
+    noise variance ``noise`` added (``None``: the latent variance).
+
+    The prior and the noise are one GP's (floats) or one per state (a batch of several drivers' tables,
+    :class:`pipeline.montecarlo.mixed.MixedGP`): either way each state gets its own GP's numbers.
+    """
+    if out.any():
+        mean, var = np.where(out, prior_mean, mean), np.where(out, prior_var, var)
+    return mean, (var if noise is None else var + noise)
+
+
 class GriddedGP:
     """The mean and latent variance of a GP interpolated on the grid ``(gx, gy)``; its prior off the grid.
 
@@ -91,10 +109,6 @@ class GriddedGP:
         coefs = sum(sp.get_coeffs().nbytes + sum(k.nbytes for k in sp.get_knots()) for sp in (self._mean, self._var))
         return int(sum(t.nbytes for t in self.table) + coefs + self.gx.nbytes + self.gy.nbytes)
 
-    def _inside(self, a):
-        lo, hi = self.bounds
-        return ((a >= lo) & (a <= hi)).all(axis=1)
-
     def interpolate(self, x, y):
         """The table's mean and latent variance (clipped at 0) at the states ``(x[i], y[i])``, on the grid or not.
 
@@ -110,15 +124,12 @@ class GriddedGP:
         """
         a = np.atleast_2d(np.asarray(a, dtype=float))
         mean, var = self.interpolate(a[:, 0], a[:, 1])
-        out = ~self._inside(a)
+        out = off_grid(a, *self.bounds)
+        if self.gp is None:
+            return with_prior(mean, var, out, self.mean_constant, self.prior_var, self.noise if include_noise else None)
         if out.any():
-            if self.gp is not None:
-                mean[out], var[out] = self.gp.predict(a[out], rowwise=rowwise)
-            else:
-                mean[out], var[out] = self.mean_constant, self.prior_var
-        if include_noise:
-            var = var + self.noise
-        return mean, var
+            mean[out], var[out] = self.gp.predict(a[out], rowwise=rowwise)
+        return mean, (var + self.noise if include_noise else var)
 
     def mean(self, a):
         return self.predict(a)[0]

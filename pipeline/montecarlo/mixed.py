@@ -15,7 +15,7 @@ are those of a batch of its own driver alone, bit for bit (``tests/test_distribu
 
 import numpy as np
 
-from pipeline.gp.grid import GriddedGP
+from pipeline.gp.grid import GriddedGP, off_grid, with_prior
 from pipeline.hv.arx import ORDER, recursion
 
 
@@ -76,10 +76,8 @@ class MixedGP:
         x, y = a[:, 0].copy(), a[:, 1].copy()
         for gp, rows in zip(self.gps, self._rows):
             mean[rows], var[rows] = gp.interpolate(x[rows], y[rows])
-        out = ~((a >= self._lo) & (a <= self._hi)).all(axis=1)
-        if out.any():
-            mean[out], var[out] = self._prior[0][out], self._prior[1][out]
-        return mean, (var + self.noise if include_noise else var)
+        return with_prior(mean, var, off_grid(a, self._lo, self._hi), *self._prior,
+                          self.noise if include_noise else None)
 
 
 class MixedSpacing:

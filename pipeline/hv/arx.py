@@ -74,7 +74,7 @@ def _columns(c, b, s, g0, h, p0, vl, pl, half, gain):
             bj = (b[0, j], b[1, j], b[2, j], b[3, j])
             if gain:
                 y = _compiled_recursion(cj, bj, past_h, past_l, (s[0, j], s[1, j], s[2, j], s[3, j]),
-                               (e[0, j], e[1, j], e[2, j], e[3, j]))
+                                        (e[0, j], e[1, j], e[2, j], e[3, j]))
             else:
                 y = _compiled_recursion(cj, bj, past_h, past_l)
             if k:
@@ -144,9 +144,9 @@ def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=
         return array(x.reshape(4, -1) if x.ndim else x, (4, m))
 
     gain = s is not None and bool(np.any(np.asarray(s, dtype=float) != 0.0))
-    return compiled()[2](per_column(c), per_column(b), per_column(0.0 if s is None else s), array(g0, (m,)), array(h, (m,)),
-                    array(p_h0, (m,)), array(vl, (n, m)), array(vl if p_leader is None else p_leader, (n, m)),
-                    float(0.5 * dt), gain)
+    return compiled()[2](per_column(c), per_column(b), per_column(0.0 if s is None else s), array(g0, (m,)),
+                         array(h, (m,)), array(p_h0, (m,)), array(vl, (n, m)),
+                         array(vl if p_leader is None else p_leader, (n, m)), float(0.5 * dt), gain)
 
 
 @dataclass(frozen=True)

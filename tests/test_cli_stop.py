@@ -1,12 +1,15 @@
-"""A command stopped by ``kill`` (SIGTERM) stops its worker processes and leaves no staged output behind."""
+"""A command stopped by ``kill`` (SIGTERM) stops its worker processes (and the MLflow UI its server) and leaves no
+staged output behind."""
 
 import os
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
 import time
 
+import pytest
 from conftest import REPO
 
 STAGE = '''
@@ -77,12 +80,12 @@ def start_stage(tmp_path):
 
 
 def wait_for_workers(workers):
-    """Fail when a worker is still running 30 s on (and kill it, so that a failing run leaves nothing behind)."""
+    """Fail when one of the processes is still running 30 s on (and kill it: a failing run leaves nothing behind)."""
     try:
         deadline = time.time() + 30
         while any(alive(pid) for pid in workers) and time.time() < deadline:
             time.sleep(0.2)
-        assert not any(alive(pid) for pid in workers), "a worker kept running its task after the stage stopped"
+        assert not any(alive(pid) for pid in workers), "a child process kept running after the command stopped"
     finally:
         for pid in workers:
             if alive(pid):
@@ -113,3 +116,43 @@ def test_a_killed_worker_is_one_line_naming_the_task_and_memory(tmp_path):
     assert line.startswith("error: a worker process of spin_stage.spin was killed (exit codes {"), err
     assert "SIGKILL" in line and "resources.memory_gb" in line, line
     assert not (tmp_path / "result.json").exists()
+
+
+def children(pid):
+    """The PIDs whose parent is ``pid``."""
+    found = []
+    for stat in os.listdir("/proc"):
+        if stat.isdigit():
+            try:
+                with open(f"/proc/{stat}/stat") as f:
+                    if int(f.read().split(")")[-1].split()[1]) == pid:
+                        found.append(int(stat))
+            except (FileNotFoundError, ProcessLookupError):
+                pass
+    return found
+
+
+@pytest.mark.slow
+def test_killing_the_ui_stops_its_mlflow_server(tmp_path):
+    from mlflow.tracking import MlflowClient
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    MlflowClient(tracking_uri=uri).create_experiment("a-store")
+    with socket.socket() as s:   # a free port
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = tmp_path / "ui.txt"
+    with open(log, "w") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "pipeline", "ui", "--port", str(port)], cwd=REPO,
+                                env={**os.environ, "MLFLOW_TRACKING_URI": uri}, stdout=out, stderr=subprocess.STDOUT)
+    deadline = time.time() + 180
+    while "MLflow UI on" not in log.read_text():
+        assert proc.poll() is None and time.time() < deadline, log.read_text()
+        time.sleep(0.5)
+    servers = children(proc.pid)   # the server, in its own process group
+    assert servers and all(alive(pid) for pid in servers)
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    wait_for_workers(servers)
+    assert proc.returncode == 143, log.read_text()
+    assert log.read_text().strip().splitlines()[-1] == "terminated"

@@ -91,8 +91,7 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
            "--workers", "1"]
     # its own process group: mlflow ui starts a uvicorn server and a job runner, stopped together below
     proc = subprocess.Popen(cmd, start_new_session=True)
-    previous = signal.signal(signal.SIGTERM, _interrupt)   # `kill` stops the server too, not only this process
-    try:
+    try:   # Ctrl-C, or `kill` (pipeline.cli.Terminated): the server is stopped too, not only this process
         found = links(uri, base, gp_experiment)   # while the server starts
         wait_healthy(base, proc)
         print(f"MLflow UI on {uri} (Ctrl-C stops it)", flush=True)
@@ -102,12 +101,7 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
     except KeyboardInterrupt:
         return 130
     finally:
-        signal.signal(signal.SIGTERM, previous)
         _stop(proc)
-
-
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
 
 
 def _stop(proc, timeout=20):

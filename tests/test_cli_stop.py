@@ -79,8 +79,9 @@ def start_stage(tmp_path):
     return proc, log, workers
 
 
-def wait_for_workers(workers):
-    """Fail when one of the processes is still running 30 s on (and kill it: a failing run leaves nothing behind)."""
+def wait_for_workers(workers, groups=False):
+    """Fail when one of the processes is still running 30 s on (and kill it, or with ``groups`` its process group:
+    a failing run leaves nothing behind)."""
     try:
         deadline = time.time() + 30
         while any(alive(pid) for pid in workers) and time.time() < deadline:
@@ -89,7 +90,7 @@ def wait_for_workers(workers):
     finally:
         for pid in workers:
             if alive(pid):
-                os.kill(pid, signal.SIGKILL)
+                (os.killpg if groups else os.kill)(pid, signal.SIGKILL)
 
 
 def test_sigterm_stops_the_pool_workers_and_discards_staged_outputs(tmp_path):
@@ -145,14 +146,15 @@ def test_killing_the_ui_stops_its_mlflow_server(tmp_path):
     with open(log, "w") as out:
         proc = subprocess.Popen([sys.executable, "-m", "pipeline", "ui", "--port", str(port)], cwd=REPO,
                                 env={**os.environ, "MLFLOW_TRACKING_URI": uri}, stdout=out, stderr=subprocess.STDOUT)
-    deadline = time.time() + 180
-    while "MLflow UI on" not in log.read_text():
-        assert proc.poll() is None and time.time() < deadline, log.read_text()
-        time.sleep(0.5)
-    servers = children(proc.pid)   # the server, in its own process group
+    deadline = time.time() + 120
+    while not children(proc.pid):   # the server, started in its own process group (stopped as it starts: no wait
+        assert proc.poll() is None and time.time() < deadline, log.read_text()   # for it to serve pages)
+        time.sleep(0.2)
+    time.sleep(1.0)
+    servers = children(proc.pid)
     assert servers and all(alive(pid) for pid in servers)
     proc.send_signal(signal.SIGTERM)
     proc.wait(timeout=60)
-    wait_for_workers(servers)
+    wait_for_workers(servers, groups=True)   # each server leads its own group
     assert proc.returncode == 143, log.read_text()
     assert log.read_text().strip().splitlines()[-1] == "terminated"

@@ -21,6 +21,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/data/__init__.py
       - pipeline/data/quality.py
       - pipeline/data/readers.py
@@ -42,6 +43,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/data/__init__.py
       - pipeline/data/average.py
       - pipeline/stages/__init__.py
@@ -70,6 +72,7 @@ stages:
       - pipeline/common/pool.py
       - pipeline/common/progress.py
       - pipeline/common/scoring.py
+      - pipeline/common/signals.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/identify.py
@@ -110,6 +113,7 @@ stages:
       - pipeline/common/pool.py
       - pipeline/common/progress.py
       - pipeline/common/scoring.py
+      - pipeline/common/signals.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/identify.py
@@ -143,6 +147,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
@@ -176,6 +181,7 @@ stages:
       - pipeline/common/errors.py
       - pipeline/common/progress.py
       - pipeline/common/scoring.py
+      - pipeline/common/signals.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/tf.py
@@ -202,6 +208,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
       - pipeline/gp/portable.py
@@ -251,6 +258,7 @@ stages:
         - pipeline/common/peak.py
         - pipeline/common/progress.py
         - pipeline/common/scoring.py
+        - pipeline/common/signals.py
         - pipeline/gp/__init__.py
         - pipeline/gp/discrepancy.py
         - pipeline/gp/evaluate.py
@@ -301,6 +309,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/grouped.py
       - pipeline/gp/portable.py
@@ -367,6 +376,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
@@ -416,6 +426,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/mpc_metrics.py
@@ -467,6 +478,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
@@ -540,6 +552,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/kernels.py
       - pipeline/gp/portable.py
@@ -617,6 +630,7 @@ stages:
       - pipeline/common/pool.py
       - pipeline/common/progress.py
       - pipeline/common/scoring.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
       - pipeline/gp/evaluate.py
@@ -673,6 +687,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
@@ -756,6 +771,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
@@ -871,6 +887,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
@@ -982,6 +999,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
@@ -1076,6 +1094,7 @@ stages:
       - pipeline/common/errors.py
       - pipeline/common/peak.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/health.py
       - pipeline/gp/memory.py

@@ -233,7 +233,14 @@ class Terminated(BaseException):
     """
 
 
+def _ignore(signum, frame):
+    pass
+
+
 def _terminate(signum, frame):
+    # once: a second kill while the first unwinds (pools shutting down, staged outputs removed) is ignored, so
+    # that it cannot cut that clean-up short
+    signal.signal(signal.SIGTERM, _ignore)
     raise Terminated(signum)
 
 
@@ -259,4 +266,4 @@ def main(argv=None):
         return 143
     finally:
         if handler:
-            signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)

@@ -14,17 +14,26 @@ from conftest import REPO
 
 STAGE = '''
 import os
+import signal
 import time
 from pathlib import Path
 
 from pipeline.common.atomic import Staged
+from pipeline.common.errors import PipelineError
 from pipeline.common.pool import map_unordered
 
 OUT = Path(os.environ["STOP_TEST_DIR"])
 
 
+MODE = os.environ.get("STOP_TEST_MODE", "spin")
+
+
 def spin(n):
     (OUT / f"worker-{os.getpid()}").touch()
+    if MODE == "crash":   # as a fault in compiled code would end it
+        os.kill(os.getpid(), signal.SIGSEGV)
+    if MODE == "fail" and n == 0:   # one quick task: the stage fails on its result while the others run
+        return n
     t = time.time()
     while time.time() - t < 120:   # a long task, as a plant GP or a chunk of rollouts
         pass
@@ -32,10 +41,16 @@ def spin(n):
 
 
 def main(params):
-    with Staged() as out:
-        out.json(OUT / "result.json", {"partial": True})
-        for _ in map_unordered(spin, range(4), 2):
-            pass
+    try:
+        with Staged() as out:
+            out.json(OUT / "result.json", {"partial": True})
+            for n, _ in map_unordered(spin, range(4), 2):
+                if MODE == "fail":
+                    raise PipelineError(f"result {n} is not what the stage expected")
+    finally:   # a clean-up of the stage's own that takes a while
+        if MODE == "slow_cleanup":
+            time.sleep(1.0)
+            (OUT / "cleaned").touch()
 '''
 
 DRIVER = '''
@@ -60,15 +75,18 @@ def alive(pid):
         return False
 
 
-def start_stage(tmp_path):
+def start_stage(tmp_path, mode="spin"):
     """The fake stage started as ``python -m pipeline spin`` would be; returns it, its stderr file and its workers' PIDs
     once both workers are inside a task."""
     (tmp_path / "spin_stage.py").write_text(textwrap.dedent(STAGE))
-    env = {**os.environ, "STOP_TEST_DIR": str(tmp_path), "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}"}
+    env = {**os.environ, "STOP_TEST_DIR": str(tmp_path), "STOP_TEST_MODE": mode,
+           "PYTHONPATH": f"{tmp_path}{os.pathsep}{REPO}"}
     log = tmp_path / "stderr.txt"   # a file, not a pipe: workers left running would hold a pipe open
     with open(log, "w") as stderr:
         proc = subprocess.Popen([sys.executable, "-c", DRIVER], cwd=REPO, env=env, stdout=subprocess.DEVNULL,
                                 stderr=stderr)
+    if mode in ("crash", "fail"):   # its workers end (crash) or are stopped by the stage (fail) by themselves
+        return proc, log, []
     deadline = time.time() + 120
     while len(list(tmp_path.glob("worker-*"))) < 2:
         assert proc.poll() is None, log.read_text()
@@ -79,9 +97,25 @@ def start_stage(tmp_path):
     return proc, log, workers
 
 
-def wait_for_workers(workers, groups=False):
-    """Fail when one of the processes is still running 30 s on (and kill it, or with ``groups`` its process group:
-    a failing run leaves nothing behind)."""
+def ended(proc, workers, tmp_path, timeout=60):
+    """Wait for the command to end, then for its workers (every worker that started a task); kill whatever is left
+    when either does not end in time.  Returns the command's stderr."""
+    try:
+        proc.wait(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        wait_for_workers(workers or [int(p.name.split("-")[1]) for p in tmp_path.glob("worker-*")])
+    return (tmp_path / "stderr.txt").read_text()
+
+
+def nothing_published(tmp_path):
+    """Neither the staged output nor its temporary file is left."""
+    return not (tmp_path / "result.json").exists() and not list(tmp_path.glob(".result.json.*.tmp"))
+
+
+def wait_for_workers(workers):
+    """Fail when one of the processes is still running 30 s on (and kill it: a failing run leaves nothing behind)."""
     try:
         deadline = time.time() + 30
         while any(alive(pid) for pid in workers) and time.time() < deadline:
@@ -90,33 +124,60 @@ def wait_for_workers(workers, groups=False):
     finally:
         for pid in workers:
             if alive(pid):
-                (os.killpg if groups else os.kill)(pid, signal.SIGKILL)
+                os.kill(pid, signal.SIGKILL)
 
 
 def test_sigterm_stops_the_pool_workers_and_discards_staged_outputs(tmp_path):
     proc, log, workers = start_stage(tmp_path)
     proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=60)
-    wait_for_workers(workers)
-    err = log.read_text()
+    err = ended(proc, workers, tmp_path)
     assert proc.returncode == 143, err
-    assert err.strip().splitlines()[-1] == "terminated", err
-    assert "Traceback" not in err
-    assert not (tmp_path / "result.json").exists()   # the staged output was discarded, not committed
+    assert err.strip().splitlines() == ["terminated"], err
+    assert nothing_published(tmp_path)   # the staged output was discarded, not committed
+
+
+def test_a_second_kill_while_the_first_unwinds_is_ignored(tmp_path):
+    proc, log, workers = start_stage(tmp_path, mode="slow_cleanup")
+    for _ in range(3):   # as an impatient user or a supervisor would, while the stage cleans up for 1 s
+        proc.send_signal(signal.SIGTERM)
+        time.sleep(0.25)
+    err = ended(proc, workers, tmp_path)
+    assert proc.returncode == 143, err
+    assert err.strip().splitlines() == ["terminated"], err
+    assert (tmp_path / "cleaned").exists(), "the clean-up was cut short"
+    assert nothing_published(tmp_path)
 
 
 def test_a_killed_worker_is_one_line_naming_the_task_and_memory(tmp_path):
     proc, log, workers = start_stage(tmp_path)
     os.kill(workers[0], signal.SIGKILL)   # as the kernel's out-of-memory killer would
-    proc.wait(timeout=60)
-    wait_for_workers(workers)
-    err = log.read_text()
+    err = ended(proc, workers, tmp_path)
     assert proc.returncode == 1, err
-    assert "Traceback" not in err
-    line = err.strip().splitlines()[-1]
-    assert line.startswith("error: a worker process of spin_stage.spin was killed (exit codes {"), err
-    assert "SIGKILL" in line and "resources.memory_gb" in line, line
-    assert not (tmp_path / "result.json").exists()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("error: a worker process of spin_stage.spin was killed (exit codes {"), err
+    assert "SIGKILL" in lines[0] and "resources.memory_gb" in lines[0], lines[0]
+    assert nothing_published(tmp_path)
+
+
+def test_a_crashed_worker_is_one_line_saying_it_crashed_not_memory(tmp_path):
+    proc, log, _ = start_stage(tmp_path, mode="crash")
+    err = ended(proc, [], tmp_path)
+    assert proc.returncode == 1, err
+    lines = err.strip().splitlines()   # after the worker's own fault report (loky's faulthandler), one line
+    assert lines[-1].startswith("error: a worker process of spin_stage.spin crashed (exit codes {"), err
+    assert "SIGSEGV" in lines[-1] and "memory" not in lines[-1], lines[-1]
+    assert "Traceback" not in err and sum(line.startswith("error:") for line in lines) == 1, err
+    assert nothing_published(tmp_path)
+
+
+def test_a_stage_that_fails_on_a_result_while_tasks_run_says_one_line(tmp_path):
+    # the pool is given up with tasks still running: they are cancelled without joblib's multi-line warning
+    proc, log, _ = start_stage(tmp_path, mode="fail")
+    err = ended(proc, [], tmp_path)
+    assert proc.returncode == 1, err
+    assert err.strip().splitlines() == ["error: result 0 is not what the stage expected"], err
+    assert nothing_published(tmp_path)
 
 
 def children(pid):
@@ -146,15 +207,89 @@ def test_killing_the_ui_stops_its_mlflow_server(tmp_path):
     with open(log, "w") as out:
         proc = subprocess.Popen([sys.executable, "-m", "pipeline", "ui", "--port", str(port)], cwd=REPO,
                                 env={**os.environ, "MLFLOW_TRACKING_URI": uri}, stdout=out, stderr=subprocess.STDOUT)
+    # `mlflow ui` (the UI's child, leading a process group of its own) starts the uvicorn server and a job runner:
+    # the kill comes once one of them runs, so that stopping only the child would leave them behind
     deadline = time.time() + 120
-    while not children(proc.pid):   # the server, started in its own process group (stopped as it starts: no wait
-        assert proc.poll() is None and time.time() < deadline, log.read_text()   # for it to serve pages)
-        time.sleep(0.2)
-    time.sleep(1.0)
-    servers = children(proc.pid)
-    assert servers and all(alive(pid) for pid in servers)
-    proc.send_signal(signal.SIGTERM)
-    proc.wait(timeout=60)
-    wait_for_workers(servers, groups=True)   # each server leads its own group
+    group = None
+    try:
+        while group is None:
+            assert proc.poll() is None and time.time() < deadline, log.read_text()
+            group = next((pid for pid in children(proc.pid) if children(pid)), None)
+            time.sleep(0.2)
+        assert os.getpgid(group) == group and os.getpgid(children(group)[0]) == group
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+        deadline = time.time() + 30
+        while group_alive(group) and time.time() < deadline:
+            time.sleep(0.2)
+        assert not group_alive(group), "a process of the MLflow server's group outlived `python -m pipeline ui`"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        if group is not None and group_alive(group):
+            os.killpg(group, signal.SIGKILL)
     assert proc.returncode == 143, log.read_text()
-    assert log.read_text().strip().splitlines()[-1] == "terminated"
+    assert "terminated" in log.read_text().splitlines(), log.read_text()   # (the server writes to the same file)
+    assert "Traceback" not in log.read_text(), log.read_text()
+
+
+def group_alive(pgid):
+    """Whether a process (not a zombie) of process group ``pgid`` is still running."""
+    for stat in os.listdir("/proc"):
+        if stat.isdigit():
+            try:
+                with open(f"/proc/{stat}/stat") as f:
+                    fields = f.read().split(")")[-1].split()
+            except (FileNotFoundError, ProcessLookupError):
+                continue
+            if int(fields[2]) == pgid and fields[0] != "Z":
+                return True
+    return False
+
+
+def test_a_kill_inside_held_sigterm_is_delivered_when_the_block_ends():
+    from pipeline.common.signals import held_sigterm
+
+    seen = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append("handled"))
+    try:
+        with held_sigterm():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)   # time enough for Python to run a handler that was not held off
+            seen.append("block done")
+        assert seen == ["block done", "handled"]
+        with held_sigterm():   # nothing held: nothing delivered
+            pass
+        assert seen == ["block done", "handled"]
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_kill_while_outputs_are_published_publishes_all_of_them(tmp_path, monkeypatch):
+    # the kill lands between two renames: every output is this run's (not some new and some old), then it stops
+    from pipeline import cli
+    from pipeline.common import atomic
+
+    for k in range(3):
+        (tmp_path / f"{k}.json").write_text("old")
+    rename = os.replace
+    done = []
+
+    def replace(src, dst):
+        if not done:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)
+        rename(src, dst)
+        done.append(dst)
+
+    monkeypatch.setattr(atomic.os, "replace", replace)
+    previous = signal.signal(signal.SIGTERM, cli._terminate)
+    try:
+        with pytest.raises(cli.Terminated):
+            with atomic.Staged() as out:
+                for k in range(3):
+                    out.json(tmp_path / f"{k}.json", {"k": k})
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert [(tmp_path / f"{k}.json").read_text() for k in range(3)] == [f'{{\n  "k": {k}\n}}\n' for k in range(3)]
+    assert not list(tmp_path.glob(".*.tmp"))

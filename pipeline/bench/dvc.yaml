@@ -29,6 +29,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/progress.py
       - pipeline/common/scoring.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/discrepancy.py
       - pipeline/gp/evaluate.py
@@ -82,6 +83,7 @@ stages:
       - pipeline/common/errors.py
       - pipeline/common/peak.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/kernels.py
       - pipeline/gp/memory.py
@@ -173,6 +175,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
@@ -273,6 +276,7 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/gp/__init__.py
       - pipeline/gp/grid.py
       - pipeline/gp/kernels.py
@@ -336,6 +340,7 @@ stages:
       - pipeline/common/config.py
       - pipeline/common/errors.py
       - pipeline/common/progress.py
+      - pipeline/common/signals.py
       - pipeline/report/__init__.py
       - pipeline/report/benchmarks.py
       - pipeline/report/format.py

@@ -10,6 +10,8 @@ import os
 import tempfile
 from pathlib import Path
 
+from pipeline.common.signals import held_sigterm
+
 
 def _umask():
     mask = os.umask(0)
@@ -81,9 +83,10 @@ class Staged:
         self.path(target).write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
 
     def commit(self):
-        for tmp, target in self._pending:
-            os.replace(tmp, target)
-        self._pending = []
+        with held_sigterm():   # all renamed or (a kill before) none: not some of this run's outputs and some old
+            for tmp, target in self._pending:
+                os.replace(tmp, target)
+            self._pending = []
 
     def discard(self):
         for tmp, _ in self._pending:

@@ -7,6 +7,7 @@ per-dataset and leave-out fits of ``identify``.
 
 import os
 import re
+import warnings
 
 from pipeline.common.errors import PipelineError
 
@@ -70,16 +71,34 @@ def map_unordered(fn, items, workers, backend="loky", scheduler=None):
 
         try:
             with parallel_config(backend="loky", initializer=keep_workers):
-                yield from Parallel(n_jobs=workers, return_as="generator_unordered")(
+                results = Parallel(n_jobs=workers, return_as="generator_unordered")(
                     delayed(_call)(fn, n, item) for n, item in enumerate(items))
-        except TerminatedWorkerError as exc:   # killed from outside, or by the kernel's out-of-memory killer
-            codes = re.search(r"exit codes of the workers are (\{[^}]*\})", str(exc))
-            codes = codes.group(1) if codes else "not reported"
-            raise PipelineError(f"a worker process of {fn.__module__}.{fn.__name__} was killed (exit codes {codes}): "
-                                "by another process, or for lack of memory (resources.memory_gb, fewer workers; "
-                                "docs/scaling.md)") from None
+                try:
+                    for result in results:
+                        yield result
+                finally:   # the caller stopped early (an error, Ctrl-C, kill): the tasks still running are
+                    with warnings.catch_warnings():   # cancelled, without joblib's warning that they were
+                        warnings.simplefilter("ignore")
+                        results.close()
+        except TerminatedWorkerError as exc:
+            raise PipelineError(f"a worker process of {fn.__module__}.{fn.__name__} {_lost_worker(str(exc))}") from exc
     else:
         yield from _dask(fn, items, workers, scheduler)
+
+
+def _lost_worker(report):
+    """Why loky's worker ended, from the exit codes in its report: killed (SIGKILL: another process or the
+    kernel's out-of-memory killer) or crashed (another signal or exit code: a fault in compiled code)."""
+    codes = re.search(r"exit codes of the workers are (\{[^}]*\})", report)
+    codes = codes.group(1) if codes and codes.group(1) != "{}" else None
+    memory = "resources.memory_gb, fewer workers; docs/scaling.md"
+    if codes is None:
+        return (f"ended with no exit code reported: killed by another process or for lack of memory ({memory}), "
+                "or crashed")
+    if "SIGKILL" in codes:
+        return f"was killed (exit codes {codes}): by another process, or for lack of memory ({memory})"
+    return (f"crashed (exit codes {codes}): a fault in compiled code or a signal from another process; "
+            "-v shows loky's report")
 
 
 def _dask(fn, items, workers, scheduler):

@@ -7,6 +7,7 @@ stages, see :class:`pipeline.tracking.views.View`) and to a compare view of the
 latest run of each GP variant.
 """
 
+import contextlib
 import json
 import os
 import signal
@@ -18,6 +19,7 @@ import urllib.request
 from pathlib import Path
 
 from pipeline.common.errors import PipelineError
+from pipeline.common.signals import held_sigterm
 from pipeline.gp.variants import VARIANTS as GP_VARIANTS
 from pipeline.tracking import views as mlviews
 from pipeline.tracking import store as mlstore
@@ -90,7 +92,8 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port),
            "--workers", "1"]
     # its own process group: mlflow ui starts a uvicorn server and a job runner, stopped together below
-    proc = subprocess.Popen(cmd, start_new_session=True)
+    with held_sigterm():   # a kill while the server starts waits until it can be stopped with it
+        proc = subprocess.Popen(cmd, start_new_session=True)
     try:   # Ctrl-C, or `kill` (pipeline.cli.Terminated): the server is stopped too, not only this process
         found = links(uri, base, gp_experiment)   # while the server starts
         wait_healthy(base, proc)
@@ -105,14 +108,14 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
 
 
 def _stop(proc, timeout=20):
-    """Stop the server's whole process group (SIGTERM, then SIGKILL)."""
-    if proc.poll() is not None:
-        return
+    """Stop the server's whole process group (SIGTERM, then SIGKILL), also when its first process has ended."""
     try:
         os.killpg(proc.pid, signal.SIGTERM)
+    except ProcessLookupError:   # every process of the group has ended
+        return
+    try:
         proc.wait(timeout=timeout)
     except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    except ProcessLookupError:
-        pass

@@ -293,3 +293,38 @@ def test_a_kill_while_outputs_are_published_publishes_all_of_them(tmp_path, monk
         signal.signal(signal.SIGTERM, previous)
     assert [(tmp_path / f"{k}.json").read_text() for k in range(3)] == [f'{{\n  "k": {k}\n}}\n' for k in range(3)]
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_a_kill_while_the_ui_starts_its_server_stops_the_server(tmp_path, monkeypatch):
+    # the kill lands after the server's process exists and before the UI holds its PID: it must still be stopped
+    from mlflow.tracking import MlflowClient
+
+    from pipeline import cli
+    from pipeline.tracking import ui
+
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    MlflowClient(tracking_uri=uri).create_experiment("a-store")
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    start = subprocess.Popen
+    started = []
+
+    def popen(cmd, **kw):   # a stand-in server, in its own group as the real one
+        started.append(start([sys.executable, "-c", "import time; time.sleep(120)"], **kw))
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.05)   # time enough for Python to run a handler that was not held off
+        return started[-1]
+
+    monkeypatch.setattr(ui.subprocess, "Popen", popen)
+    previous = signal.signal(signal.SIGTERM, cli._terminate)
+    try:
+        with pytest.raises(cli.Terminated):
+            ui.main("hv-discrepancy", port=1)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        monkeypatch.undo()
+        server = started[0] if started else None
+        alive_after = server is not None and server.poll() is None
+        if alive_after:
+            os.killpg(server.pid, signal.SIGKILL)
+            server.wait()
+    assert started and not alive_after, "the server started while the kill arrived outlived the UI"

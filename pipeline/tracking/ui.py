@@ -92,9 +92,10 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
     cmd = [sys.executable, "-m", "mlflow", "ui", "--backend-store-uri", uri, "--host", host, "--port", str(port),
            "--workers", "1"]
     # its own process group: mlflow ui starts a uvicorn server and a job runner, stopped together below
-    with held_sigterm():   # a kill while the server starts waits until it can be stopped with it
-        proc = subprocess.Popen(cmd, start_new_session=True)
+    proc = None
     try:   # Ctrl-C, or `kill` (pipeline.cli.Terminated): the server is stopped too, not only this process
+        with held_sigterm():   # a kill while the server is started is delivered once its PID is known (here)
+            proc = subprocess.Popen(cmd, start_new_session=True)
         found = links(uri, base, gp_experiment)   # while the server starts
         wait_healthy(base, proc)
         print(f"MLflow UI on {uri} (Ctrl-C stops it)", flush=True)
@@ -104,7 +105,8 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
     except KeyboardInterrupt:
         return 130
     finally:
-        _stop(proc)
+        if proc is not None:
+            _stop(proc)
 
 
 def _stop(proc, timeout=20):

@@ -10,6 +10,7 @@ worker processes are stopped and its staged outputs discarded, and it exits with
 import argparse
 import importlib
 import logging
+import os
 import signal
 import sys
 import threading
@@ -233,14 +234,21 @@ class Terminated(BaseException):
     """
 
 
-def _ignore(signum, frame):
-    pass
+def _now(signum, frame):
+    # a third kill: the unwind takes too long for the user, or Terminated was lost on the way (raised inside a
+    # finaliser, which Python reports and drops): end at once, as an unhandled SIGTERM would
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _ignore_once(signum, frame):
+    signal.signal(signal.SIGTERM, _now)
 
 
 def _terminate(signum, frame):
-    # once: a second kill while the first unwinds (pools shutting down, staged outputs removed) is ignored, so
-    # that it cannot cut that clean-up short
-    signal.signal(signal.SIGTERM, _ignore)
+    # a second kill while the first unwinds (pools shutting down, staged outputs removed) is ignored, so that it
+    # cannot cut that clean-up short; a third ends the command at once
+    signal.signal(signal.SIGTERM, _ignore_once)
     raise Terminated(signum)
 
 

@@ -10,7 +10,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from pipeline.common.signals import held_sigterm
+from pipeline.common.signals import held_stops
 
 
 def _umask():
@@ -83,16 +83,17 @@ class Staged:
         self.path(target).write_text(json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n")
 
     def commit(self):
-        with held_sigterm():   # all renamed or (a kill before) none: not some of this run's outputs and some old
+        with held_stops():   # all renamed or (Ctrl-C or a kill before) none: not some of this run's and some old
             for tmp, target in self._pending:
                 os.replace(tmp, target)
             self._pending = []
 
     def discard(self):
-        for tmp, _ in self._pending:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
-        self._pending = []
+        with held_stops():   # no temporary file left beside the targets (or in a DVC-tracked directory)
+            for tmp, _ in self._pending:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(tmp)
+            self._pending = []
 
     def __enter__(self):
         return self

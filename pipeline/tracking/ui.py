@@ -19,7 +19,7 @@ import urllib.request
 from pathlib import Path
 
 from pipeline.common.errors import PipelineError
-from pipeline.common.signals import held_sigterm
+from pipeline.common.signals import held_stops
 from pipeline.gp.variants import VARIANTS as GP_VARIANTS
 from pipeline.tracking import views as mlviews
 from pipeline.tracking import store as mlstore
@@ -94,7 +94,7 @@ def main(gp_experiment, host="127.0.0.1", port=5000, print_only=False):
     # its own process group: mlflow ui starts a uvicorn server and a job runner, stopped together below
     proc = None
     try:   # Ctrl-C, or `kill` (pipeline.cli.Terminated): the server is stopped too, not only this process
-        with held_sigterm():   # a kill while the server is started is delivered once its PID is known (here)
+        with held_stops():   # Ctrl-C or a kill while the server is started is delivered once its PID is known
             proc = subprocess.Popen(cmd, start_new_session=True)
         found = links(uri, base, gp_experiment)   # while the server starts
         wait_healthy(base, proc)

@@ -63,16 +63,26 @@ sys.exit(cli.main(["-q", "spin"]))
 '''
 
 
-def alive(pid):
+def proc_stat(pid):
+    """``(state, parent PID, process group)`` of process ``pid`` from /proc, or ``None`` once it has gone."""
     try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:   # a zombie (ended, not yet reaped by its parent) counts as ended
         with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
+            state, parent, group = f.read().split(")")[-1].split()[:3]
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    return state, int(parent), int(group)
+
+
+def processes():
+    """``(pid, proc_stat(pid))`` of every process still there."""
+    for name in os.listdir("/proc"):
+        if name.isdigit() and (stat := proc_stat(int(name))) is not None:
+            yield int(name), stat
+
+
+def alive(pid):
+    stat = proc_stat(pid)
+    return stat is not None and stat[0] != "Z"   # a zombie (ended, not yet reaped by its parent) counts as ended
 
 
 def start_stage(tmp_path, mode="spin"):
@@ -192,16 +202,7 @@ def test_a_stage_that_fails_on_a_result_while_tasks_run_says_one_line(tmp_path):
 
 def children(pid):
     """The PIDs whose parent is ``pid``."""
-    found = []
-    for stat in os.listdir("/proc"):
-        if stat.isdigit():
-            try:
-                with open(f"/proc/{stat}/stat") as f:
-                    if int(f.read().split(")")[-1].split()[1]) == pid:
-                        found.append(int(stat))
-            except (FileNotFoundError, ProcessLookupError):
-                pass
-    return found
+    return [child for child, (_, parent, _) in processes() if parent == pid]
 
 
 @pytest.mark.slow
@@ -245,16 +246,7 @@ def test_killing_the_ui_stops_its_mlflow_server(tmp_path):
 
 def group_alive(pgid):
     """Whether a process (not a zombie) of process group ``pgid`` is still running."""
-    for stat in os.listdir("/proc"):
-        if stat.isdigit():
-            try:
-                with open(f"/proc/{stat}/stat") as f:
-                    fields = f.read().split(")")[-1].split()
-            except (FileNotFoundError, ProcessLookupError):
-                continue
-            if int(fields[2]) == pgid and fields[0] != "Z":
-                return True
-    return False
+    return any(group == pgid and state != "Z" for _, (state, _, group) in processes())
 
 
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])

@@ -87,13 +87,19 @@ def _same_as(path, mtime_ns):
     return {k: v["same_as"] for k, v in models.items() if "same_as" in v}
 
 
-def _controller(name):
-    """A fold's stored controller model: a k-fold's drivers share one (``plant_models`` files it under each of
-    them, ``same_as`` in ``summary.json``), so that they share a controller in the workers and in the tasks."""
+def _resolved(name):
+    """The stored model a fold's controller ``name`` is (``same_as`` in ``summary.json``): a k-fold's drivers share
+    one (``plant_models`` files it under each of them), and a fold no spacing model saw faces the pooled one."""
     summary = PLANTS / "summary.json"
     if summary.exists():
         name = _same_as(str(summary.resolve()), summary.stat().st_mtime_ns).get(name, name)
-    return _stored(name, "exact")
+    return name
+
+
+def _controller(name):
+    """A fold's stored controller model (:func:`_resolved`), so that folds that share one share it in the workers
+    and in the tasks."""
+    return _stored(_resolved(name), "exact")
 
 
 def plant_folds(mc, plant):
@@ -162,7 +168,7 @@ def gap_controller(fold):
     """The model of a controller whose prediction answers the gap (``spacing_prediction: true``) in ``fold``:
     ``own_gap/controller`` (no fold) or ``lodo_gap/<fold>/controller`` (the other drivers' spacing model)."""
     name = "own_gap/controller" if fold is None else f"lodo_gap/{fold}/controller"
-    if not (PLANTS / name / "arx.json").exists():
+    if not (PLANTS / _resolved(name) / "arx.json").exists():
         raise PipelineError(f"{PLANTS / name}: missing; a controller with spacing_prediction needs the gap plants "
                             f"({'own_gap' if fold is None else 'lodo_gap'}) in montecarlo.plants and "
                             "`dvc repro plant_models`")

@@ -12,12 +12,15 @@ CALIBRATION_STAGES = (0, 4, 9)    # indices of horizon stages 1, 5 and 10 (0.1, 
 SWEEP_HEADER = ["controller", "P(step)", "min gap p5 m", "AV1 distance m", "AVs at v_max", "collision rate"]
 
 
-def section_montecarlo(mc, sweep, settings, mcp):
+def section_montecarlo(mc, sweep, settings, mcp, pooled_folds=None):
     """The whole Monte-Carlo section: set-up, one table per scenario, the chance-constraint verdicts with the
     calibration, and the p_def sweep. Composes the helpers below; all the numbers come from the metrics files,
-    the set-up's words from ``settings`` (:class:`pipeline.montecarlo.settings.MonteCarlo`)."""
+    the set-up's words from ``settings`` (:class:`pipeline.montecarlo.settings.MonteCarlo`); ``pooled_folds``
+    (``plant_models``' metrics) names the leave-one-driver-out folds that face a pooled controller."""
     res = mc.get("results")
     parts = intro(mc, settings)
+    if pooled_folds:
+        parts[-2] += " " + pooled_folds_text(pooled_folds)
     p_def = mc.get("p_def")
     answers = []
     for scenario in settings.scenarios:
@@ -48,6 +51,19 @@ def intro(mc, settings):
             f"Delta = {fmt(delta, 0)} m, to compare with p_def = {p_def}; *P(run)*: rollouts whose gap never drops "
             "below Delta. " + plant_gp_text(mc.get("plant_gp")) + " " + plant_health_text(mc.data.get("plant_health")),
             ""]
+
+
+def pooled_folds_text(pooled):
+    """Which leave-one-driver-out folds face the pooled gap-predicting controller, and why, in one sentence."""
+    drivers = pooled.get("lodo_gap", [])
+    if not drivers:
+        return ""
+    names = ", ".join(f"`{d}`" for d in drivers)
+    one = len(drivers) == 1
+    return (f"{names} {'has' if one else 'have'} no run with positions: no spacing model saw "
+            f"{'that driver' if one else 'those drivers'}, so in {'its' if one else 'their'} leave-one-driver-out "
+            f"fold{'' if one else 's'} the gap-predicting controller is the pooled one (`own_gap/controller`, "
+            "with its residual model and rho; models/plants/summary.json `pooled_folds`).")
 
 
 def plant_health_text(health):

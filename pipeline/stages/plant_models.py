@@ -26,6 +26,9 @@
     drivers (``identify_spacing``'s leave-one-driver-out fit) with a GP on their runs.  With k-fold
     controllers these start at ``own_gap/controller``'s hyperparameters (trained first) and take
     ``mismatch_gp.kfold_iterations`` steps, as the velocity-only folds start at ``models/gp/<controller>``'s.
+    A fold whose drivers have no run with positions (a velocity-only log added as a driver) has no spacing fit
+    without them, and no spacing model ever saw them: its controller is ``own_gap/controller`` itself, with its
+    residual model (``same_as`` in ``summary.json``, listed under ``pooled_folds``), not a second copy of it.
 ``summary.json``
     the models, their training sets and the grids' errors.
 ``reports/metrics/plant_models.json``
@@ -82,6 +85,7 @@ from pipeline.common.peak import trim
 from pipeline.common.progress import progress
 from pipeline.montecarlo.settings import population_drivers
 from pipeline.study.gp_training import health_limits, planned
+from pipeline.study.groups import unseen_folds
 from pipeline.study.spacing import with_positions
 
 log = logging.getLogger(__name__)
@@ -305,18 +309,25 @@ def main(params):
                 jobs.append(Job(f"lodo/{d}/controller", runs[~runs.driver.isin(held[d])], f"without:{d}",
                                 variants["controller"], True))
     gap_drivers = spacing_drivers()
+    gap_pooled_folds = set()
     used = {p.get("model") for p in mc["plants"].values()}   # the gap plants are trained when a plant uses them
     used |= {population_drivers(p) for p in mc["plants"].values() if p.get("model") == "population"}
     if gap_drivers is not None:   # humans who answer the gap: the pooled spacing model and each driver's
         placed = with_positions(runs)[0]   # (a run without positions has no gap to answer)
+        if "lodo_gap" in used and len(drivers) > 1:
+            # a fold of drivers without positions has no spacing fit of its own, and no spacing model ever saw
+            # them: its gap-predicting controller is the pooled one (own_gap/controller)
+            gap_pooled_folds = unseen_folds(held, gap_drivers)
         if "own_gap" in used:
             jobs.append(Job("own_gap", placed, "spacing:pooled", variants["plant"], False))
+        if "own_gap" in used or gap_pooled_folds:
             jobs.append(Job("own_gap/controller", placed, "spacing:pooled", variants["controller"], False))
         if "lodo_gap" in used and len(drivers) > 1:
             jobs += [Job(f"lodo_gap/{d}", placed[placed.driver == d], f"spacing:driver:{d}", variants["plant"], True)
                      for d in drivers if d in gap_drivers]
             jobs += [Job(f"lodo_gap/{d}/controller", placed[~placed.driver.isin(held[d])], f"spacing:without:{d}",
-                         variants["controller"], True) for d in drivers if d in gap_drivers and held[d][0] == d]
+                         variants["controller"], True)
+                     for d in drivers if d in gap_drivers and held[d][0] == d]
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     metrics = {}
     residuals = {"lodo": {}}
@@ -411,8 +422,17 @@ def main(params):
                           "drivers": {d: ar1([v for r, v in z.items() if driver_of[r] == d])
                                       for d in drivers if any(driver_of[r] == d for r in z)},
                           "method": "AR(1) fit of the standardised one-step residuals (pipeline/gp/residuals.py)"})
+        for d in sorted(gap_pooled_folds):   # folds that face the pooled gap-predicting controller: no model of their own
+            summary["models"][f"lodo_gap/{d}/controller"] = {
+                "same_as": "own_gap/controller",
+                "why": f"no run of {d} has positions: no spacing model saw the driver, so the pooled one is its fold's"}
+            residuals["gap"]["lodo"][d] = {**residuals["gap"]["pooled"], "same_as": "own_gap/controller"}
+        pooled = {"lodo_gap": sorted(gap_pooled_folds)} if gap_pooled_folds else {}
+        if pooled:
+            summary["pooled_folds"] = pooled
         out.json(PLANTS / "residuals.json", residuals)
         out.json(PLANTS / "noise.json", summary["correlation"])
         out.json(PLANTS / "summary.json", summary)
-        out.json(config.PLANT_METRICS, {**metrics, "models": summary["models"], "correlation": summary["correlation"]})
+        out.json(config.PLANT_METRICS, {**metrics, "models": summary["models"], "correlation": summary["correlation"],
+                                        **({"pooled_folds": pooled} if pooled else {})})
     return summary

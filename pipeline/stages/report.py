@@ -40,7 +40,8 @@ def main(params):
                         config.section(params, "discretise", "pade_order"), Metrics(config.PLANT_METRICS), gp), "",
         section_gp(gp, variants, Metrics(GP_CHOICE)), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
-        section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp), "",
+        section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp,
+                           Metrics(config.PLANT_METRICS).data.get("pooled_folds")), "",
         section_population(Metrics(POPULATION_METRICS), mc, config.section(params, "montecarlo", "plants"),
                            config.section(params, "montecarlo", "controllers"), POPULATION_FIGURE), "",
     ]

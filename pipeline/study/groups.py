@@ -43,3 +43,21 @@ def run_groups(runs, kfold_above=None, folds=10):
     by["leave_one_driver_out"] = {"+".join(h): sorted(runs[~runs.driver.isin(h)].run_id.unique())
                                   for h in {tuple(h): None for h in held.values()}}
     return by, held
+
+
+def unseen_folds(held, seen):
+    """The drivers whose leave-out fold holds no driver of ``seen``: a fold the pooled model already is.
+
+    ``held`` is :func:`driver_folds`' ``{driver: [drivers held out with it]}``; ``seen`` the drivers that a
+    family of models was fitted to (the spacing models: the drivers with positions).  No model of the family
+    saw a fold of other drivers, so the fold needs no leave-out model of its own: the pooled one is it.
+
+    Examples
+    --------
+    >>> sorted(unseen_folds({"a": ["a"], "b": ["b"], "x": ["x"]}, seen={"a", "b"}))
+    ['x']
+    >>> sorted(unseen_folds({"a": ["a", "x"], "x": ["a", "x"], "b": ["b"]}, seen={"a", "b"}))
+    []
+    """
+    seen = set(seen)
+    return {d for d, h in held.items() if not seen.intersection(h)}

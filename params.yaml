@@ -168,6 +168,9 @@ bench_gp:
   # rows of the dense-vs-CG comparison: the exact variant's training rows, thinned (stratified by run)
   # to at most this many, so that the comparison stays minutes on a large dataset (G1: all 2,155)
   max_points: 2500
+  # one evaluation of the exact objective (log marginal likelihood and gradient) against one dpotrf + dpotri of
+  # the same matrix, on one BLAS thread, at these numbers of rows (medians of `repeats`, alternated)
+  evaluation: {sizes: [500, 1080, 2160, 3000], repeats: 7}
 
 mpc:
   # Paper Sec. 4.1; T is sample_time.
@@ -337,6 +340,11 @@ montecarlo:
     # k-fold controllers (above identify.groups.kfold_above drivers) start at models/gp/<controller>'s
     # hyperparameters and take this many optimiser steps (a fold holds 90 % of its data)
     kfold_iterations: 100
+    # a driver's plant (lodo/<d>/plant, lodo_gap/<d>) starts at the hyperparameters of the pooled plant of its model
+    # (fitted_tf, own_gap), trained first, and stops when the largest entry of the loss's gradient falls to
+    # gradient_tolerance (or after gp.exact.iterations steps); false: from gp.exact.init, as the pooled fits
+    warm_plants: true
+    gradient_tolerance: 1.0e-5
   confidence: 0.95
   bootstrap_resamples: 2000
   sweep:                    # the safety-efficiency trade-off of GP-MPC over p_def

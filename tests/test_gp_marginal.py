@@ -8,7 +8,7 @@ import torch
 import yaml
 from conftest import REPO
 
-from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, gaussian_log_density
+from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, ExactObjective
 from pipeline.gp.models import build, kernel_of
 from pipeline.gp.sgpr import SparseMarginalLogLikelihood, root_gram
 from pipeline.gp.train import fit, hyperparameters, linear_algebra, objective
@@ -56,15 +56,47 @@ def test_value_and_gradient_equal_gpytorchs(ard):
         assert g_ref.abs().max() > 1e-4
 
 
-def test_log_density_against_a_closed_form():
-    """One dimension: log N(r; 0, k) = -r^2 / 2k - log(2 pi k) / 2, its derivatives r^2/2k^2 - 1/2k and -r/k."""
-    k = torch.tensor([[2.5]], dtype=torch.float64, requires_grad=True)
-    r = torch.tensor([1.5], dtype=torch.float64, requires_grad=True)
-    value = gaussian_log_density(k, r)
-    value.backward()
-    assert float(value.detach()) == pytest.approx(-1.5**2 / 5.0 - 0.5 * np.log(2 * np.pi * 2.5), rel=1e-14)
-    assert float(k.grad) == pytest.approx(1.5**2 / (2 * 2.5**2) - 1 / 5.0, rel=1e-12)
-    assert float(r.grad) == pytest.approx(-1.5 / 2.5, rel=1e-12)
+def test_one_point_against_a_closed_form():
+    """One point: log N(y; m, k) = -(y - m)^2 / 2k - log(2 pi k) / 2 with k = s2 + sigma^2, whose derivatives in s2
+    and sigma^2 are (y - m)^2 / 2k^2 - 1/2k, in m (y - m)/k, and in the lengthscale 0 (no pair of points)."""
+    s2, noise, m, y = 1.7, 0.8, 0.3, 1.8
+    value, g = ExactObjective(np.array([[0.4, -1.0]]), np.array([y])).value_and_gradient(s2, np.array([2.0]), noise, m)
+    k = s2 + noise
+    assert value == pytest.approx(-(y - m) ** 2 / (2 * k) - 0.5 * np.log(2 * np.pi * k), rel=1e-14)
+    assert g["outputscale"] == pytest.approx((y - m) ** 2 / (2 * k ** 2) - 1 / (2 * k), rel=1e-12)
+    assert g["noise"] == pytest.approx((y - m) ** 2 / (2 * k ** 2) - 1 / (2 * k), rel=1e-12)
+    assert g["mean"] == pytest.approx((y - m) / k, rel=1e-12)
+    assert g["lengthscale"][0] == 0.0
+
+
+@pytest.mark.parametrize("ard", [False, True])
+def test_gradient_against_finite_differences(ard):
+    X, y = problem(n=60, seed=4)
+    obj = ExactObjective(X, y, ard=ard)
+    at = {"outputscale": 1.3, "lengthscale": np.array([0.9, 2.1]) if ard else np.array([1.4]), "noise": 0.15,
+          "mean": -0.2}
+    _, g = obj.value_and_gradient(**at)
+    for key in at:
+        for j in range(np.size(at[key])):
+            h = 1e-6 * max(1.0, abs(np.ravel(at[key])[j]))
+
+            def moved(step):
+                v = {k: (np.array(x, dtype=float) if k == key else x) for k, x in at.items()}
+                if np.ndim(v[key]):
+                    v[key][j] += step
+                else:
+                    v[key] = float(v[key]) + step
+                return obj.value_and_gradient(**v)[0]
+            fd = (moved(h) - moved(-h)) / (2 * h)
+            assert np.ravel(g[key])[j] == pytest.approx(fd, rel=1e-6, abs=1e-7)
+
+
+def test_singular_kernel_takes_gpytorchs_jitter():
+    """Two equal inputs without noise: K is singular, the first factorisation fails and 1e-8 is added."""
+    X = np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]])
+    obj = ExactObjective(X, np.array([0.1, 0.1, -0.5]))
+    value, _ = obj.value_and_gradient(1.0, np.array([1.0]), 0.0, 0.0)
+    assert obj.jitter > 0 and np.isfinite(value)
 
 
 def test_the_cg_path_above_max_cholesky_size_is_gpytorchs():

@@ -73,3 +73,34 @@ def test_the_own_plant_reuses_train_gps_gp_which_is_the_one_plant_models_would_t
             assert x.shape == y.shape and np.array_equal(x, y), key
     for key in ("noise", "outputscale", "mean_constant", "jitter"):
         assert getattr(reused, key) == getattr(fresh, key), key
+
+
+@pytest.mark.slow
+def test_a_warm_started_plant_ends_at_the_cold_fits_optimum_in_fewer_evaluations():
+    # a driver's plant started at the pooled plant's hyperparameters (montecarlo.mismatch_gp.warm_plants), with
+    # the gradient stopping rule, against the same fit from gp.exact.init: the same optimum (the negative log
+    # marginal likelihood within 1e-6, relative; the hyperparameters within 0.5 %) in fewer evaluations
+    from pipeline.gp.discrepancy import training_arrays
+    from pipeline.gp.marginal import ExactObjective
+    from pipeline.stages.plant_models import Warm, discrepancies
+
+    params = config.load_params()
+    params["montecarlo"]["plant_gp"] = dict(params["montecarlo"]["plant_gp"], form="exact")
+    runs = five_drivers().assign(split="train")
+    pooled = train_job(Job("fitted_tf", runs, "paper", "exact", False, params))
+    mine = runs[runs.driver == "D0"]
+    cold = train_job(Job("lodo/D0/plant", mine, "paper", "exact", True, params))
+    warm = train_job(Job("lodo/D0/plant", mine, "paper", "exact", True, params,
+                         warm=Warm.of("fitted_tf", pooled["gp"], params["gp"]["exact"]["iterations"], 1e-5)))
+    X, y = training_arrays(discrepancies(mine, "paper", params, True))
+    objective = ExactObjective(X, y)
+
+    def nlml(gp):
+        assert np.array_equal(gp.Z, X)
+        return -objective.value_and_gradient(gp.outputscale, gp.lengthscale[:1], gp.noise, gp.mean_constant)[0]
+
+    assert nlml(warm["gp"]) == pytest.approx(nlml(cold["gp"]), rel=1e-6)
+    for key in ("outputscale", "noise"):
+        assert getattr(warm["gp"], key) == pytest.approx(getattr(cold["gp"], key), rel=5e-3)
+    assert warm["gp"].lengthscale[0] == pytest.approx(cold["gp"].lengthscale[0], rel=5e-3)
+    assert warm["evaluations"] < cold["evaluations"]

@@ -31,7 +31,9 @@ def discrepancy_frame(table, arx, subsample, offset=0, free_run=None):
         ``run_id`` order), for a model that needs more than the leader velocity (the spacing model of
         :mod:`pipeline.hv.spacing`, which also needs the positions); default
         ``arx.simulate_many`` of the leader velocities.  Called once with every run, so that the runs can be
-        simulated side by side.
+        simulated side by side.  With neither ``arx`` nor ``free_run`` no model is simulated: the rows, their
+        inputs and ``train_sample`` are the same (they do not depend on the model), ``v_arx`` and ``d`` are NaN
+        (what sizing a GP before it is trained needs, :func:`pipeline.study.gp_training.planned`).
 
     Returns
     -------
@@ -46,7 +48,9 @@ def discrepancy_frame(table, arx, subsample, offset=0, free_run=None):
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]]) if len(ids) else np.array([], dtype=int)
     bounds = list(zip(starts, np.r_[starts[1:], len(ids)].astype(int)))
     col = {c: table[c].to_numpy() for c in ("time", "v_leader", "v_follower", "valid", "split")}
-    if free_run is None:
+    if free_run is None and arx is None:
+        sims = [np.full(b - a, np.nan) for a, b in bounds]
+    elif free_run is None:
         sims = arx.simulate_many([col["v_leader"][a:b] for a, b in bounds])
     else:
         sims = free_run([table.iloc[a:b] for a, b in bounds])

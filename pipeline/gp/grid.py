@@ -163,8 +163,28 @@ def probe_states(gp, n_random=2000, jitter=0.3, margin=3.0, seed=0):
     return np.vstack([Z + jitter * rng.standard_normal(Z.shape), rng.uniform(lo, hi, (n_random, Z.shape[1]))])
 
 
-def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
+#: bytes of the ``rows x m`` blocks of one variance solve on the grid (the kernel rows and their solve)
+BLOCK_BYTES = 64 * 2 ** 20
+
+
+def separable_factors(gp, gx, gy):
+    """``(A, B)``: the SE kernel of eq. (5) between grid lines and support points, one input at a time:
+    ``k((gx[i], gy[j]), z) = outputscale * A[i, z] * B[j, z]`` (the squared exponential of a sum is the product
+    of the squared exponentials), so a whole grid's kernel rows cost ``len(gx) + len(gy)`` exponentials a support
+    point, not ``len(gx) * len(gy)``."""
+    Z, ls = np.asarray(gp.Z, dtype=float), np.broadcast_to(np.asarray(gp.lengthscale, dtype=float), (2,))
+    A = np.exp(-0.5 * ((gx[:, None] - Z[None, :, 0]) / ls[0]) ** 2)
+    B = np.exp(-0.5 * ((gy[:, None] - Z[None, :, 1]) / ls[1]) ** 2)
+    return A, B
+
+
+def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     """Tabulate ``gp`` on a grid of ``spacing`` (m/s) over its support points widened by ``margin`` lengthscales.
+
+    The mean on the whole grid is one matrix product, ``c + outputscale * (A * w) B'`` with the factors of
+    :func:`separable_factors`.  The latent variance needs ``k' L^-T L^-1 k`` at every grid point near the support
+    (an exact GP: ``L`` its factor; sparse: ``k' A k``): the kernel rows of ``chunk`` points at a time (by default
+    as many as :data:`BLOCK_BYTES` holds) and one triangular solve (or product) per block.
 
     Returns
     -------
@@ -183,10 +203,14 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=4000, probes=None):
     # exp(-PRIOR_BEYOND^2 / 2) = 1e-14 of the kernel: set, not computed
     near = np.flatnonzero(np.isfinite(cKDTree(Z / gp.lengthscale).query(
         G / gp.lengthscale, distance_upper_bound=PRIOR_BEYOND)[0]))
+    A, B = separable_factors(gp, gx, gy)
     mean, var = np.full(len(G), gp.mean_constant), np.full(len(G), gp.outputscale + gp.jitter)
-    for i in range(0, len(near), chunk):
-        rows = near[i:i + chunk]
-        mean[rows], var[rows] = gp.predict(G[rows])
+    mean[near] = (gp.mean_constant + gp.outputscale * ((A * gp.w) @ B.T)).ravel()[near]
+    rows = int(chunk) if chunk else max(256, BLOCK_BYTES // (16 * len(Z)))
+    for i in range(0, len(near), rows):
+        idx = near[i:i + rows]
+        k = gp.outputscale * (A[idx // len(gy)] * B[idx % len(gy)])
+        var[idx] = gp.variance_from_kernel(k)
     grid = GriddedGP(gx, gy, mean.reshape(len(gx), len(gy)), var.reshape(len(gx), len(gy)), gp.mean_constant,
                      gp.outputscale + gp.jitter, gp.noise, margin, gp=gp if margin < PRIOR_BEYOND else None)
     P = probe_states(gp, jitter=0.3 * float(np.min(gp.lengthscale))) if probes is None else probes

@@ -102,12 +102,18 @@ def objective(variant, model, likelihood, n_data):
 
 
 def optimiser(variant, model, likelihood, p):
-    """The torch optimiser of a variant's training (``optimizer``: ``adam`` or ``lbfgs``; svgp: Adam)."""
+    """The torch optimiser of a variant's training (``optimizer``: ``adam`` or ``lbfgs``; svgp: Adam).
+
+    L-BFGS ends a step when the largest gradient entry (of the per-point loss, in the raw parameters) falls to
+    ``gradient_tolerance`` (torch's ``tolerance_grad``, 1e-7 by default); the next step then returns at once and
+    training stops on the unchanged loss (:func:`_optimise_full`).
+    """
     if variant == "svgp":
         return torch.optim.Adam(list(model.parameters()) + list(likelihood.parameters()), lr=p["lr"])
     params = list(model.parameters())
     if p["optimizer"] == "lbfgs":
-        return torch.optim.LBFGS(params, lr=p.get("lr", 1.0), max_iter=20, line_search_fn="strong_wolfe")
+        return torch.optim.LBFGS(params, lr=p.get("lr", 1.0), max_iter=20, line_search_fn="strong_wolfe",
+                                 tolerance_grad=float(p.get("gradient_tolerance") or 1e-7))
     if p["optimizer"] == "adam":
         return torch.optim.Adam(params, lr=p["lr"])
     raise ValueError(f"unknown optimizer {p['optimizer']!r}; use adam or lbfgs")
@@ -328,7 +334,11 @@ def _fit_once(variant, X, y, p, seed, progress=None, constraints=None):
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
             losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, p, seed, bar)
     elif variant == "exact":
-        with linear_algebra(p):
+        # the objective's LAPACK calls (pipeline/gp/marginal.py) on as many threads as torch's: the fit's last bits
+        # depend on the thread count, as torch's own factorisations do, and on nothing else
+        from threadpoolctl import threadpool_limits
+
+        with linear_algebra(p), threadpool_limits(limits=torch.get_num_threads(), user_api="blas"):
             losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
     else:
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):

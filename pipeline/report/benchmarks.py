@@ -27,7 +27,20 @@ def section_scalable(bench):
         f"{fmt(100 * rel['rmse_relative'], 2)} %, lengthscale by {fmt(100 * rel['hyperparameters_relative']['lengthscale'], 1)} %, "
         f"noise by {fmt(100 * rel['hyperparameters_relative']['noise'], 1)} %.", "",
         table(["path", "ARX+GP RMSE", "lengthscale", "noise", "outputscale", "train s", "estimated s", "peak MB",
-               "estimated MB"], rows)])
+               "estimated MB"], rows)] + evaluation_rows(bench.data.get("evaluation")))
+
+
+def evaluation_rows(ev):
+    """The exact objective's evaluation against its LAPACK floor per size (``bench_gp``'s ``evaluation``)."""
+    if not ev:
+        return []
+    rows = [[f"{v['n']:,}", fmt(1e3 * v["evaluation_seconds"], 1), fmt(1e3 * v["floor_seconds"], 1),
+             fmt(v["ratio"], 2), fmt(1e3 * v["gpytorch_autograd_seconds"], 1), fmt(v["gpytorch_ratio"], 2)]
+            for v in ev.values()]
+    return ["", "One evaluation of the exact GP's log marginal likelihood and its gradient (`pipeline/gp/marginal.py`, "
+            "what training calls) against one `dpotrf` plus one `dpotri` of the same kernel matrix, and the same "
+            "objective through gpytorch's automatic differentiation; one BLAS thread, medians, alternated:", "",
+            table(["rows", "evaluation ms", "dpotrf + dpotri ms", "x floor", "gpytorch autograd ms", "x floor"], rows)]
 
 
 def section_bench(bench):

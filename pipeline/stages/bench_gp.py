@@ -7,7 +7,13 @@ memory is its own, from the same initialisation and seed; the only difference is
 ``max_cholesky_size`` (all rows vs 0).  Recorded per path: the estimate printed
 before training (:mod:`pipeline.gp.sizing`), the measured training time and peak
 memory, the hyperparameters, and the ARX+GP hold-out RMSE on the test runs
-(eq. 9b, the protocol of ``train_gp``).  ``reports/metrics/bench_gp.json``.
+(eq. 9b, the protocol of ``train_gp``).
+
+Beside them, the exact objective against its LAPACK floor (``bench_gp.evaluation``): for each size ``n``, a
+deterministic subset of ``n`` discrepancy rows, one evaluation of the log marginal likelihood and its gradient
+(:class:`pipeline.gp.marginal.ExactObjective`, and the same through gpytorch's automatic differentiation), and
+one ``dpotrf`` plus one ``dpotri`` of the same kernel matrix, all on one BLAS thread (as the pool's tasks run),
+medians of ``repeats``, alternated.  ``reports/metrics/bench_gp.json``.
 """
 
 import multiprocessing
@@ -28,6 +34,78 @@ from pipeline.study.artifacts import load_arx
 from pipeline.study.gp_training import planned
 
 PATHS = ("cholesky", "cg")
+
+
+def _median_seconds(fns, repeats):
+    """Median wall time of each of ``fns``, called in turn ``repeats`` times (alternated, so a drift of the
+    machine's speed reaches all alike)."""
+    times = [[] for _ in fns]
+    for _ in range(repeats):
+        for t, f in zip(times, fns):
+            t0 = time.perf_counter()
+            f()
+            t.append(time.perf_counter() - t0)
+    return [float(np.median(t)) for t in times]
+
+
+def evaluation_floor(frame, sizes, repeats, init):
+    """Per size: one exact-objective evaluation against one ``dpotrf`` + ``dpotri`` of its matrix (seconds).
+
+    The rows are every ``len(frame) // n``-th discrepancy row (all runs), the hyperparameters the training's start
+    (``gp.exact.init``).  The floor is timed on a copy of the kernel matrix, less the copy.
+    """
+    import gpytorch
+    import torch
+    from scipy.linalg import lapack
+    from threadpoolctl import threadpool_limits
+
+    from pipeline.gp.discrepancy import INPUTS, TARGET
+    from pipeline.gp.marginal import ExactObjective
+    from pipeline.gp.models import build
+    from pipeline.gp.train import initialise
+
+    out = {}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with threadpool_limits(limits=1, user_api="blas"):
+            for n in sizes:
+                finite = frame[np.isfinite(frame[list(INPUTS) + [TARGET]]).all(axis=1)]
+                rows = finite.iloc[np.linspace(0, len(finite) - 1, int(n)).round().astype(int)]
+                X, y = rows[list(INPUTS)].to_numpy(float), rows[TARGET].to_numpy(float)
+                x_t, y_t = torch.tensor(X), torch.tensor(y)
+                model, likelihood = build("exact", x_t, y_t)
+                initialise(model, likelihood, y, init)
+                model.train()
+                likelihood.train()
+                objective = ExactObjective(X, y)
+                s2, ls = float(model.covar_module.outputscale), float(model.covar_module.base_kernel.lengthscale)
+                noise, mean = float(likelihood.noise), float(model.mean_module.constant)
+                K = np.asfortranarray(s2 * np.exp(-0.5 * objective.D[0] / ls ** 2) + noise * np.eye(len(y)))
+                reference = gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model)
+
+                def factor_and_inverse():
+                    L, _ = lapack.dpotrf(K.copy(order="F"), lower=1, overwrite_a=1)
+                    lapack.dpotri(L, lower=1, overwrite_c=1)
+
+                def through_gpytorch():
+                    for q in model.parameters():
+                        q.grad = None
+                    (-reference(model(x_t), y_t)).backward()
+
+                with gpytorch.settings.max_cholesky_size(len(y) + 1):
+                    ev, floor, copy, auto = _median_seconds(
+                        [lambda: objective.value_and_gradient(s2, ls, noise, mean), factor_and_inverse,
+                         lambda: K.copy(order="F"), through_gpytorch], repeats)
+                floor -= copy
+                out[str(int(n))] = {"n": int(len(y)), "evaluation_seconds": ev, "floor_seconds": floor,
+                                    "ratio": ev / floor, "gpytorch_autograd_seconds": auto,
+                                    "gpytorch_ratio": auto / floor}
+                print(f"bench-gp: n = {len(y):,}: exact objective {1e3 * ev:.1f} ms, dpotrf + dpotri "
+                      f"{1e3 * floor:.1f} ms ({ev / floor:.2f}x the floor); gpytorch's autograd {1e3 * auto:.1f} ms")
+    finally:
+        torch.set_num_threads(threads)
+    return out
 
 
 def train_one(job):
@@ -83,5 +161,7 @@ def main(params):
                                      for k in ("outputscale", "lengthscale", "noise")},
         "time_ratio": cg["train_seconds"] / dense["train_seconds"],
         "memory_ratio": cg["peak_rss_mb"] / dense["peak_rss_mb"]}
+    ev = config.section(params, "bench_gp", "evaluation")
+    out["evaluation"] = evaluation_floor(frame, ev["sizes"], int(ev["repeats"]), p.get("init", {}))
     write_json(config.BENCH_GP_METRICS, out)
     return out

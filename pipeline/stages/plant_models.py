@@ -110,9 +110,10 @@ def hv_model(source, params):
 
 
 def discrepancies(runs, source, params, all_splits):
-    """The eq. (10) discrepancy table of ``runs`` against the model ``source`` (every split as training with ``all_splits``)."""
+    """The eq. (10) discrepancy table of ``runs`` against the model ``source`` (every split as training with
+    ``all_splits``); with ``source`` None the same rows without a model's free run (enough to size the GP)."""
     table = runs.assign(split="train") if all_splits else runs
-    arx, free_run, _ = hv_model(source, params)
+    arx, free_run, _ = hv_model(source, params) if source is not None else (None, None, None)
     return discrepancy_frame(table, arx, subsample=config.section(params, "gp_data", "subsample"),
                              offset=config.section(params, "gp_data", "offset"), free_run=free_run)
 
@@ -129,20 +130,42 @@ def train_model(frame, variant, params, where, warm=None):
     ``health``: :func:`pipeline.gp.train.fit`'s record under params ``gp.health`` (a degenerate fit refitted
     within its bounds).
 
-    ``warm`` (a PortableGP and a number of steps) starts the optimiser at that GP's
-    hyperparameters instead of ``gp.<variant>.init`` and runs that many steps.
+    ``warm`` (:class:`Warm`) starts the optimiser at another fit's hyperparameters instead of
+    ``gp.<variant>.init``, runs at most its number of steps and, with a ``gradient_tolerance``, stops when
+    the largest gradient entry falls to it.  Returns also the number of loss evaluations training took.
     """
     p = config.section(params, "gp", variant)
     X, y, _, est = planned(variant, frame, p, config.section(params, "resources", "memory_gb"), params["seed"], where,
                            timed=False, level=logging.DEBUG)
     if warm is not None:
-        start, steps = warm
-        p = dict(p, iterations=int(steps), init={"outputscale": start.outputscale, "noise": start.noise,
-                                                  "lengthscale": float(start.lengthscale[0]) if not p.get("ard")
-                                                  else list(start.lengthscale)})
+        start = warm.start
+        p = dict(p, iterations=int(warm.steps), init={
+            "outputscale": start["outputscale"], "noise": start["noise"],
+            "lengthscale": float(start["lengthscale"][0]) if not p.get("ard") else list(start["lengthscale"])})
+        if warm.gradient_tolerance:
+            p["gradient_tolerance"] = float(warm.gradient_tolerance)
     limits = health_limits(config.section(params, "gp", "health"), training_arrays(frame)[0])
     res = fit(variant, X, y, p, seed=params["seed"], health=limits, where=where)
-    return to_portable(variant, res.model, res.likelihood, X), est, res.health
+    return to_portable(variant, res.model, res.likelihood, X), est, res.health, res.iterations
+
+
+@dataclass(frozen=True)
+class Warm:
+    """Where a fit starts: another fit's hyperparameters (``start``: outputscale, lengthscale (list), noise), named
+    ``source`` (a model of this stage, or ``models/gp/<variant>``), at most ``steps`` optimiser steps, and the
+    gradient stopping rule (``gradient_tolerance``; ``None``: the optimiser's default)."""
+
+    source: str
+    start: dict
+    steps: int
+    gradient_tolerance: float = None
+
+    @classmethod
+    def of(cls, source, gp, steps, gradient_tolerance=None):
+        """The warm start at the hyperparameters of ``gp`` (a :class:`pipeline.gp.portable.PortableGP`)."""
+        return cls(source, {"outputscale": float(gp.outputscale), "noise": float(gp.noise),
+                            "lengthscale": [float(v) for v in gp.lengthscale]}, int(steps),
+                   None if gradient_tolerance is None else float(gradient_tolerance))
 
 
 @dataclass(frozen=True)
@@ -162,8 +185,8 @@ class Job:
     all_splits : bool
         Every split of ``runs`` as training data.
     params : dict, optional
-    warm : tuple, optional
-        ``(PortableGP, steps)``: start there and take that many steps (:func:`train_model`).
+    warm : Warm, optional
+        Start at another fit's hyperparameters (:func:`train_model`).
     task : {"train", "own_grid", "own_residuals"}
         ``train``: train the GP.  The own plant's GP (``models/gp/<variant>``, trained by ``train_gp``) is not
         trained again: ``own_grid`` tabulates it, ``own_residuals`` fits the AR(1) of its standardised
@@ -176,7 +199,7 @@ class Job:
     variant: str
     all_splits: bool
     params: dict = None
-    warm: tuple = None
+    warm: "Warm" = None
     task: str = "train"
 
 
@@ -205,11 +228,12 @@ def train_job(job):
             return {"ar1": ar1(list(z.values()))}
         frame = discrepancies(job.runs, job.source, params, job.all_splits)
         try:
-            gp, est, health = train_model(frame, job.variant, params, f"plant_models {name}", warm=job.warm)
+            gp, est, health, evaluations = train_model(frame, job.variant, params, f"plant_models {name}",
+                                                       warm=job.warm)
         except (FloatingPointError, NanError, NotPSDError) as exc:
             raise PipelineError(f"plant_models {name}: its {job.variant} GP could not be trained "
                                 f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
-        out = {"gp": gp, "estimate": est, "health": health}
+        out = {"gp": gp, "estimate": est, "health": health, "evaluations": evaluations}
         if job.source.startswith("spacing:") and not job.all_splits:   # the GP on top of the spacing model
             out["holdout"] = holdout_one_step(frame, gp)
         if name.endswith("/controller"):
@@ -221,6 +245,18 @@ def train_job(job):
         blas.restore_original_limits()
         torch.set_num_threads(threads)
         trim()
+
+
+#: the pooled plant whose fit a driver's plant starts from (``montecarlo.mismatch_gp.warm_plants``), per family
+WARM_SOURCES = {"lodo": "fitted_tf", "lodo_gap": "own_gap"}
+
+
+def plant_family(name):
+    """``lodo`` for ``lodo/<d>/plant``, ``lodo_gap`` for ``lodo_gap/<d>``, else ``None`` (not a driver's plant)."""
+    parts = name.split("/")
+    if len(parts) == 3 and parts[0] == "lodo" and parts[2] == "plant":
+        return "lodo"
+    return "lodo_gap" if len(parts) == 2 and parts[0] == "lodo_gap" else None
 
 
 def fold_controller(name):
@@ -235,8 +271,8 @@ def write_model(out, job, result, arx_data, held, params):
 
     A fold's controller is also filed under the fold's other drivers (``held``: each driver's fold).
     Returns what the summary needs of it: its ``summary`` entry and, when present, its ``holdout``
-    scores, its grid's error (``grid``), its residuals' AR(1) fit (``ar1``) and, for a controller
-    (a sparse GP: small), the GP itself (``gp``, the warm start of the folds that follow it).
+    scores, its grid's error (``grid``), its residuals' AR(1) fit (``ar1``) and, for a controller or a pooled plant,
+    its hyperparameters (``start``, the warm start of the fits that follow it).
     """
     name, source = job.name, job.source
     gp, est, health = result["gp"], result["estimate"], result["health"]
@@ -261,14 +297,16 @@ def write_model(out, job, result, arx_data, held, params):
         log.warning("plant_models %s: %s", name, verdict(health))
     record = {"summary": {"arx_source": source, "gp": job.variant, "n_train": est.n, "n_available": est.n_available,
                           "runs": sorted(job.runs.run_id.unique()), "noise": gp.noise,
-                          "degenerate": health["degenerate"], "refit": health["refit"]}}
+                          "degenerate": health["degenerate"], "refit": health["refit"],
+                          "evaluations": result["evaluations"],
+                          **({"warm_start": job.warm.source} if job.warm is not None else {})}}
     record.update({k: result[k] for k in ("holdout", "ar1") if k in result})
     if "grid" in result:
         grid, err = result["grid"]
         grid.save(out.path(PLANTS / name / "grid.npz"))
         record["grid"] = err.to_dict()
-    if name.endswith("/controller"):
-        record["gp"] = gp
+    if name.endswith("/controller") or name in WARM_SOURCES.values():
+        record["start"] = Warm.of(name, gp, 0).start   # the hyperparameters the fits that follow it start from
     return record
 
 
@@ -332,9 +370,9 @@ def main(params):
     metrics = {}
     residuals = {"lodo": {}}
     form = plant_gp_form(config.section(params, "montecarlo", "plant_gp"))
-    # every model sized (and refused) before the first is trained; the tables are rebuilt when trained,
-    # not kept (with many drivers they would hold the data once per fold)
-    sizes = {j.name: planned(j.variant, discrepancies(j.runs, j.source, params, j.all_splits),
+    # every model sized (and refused) before the first is trained, from its training rows alone: the rows do not
+    # depend on the model, so no free run is simulated here; each task builds its model's table once
+    sizes = {j.name: planned(j.variant, discrepancies(j.runs, None, params, j.all_splits),
                              config.section(params, "gp", j.variant), config.section(params, "resources", "memory_gb"),
                              params["seed"], f"plant_models {j.name}", timed=False,
                              level=None)[3]
@@ -356,25 +394,40 @@ def main(params):
         fold = fold_controller(job.name)
         return kfold and fold is not None and fold[0] == family and len(held[fold[1]]) > 1
 
-    warm = (load_gp(variants["controller"]), int(steps)) if kfold else None
-    gap_start = "own_gap/controller" if any(j.name == "own_gap/controller" for j in jobs) else None
+    names = {j.name for j in jobs}
+    # which fit each job starts from: (a model trained here first, steps, gradient tolerance) or a stored GP
+    after = {}
+    if variants.get("warm_plants"):   # a driver's plant is a fold of the pooled plant of its model
+        gtol = variants.get("gradient_tolerance")
+        for j in jobs:
+            family = plant_family(j.name)
+            if family in WARM_SOURCES and WARM_SOURCES[family] in names:
+                after[j.name] = (WARM_SOURCES[family], config.section(params, "gp", j.variant)["iterations"], gtol)
+    for j in jobs:
+        if "own_gap/controller" in names and fold_of(j, "lodo_gap"):
+            after[j.name] = ("own_gap/controller", int(steps), None)
+    stored = Warm.of(f"models/gp/{variants['controller']}", load_gp(variants["controller"]), int(steps)) \
+        if kfold else None
     plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
     source = config.section(params, "hv_model", "arx_source")
     # the own plant's GP is models/gp/<plant_gp>, trained once by train_gp: its residual fit (the longest of the
-    # two on many drivers) and its table go first, on the pool beside the models trained here
+    # two on many drivers) and its table run on the pool beside the models trained here
     own = [Job("own", None, source, plant_gp, False, params=params, task="own_residuals")]
     if form["form"] == "grid":
         own.append(Job("own", None, source, plant_gp, False, params=params, task="own_grid"))
-    first = own + [replace(jobs[k], params=params, warm=warm if fold_of(jobs[k], "lodo") else None) for k in order
-                   if not (gap_start and fold_of(jobs[k], "lodo_gap"))]
-    then = [replace(jobs[k], params=params) for k in order if gap_start and fold_of(jobs[k], "lodo_gap")]
+    # first the fits others start from, then everything else (the own tasks first among them)
+    sources = {a for a, _, _ in after.values()}
+    first = [replace(jobs[k], params=params) for k in order if jobs[k].name in sources]
+    then = own + [replace(jobs[k], params=params, warm=stored if fold_of(jobs[k], "lodo") else None) for k in order
+                  if jobs[k].name not in sources]
     with Staged() as out:
         done = {}   # name -> what the summary needs; each model's files are written as it arrives
         mine = {}   # the own plant's residual fit and table
         with progress(total=len(jobs), desc="plant models", unit="model") as bar:
             for phase in ("first", "then"):
-                tasks = first if phase == "first" else [replace(t, warm=(done[gap_start]["gp"], int(steps)))
-                                                        for t in then]
+                tasks = first if phase == "first" else [
+                    replace(t, warm=Warm(after[t.name][0], done[after[t.name][0]]["start"], after[t.name][1],
+                                         after[t.name][2])) if t.name in after else t for t in then]
                 if not tasks:
                     continue
                 for n, result in map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),

@@ -36,7 +36,7 @@ def evaluation_rows(ev):
         return []
     rows = [[f"{v['n']:,}", fmt(1e3 * v["evaluation_seconds"], 1), fmt(1e3 * v["floor_seconds"], 1),
              fmt(v["ratio"], 2), fmt(1e3 * v["gpytorch_autograd_seconds"], 1), fmt(v["gpytorch_ratio"], 2)]
-            for v in ev.values()]
+            for v in sorted(ev.values(), key=lambda v: v["n"])]
     return ["", "One evaluation of the exact GP's log marginal likelihood and its gradient (`pipeline/gp/marginal.py`, "
             "what training calls) against one `dpotrf` plus one `dpotri` of the same kernel matrix, and the same "
             "objective through gpytorch's automatic differentiation; one BLAS thread, medians, alternated:", "",

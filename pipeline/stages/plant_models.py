@@ -160,11 +160,16 @@ class Warm:
     steps: int
     gradient_tolerance: float = None
 
+    @staticmethod
+    def start_of(gp):
+        """The hyperparameters a fit starts from, of ``gp`` (a :class:`pipeline.gp.portable.PortableGP`)."""
+        return {"outputscale": float(gp.outputscale), "noise": float(gp.noise),
+                "lengthscale": [float(v) for v in gp.lengthscale]}
+
     @classmethod
     def of(cls, source, gp, steps, gradient_tolerance=None):
-        """The warm start at the hyperparameters of ``gp`` (a :class:`pipeline.gp.portable.PortableGP`)."""
-        return cls(source, {"outputscale": float(gp.outputscale), "noise": float(gp.noise),
-                            "lengthscale": [float(v) for v in gp.lengthscale]}, int(steps),
+        """The warm start at the hyperparameters of ``gp``."""
+        return cls(source, cls.start_of(gp), int(steps),
                    None if gradient_tolerance is None else float(gradient_tolerance))
 
 
@@ -306,7 +311,7 @@ def write_model(out, job, result, arx_data, held, params):
         grid.save(out.path(PLANTS / name / "grid.npz"))
         record["grid"] = err.to_dict()
     if name.endswith("/controller") or name in WARM_SOURCES.values():
-        record["start"] = Warm.of(name, gp, 0).start   # the hyperparameters the fits that follow it start from
+        record["start"] = Warm.start_of(gp)   # the hyperparameters the fits that follow it start from
     return record
 
 
@@ -364,8 +369,7 @@ def main(params):
             jobs += [Job(f"lodo_gap/{d}", placed[placed.driver == d], f"spacing:driver:{d}", variants["plant"], True)
                      for d in drivers if d in gap_drivers]
             jobs += [Job(f"lodo_gap/{d}/controller", placed[~placed.driver.isin(held[d])], f"spacing:without:{d}",
-                         variants["controller"], True)
-                     for d in drivers if d in gap_drivers and held[d][0] == d]
+                         variants["controller"], True) for d in drivers if d in gap_drivers and held[d][0] == d]
     summary = {"drivers": drivers, "models": {}, "grids": {}}
     metrics = {}
     residuals = {"lodo": {}}
@@ -395,17 +399,18 @@ def main(params):
         return kfold and fold is not None and fold[0] == family and len(held[fold[1]]) > 1
 
     names = {j.name for j in jobs}
-    # which fit each job starts from: (a model trained here first, steps, gradient tolerance) or a stored GP
+    # the jobs that start from a model trained here first: its Warm, whose start is filled in once that model is done
     after = {}
     if variants.get("warm_plants"):   # a driver's plant is a fold of the pooled plant of its model
         gtol = variants.get("gradient_tolerance")
         for j in jobs:
             family = plant_family(j.name)
             if family in WARM_SOURCES and WARM_SOURCES[family] in names:
-                after[j.name] = (WARM_SOURCES[family], config.section(params, "gp", j.variant)["iterations"], gtol)
+                after[j.name] = Warm(WARM_SOURCES[family], None, config.section(params, "gp", j.variant)["iterations"],
+                                     gtol)
     for j in jobs:
         if "own_gap/controller" in names and fold_of(j, "lodo_gap"):
-            after[j.name] = ("own_gap/controller", int(steps), None)
+            after[j.name] = Warm("own_gap/controller", None, int(steps))
     stored = Warm.of(f"models/gp/{variants['controller']}", load_gp(variants["controller"]), int(steps)) \
         if kfold else None
     plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
@@ -416,7 +421,7 @@ def main(params):
     if form["form"] == "grid":
         own.append(Job("own", None, source, plant_gp, False, params=params, task="own_grid"))
     # first the fits others start from, then everything else (the own tasks first among them)
-    sources = {a for a, _, _ in after.values()}
+    sources = {w.source for w in after.values()}
     first = [replace(jobs[k], params=params) for k in order if jobs[k].name in sources]
     then = own + [replace(jobs[k], params=params, warm=stored if fold_of(jobs[k], "lodo") else None) for k in order
                   if jobs[k].name not in sources]
@@ -426,8 +431,8 @@ def main(params):
         with progress(total=len(jobs), desc="plant models", unit="model") as bar:
             for phase in ("first", "then"):
                 tasks = first if phase == "first" else [
-                    replace(t, warm=Warm(after[t.name][0], done[after[t.name][0]]["start"], after[t.name][1],
-                                         after[t.name][2])) if t.name in after else t for t in then]
+                    replace(t, warm=replace(w, start=done[w.source]["start"])) if (w := after.get(t.name)) else t
+                    for t in then]
                 if not tasks:
                     continue
                 for n, result in map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),

@@ -30,11 +30,32 @@ def peak_rss_bytes():
     return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 
 
+_SETTLED = False
+
+
+def settle():
+    """Once per process: a full garbage collection, then every object alive is moved out of the collector's
+    view (:func:`gc.freeze`), so that the full collections of :func:`trim` scan only what was made after.
+
+    Called where a process has imported what it needs (torch, gpytorch, pandas: about 250,000 objects, a
+    quarter of a second a full collection) and before its tasks.  Objects frozen are still freed when their
+    last reference goes; only a reference cycle among them would stay (at most what was alive at this call).
+    """
+    import gc
+
+    global _SETTLED
+    if not _SETTLED:
+        gc.collect()
+        gc.freeze()
+        _SETTLED = True
+
+
 def trim():
     """Give freed heap memory back to the system (``malloc_trim``; glibc), after a large task in a worker.
 
     A pool worker that has trained a GP keeps its freed arenas resident otherwise, which loky reads
-    as a leak and answers by restarting the worker (another torch import).
+    as a leak and answers by restarting the worker (another torch import).  After :func:`settle` its
+    collection scans only the objects made since.
     """
     import ctypes
     import gc

@@ -16,8 +16,10 @@ N-sized quantity is reduced to two small products first,
 after which the bound is M x M algebra (the Woodbury identity and the determinant lemma with the
 Cholesky factor of ``I + W / sigma^2``, gpytorch's capacitance matrix, and ``tr(Q) = tr(W)``), and
 those two products have their gradient in closed form (:func:`root_gram`): a handful of passes over
-N x M instead of dozens.  ``W`` is formed as a Gram matrix, as gpytorch forms it, so that it stays
-positive semi-definite when ``K_zz`` is nearly singular.  The value is gpytorch's to rounding (the
+blocks of rows that stay in cache, instead of dozens over N x M arrays.  ``W`` is formed as a Gram
+matrix, as gpytorch forms it, so that it stays positive semi-definite when ``K_zz`` is nearly singular
+(``V'(K'K)V`` would take fewer products, but on the 100-driver set its largest error, against the
+product in extended precision, was 450 times that of ``R'R``).  The value is gpytorch's to rounding (the
 test compares value and gradient on the same model).
 """
 
@@ -38,33 +40,60 @@ def _se(X, Z, ls, s):
     return sq.mul_(-0.5).exp_().mul_(s)
 
 
+#: rows of ``X`` per block of :func:`root_gram`: a block's ``K`` (rows x M) stays in cache, and no N x M array is made
+BLOCK_ROWS = 1024
+
+
 class _RootGram(torch.autograd.Function):
     """``(R'R, R'r)`` of the root ``R = K V`` (N, M) of the SE cross-kernel ``K = k(X, Z)`` and ``V`` (M, M),
     for a residual ``r`` (N,); differentiable in ``Z``, ``l``, ``s``, ``r`` and ``V`` (the training inputs are
     data), with the gradient in closed form.  ``R'R`` is formed as a Gram matrix, so that it is positive
-    semi-definite to rounding however ill-conditioned ``V`` is (as gpytorch forms it)."""
+    semi-definite to rounding however ill-conditioned ``V`` is (as gpytorch forms it).
+
+    Both passes run over blocks of :data:`BLOCK_ROWS` rows, accumulating the M x M and M-sized sums; the
+    backward pass makes each block's ``K`` and ``R`` again (an exponential per entry and one product: cheaper
+    than keeping N x M numbers between the passes).  No N x M array is made: a block stays in cache, where
+    the whole ``K``, ``R`` and their gradients (39 MB each on the 100-driver set) went through memory several
+    times an evaluation.  The sums are the unblocked ones to rounding (a fit of 100 Adam steps on 97,200
+    rows ends within 1e-6 of the unblocked one).
+    """
 
     @staticmethod
     def forward(ctx, X, Z, ls, s, r, V):
-        K = _se(X, Z, ls, s)
-        R = K @ V
-        ctx.save_for_backward(X, Z, ls, s, r, V, K, R)
-        return R.mT @ R, R.mT @ r
+        n, m = X.shape[0], Z.shape[0]
+        W, c = X.new_zeros(m, m), X.new_zeros(m)
+        for i in range(0, n, BLOCK_ROWS):
+            R = _se(X[i:i + BLOCK_ROWS], Z, ls, s) @ V
+            W.addmm_(R.mT, R)
+            c.addmv_(R.mT, r[i:i + BLOCK_ROWS])
+        ctx.save_for_backward(X, Z, ls, s, r, V)
+        return W, c
 
     @staticmethod
     def backward(ctx, gW, gc):
-        X, Z, ls, s, r, V, K, R = ctx.saved_tensors
-        GR = torch.addr(R @ (gW + gW.mT), r, gc)        # dL/dR
-        dr = R @ gc if ctx.needs_input_grad[4] else None
-        dV = K.mT @ GR if ctx.needs_input_grad[5] else None
-        E = (GR @ V.mT).mul_(K)                         # dL/dK * K; dL/d(sq) = -E / 2, sq = sum_d (x_d - z_d)^2 / l_d^2
-        col, row = E.sum(0), E.sum(1)
-        EX = E.mT @ X                                   # (M, d): sum_n E[n, m] x_n
+        X, Z, ls, s, r, V = ctx.saved_tensors
+        n, m = X.shape[0], Z.shape[0]
+        gS = gW + gW.mT
+        dr = X.new_empty(n) if ctx.needs_input_grad[4] else None
+        dV = X.new_zeros(m, m)
+        col, EX, quad_x = X.new_zeros(m), X.new_zeros(m, X.shape[1]), X.new_zeros(X.shape[1])
+        for i in range(0, n, BLOCK_ROWS):
+            Xb, rb = X[i:i + BLOCK_ROWS], r[i:i + BLOCK_ROWS]
+            K = _se(Xb, Z, ls, s)
+            R = K @ V
+            GR = torch.addr(R @ gS, rb, gc)             # dL/dR
+            if dr is not None:
+                dr[i:i + BLOCK_ROWS] = R @ gc
+            dV.addmm_(K.mT, GR)
+            E = (GR @ V.mT).mul_(K)                     # dL/dK * K; dL/d(sq) = -E / 2,
+            col += E.sum(0)                             # sq = sum_d (x_d - z_d)^2 / l_d^2
+            quad_x += E.sum(1) @ Xb.square()
+            EX.addmm_(E.mT, Xb)                         # (M, d): sum_n E[n, m] x_n
         dZ = (EX - col[:, None] * Z) / ls.square()      # d sq / d z_d = -2 (x_d - z_d) / l_d^2
-        quad = row @ X.square() - 2.0 * (Z * EX).sum(0) + col @ Z.square()
+        quad = quad_x - 2.0 * (Z * EX).sum(0) + col @ Z.square()
         dls = quad / ls.pow(3)                          # d sq / d l_d = -2 (x_d - z_d)^2 / l_d^3
-        ds = E.sum() / s                                # d K / d s = K / s
-        return None, dZ, dls, ds, dr, dV
+        ds = col.sum() / s                              # d K / d s = K / s
+        return None, dZ, dls, ds, dr, dV if ctx.needs_input_grad[5] else None
 
 
 def root_gram(X, Z, lengthscale, outputscale, r, V):

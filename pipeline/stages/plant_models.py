@@ -81,7 +81,7 @@ from pipeline.gp.health import verdict
 from pipeline.gp.residuals import ar1, standardised_residuals
 from pipeline.gp.train import fit
 from pipeline.common.pool import map_unordered
-from pipeline.common.peak import trim
+from pipeline.common.peak import settle, trim
 from pipeline.common.progress import progress
 from pipeline.montecarlo.settings import population_drivers
 from pipeline.study.gp_training import health_limits, planned
@@ -218,6 +218,7 @@ def train_job(job):
     import torch
     from threadpoolctl import threadpool_limits
 
+    settle()   # the worker's imports out of the collector's view: trim() below scans what this task made
     name, params = job.name, job.params
     threads = torch.get_num_threads()
     # one thread per task wherever it runs (torch and the BLAS numpy calls), as in a loky worker: the same
@@ -420,11 +421,14 @@ def main(params):
     own = [Job("own", None, source, plant_gp, False, params=params, task="own_residuals")]
     if form["form"] == "grid":
         own.append(Job("own", None, source, plant_gp, False, params=params, task="own_grid"))
-    # first the fits others start from, then everything else (the own tasks first among them)
+    # first the fits others start from, then (on the same pool, while they train) the own tasks and every job that
+    # starts from nothing trained here; then the jobs that start from a fit of the first phase
     sources = {w.source for w in after.values()}
-    first = [replace(jobs[k], params=params) for k in order if jobs[k].name in sources]
-    then = own + [replace(jobs[k], params=params, warm=stored if fold_of(jobs[k], "lodo") else None) for k in order
-                  if jobs[k].name not in sources]
+    first = [replace(jobs[k], params=params) for k in order if jobs[k].name in sources] + own + [
+        replace(jobs[k], params=params, warm=stored if fold_of(jobs[k], "lodo") else None) for k in order
+        if jobs[k].name not in sources and jobs[k].name not in after]
+    then = [replace(jobs[k], params=params) for k in order if jobs[k].name in after]
+    settle()   # what lives through the stage out of the collector's view: trim() after each model is cheap
     with Staged() as out:
         done = {}   # name -> what the summary needs; each model's files are written as it arrives
         mine = {}   # the own plant's residual fit and table

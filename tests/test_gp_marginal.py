@@ -183,3 +183,27 @@ def test_sparse_training_follows_gpytorchs():
     for key in ("outputscale", "noise", "mean_constant"):
         assert new[key] == pytest.approx(ref[key], rel=1e-6)
     assert new["lengthscale"] == pytest.approx(ref["lengthscale"], rel=1e-6)
+
+
+def test_root_gram_in_blocks_equals_it_in_one(monkeypatch):
+    # the products summed over blocks of rows (the 100-driver set's fits) against one block (the default study's):
+    # the same values and gradients to rounding
+    from pipeline.gp import sgpr
+
+    f64 = dict(dtype=torch.float64)
+    rng = np.random.default_rng(5)
+    X = torch.tensor(rng.normal(size=(50, 2)), **f64)
+    results = []
+    for rows in (10**6, 7):
+        monkeypatch.setattr(sgpr, "BLOCK_ROWS", rows)
+        Z = torch.tensor(rng.normal(size=(6, 2)), **f64) if not results else results[0][0].detach().clone()
+        Z.requires_grad_(True)
+        ls = torch.tensor([0.7, 1.9], **f64, requires_grad=True)
+        s = torch.tensor(1.3, **f64, requires_grad=True)
+        r = torch.tensor(np.linspace(-1.0, 1.0, 50), **f64, requires_grad=True)
+        V = torch.tensor(np.triu(np.ones((6, 6))) + np.eye(6), **f64, requires_grad=True)
+        W, c = root_gram(X, Z, ls, s, r, V)
+        ((W * torch.arange(36, **f64).reshape(6, 6)).sum() + (c ** 2).sum()).backward()
+        results.append((Z, [W.detach(), c.detach(), Z.grad, ls.grad, s.grad, r.grad, V.grad]))
+    for a, b in zip(results[0][1], results[1][1]):
+        assert torch.allclose(a, b, rtol=1e-12, atol=1e-12 * float(a.abs().max()))

@@ -104,3 +104,20 @@ def test_a_warm_started_plant_ends_at_the_cold_fits_optimum_in_fewer_evaluations
         assert getattr(warm["gp"], key) == pytest.approx(getattr(cold["gp"], key), rel=5e-3)
     assert warm["gp"].lengthscale[0] == pytest.approx(cold["gp"].lengthscale[0], rel=5e-3)
     assert warm["evaluations"] < cold["evaluations"]
+
+
+def test_a_kfold_controller_takes_every_step_the_loss_rule_would_have_cut_short():
+    # a k-fold controller's warm start (every_step) runs all its Adam steps; the same start without it stops on the
+    # loss's change (gp.sparse.tolerance, made coarse here so that it fires), as the folds did on the 100-driver set
+    from pipeline.stages.plant_models import Warm
+
+    params = config.load_params()
+    params["gp"]["sparse"] = dict(params["gp"]["sparse"], iterations=40, num_inducing=20, tolerance=1e-3)
+    runs = five_drivers().assign(split="train")
+    pooled = train_job(Job("own_gap/controller", runs, "paper", "sparse", False, params))["gp"]
+    fold = runs[runs.driver != "D0"]
+    cut = train_job(Job("lodo/D0/controller", fold, "paper", "sparse", True, params, warm=Warm.of("pooled", pooled, 30)))
+    full = train_job(Job("lodo/D0/controller", fold, "paper", "sparse", True, params,
+                         warm=Warm.of("pooled", pooled, 30, every_step=True)))
+    assert cut["evaluations"] < 30
+    assert full["evaluations"] == 30

@@ -40,8 +40,11 @@ def _se(X, Z, ls, s):
     return sq.mul_(-0.5).exp_().mul_(s)
 
 
-#: rows of ``X`` per block of :func:`root_gram`: a block's ``K`` (rows x M) stays in cache, and no N x M array is made
-BLOCK_ROWS = 1024
+#: rows of ``X`` per block of :func:`root_gram`: a block's ``K`` (rows x M) stays in cache, and no N x M array is made.
+#: Blocks of 1,024 to 2,560 rows were equally fast on the 100-driver set (97,200 rows, 50 inducing points); the
+#: largest is taken, so that a fit of up to 2,560 rows (the default and G1 studies' are 2,155-2,160) is one block:
+#: the same operations in the same order as the unblocked products, bit for bit
+BLOCK_ROWS = 2560
 
 
 class _RootGram(torch.autograd.Function):
@@ -55,7 +58,7 @@ class _RootGram(torch.autograd.Function):
     than keeping N x M numbers between the passes).  No N x M array is made: a block stays in cache, where
     the whole ``K``, ``R`` and their gradients (39 MB each on the 100-driver set) went through memory several
     times an evaluation.  The sums are the unblocked ones to rounding (a fit of 100 Adam steps on 97,200
-    rows ends within 1e-6 of the unblocked one).
+    rows ends within 1.3e-6 of the unblocked one).
     """
 
     @staticmethod
@@ -76,7 +79,7 @@ class _RootGram(torch.autograd.Function):
         gS = gW + gW.mT
         dr = X.new_empty(n) if ctx.needs_input_grad[4] else None
         dV = X.new_zeros(m, m)
-        col, EX, quad_x = X.new_zeros(m), X.new_zeros(m, X.shape[1]), X.new_zeros(X.shape[1])
+        col, EX, quad_x, total = X.new_zeros(m), X.new_zeros(m, X.shape[1]), X.new_zeros(X.shape[1]), X.new_zeros(())
         for i in range(0, n, BLOCK_ROWS):
             Xb, rb = X[i:i + BLOCK_ROWS], r[i:i + BLOCK_ROWS]
             K = _se(Xb, Z, ls, s)
@@ -89,10 +92,11 @@ class _RootGram(torch.autograd.Function):
             col += E.sum(0)                             # sq = sum_d (x_d - z_d)^2 / l_d^2
             quad_x += E.sum(1) @ Xb.square()
             EX.addmm_(E.mT, Xb)                         # (M, d): sum_n E[n, m] x_n
+            total += E.sum()
         dZ = (EX - col[:, None] * Z) / ls.square()      # d sq / d z_d = -2 (x_d - z_d) / l_d^2
         quad = quad_x - 2.0 * (Z * EX).sum(0) + col @ Z.square()
         dls = quad / ls.pow(3)                          # d sq / d l_d = -2 (x_d - z_d)^2 / l_d^3
-        ds = col.sum() / s                              # d K / d s = K / s
+        ds = total / s                                  # d K / d s = K / s
         return None, dZ, dls, ds, dr, dV if ctx.needs_input_grad[5] else None
 
 

@@ -131,8 +131,9 @@ def train_model(frame, variant, params, where, warm=None):
     within its bounds).
 
     ``warm`` (:class:`Warm`) starts the optimiser at another fit's hyperparameters instead of
-    ``gp.<variant>.init``, runs at most its number of steps and, with a ``gradient_tolerance``, stops when
-    the largest gradient entry falls to it.  Returns also the number of loss evaluations training took.
+    ``gp.<variant>.init``, runs at most its number of steps (all of them with ``every_step``) and, with a
+    ``gradient_tolerance``, stops when the largest gradient entry falls to it.  Returns also the number of loss
+    evaluations training took.
     """
     p = config.section(params, "gp", variant)
     X, y, _, est = planned(variant, frame, p, config.section(params, "resources", "memory_gb"), params["seed"], where,
@@ -144,6 +145,8 @@ def train_model(frame, variant, params, where, warm=None):
             "lengthscale": float(start["lengthscale"][0]) if not p.get("ard") else list(start["lengthscale"])})
         if warm.gradient_tolerance:
             p["gradient_tolerance"] = float(warm.gradient_tolerance)
+        if warm.every_step:   # no stop on the loss's change between two steps
+            p["tolerance"] = 0.0
     limits = health_limits(config.section(params, "gp", "health"), training_arrays(frame)[0])
     res = fit(variant, X, y, p, seed=params["seed"], health=limits, where=where)
     return to_portable(variant, res.model, res.likelihood, X), est, res.health, res.iterations
@@ -153,12 +156,16 @@ def train_model(frame, variant, params, where, warm=None):
 class Warm:
     """Where a fit starts: another fit's hyperparameters (``start``: outputscale, lengthscale (list), noise), named
     ``source`` (a model of this stage, or ``models/gp/<variant>``), at most ``steps`` optimiser steps, and the
-    gradient stopping rule (``gradient_tolerance``; ``None``: the optimiser's default)."""
+    gradient stopping rule (``gradient_tolerance``; ``None``: the optimiser's default).  ``every_step``: take all
+    ``steps``, however little the loss changes between two of them (a k-fold controller's Adam steps: its loss
+    can stall for a step and go on falling, so the rule ``gp.<variant>.tolerance`` stopped such fits anywhere
+    between 10 and 100 steps, wherever the last bits of a step fell)."""
 
     source: str
     start: dict
     steps: int
     gradient_tolerance: float = None
+    every_step: bool = False
 
     @staticmethod
     def start_of(gp):
@@ -167,10 +174,10 @@ class Warm:
                 "lengthscale": [float(v) for v in gp.lengthscale]}
 
     @classmethod
-    def of(cls, source, gp, steps, gradient_tolerance=None):
+    def of(cls, source, gp, steps, gradient_tolerance=None, every_step=False):
         """The warm start at the hyperparameters of ``gp``."""
         return cls(source, cls.start_of(gp), int(steps),
-                   None if gradient_tolerance is None else float(gradient_tolerance))
+                   None if gradient_tolerance is None else float(gradient_tolerance), bool(every_step))
 
 
 @dataclass(frozen=True)
@@ -411,8 +418,9 @@ def main(params):
                                      gtol)
     for j in jobs:
         if "own_gap/controller" in names and fold_of(j, "lodo_gap"):
-            after[j.name] = Warm("own_gap/controller", None, int(steps))
-    stored = Warm.of(f"models/gp/{variants['controller']}", load_gp(variants["controller"]), int(steps)) \
+            after[j.name] = Warm("own_gap/controller", None, int(steps), every_step=True)
+    stored = Warm.of(f"models/gp/{variants['controller']}", load_gp(variants["controller"]), int(steps),
+                     every_step=True) \
         if kfold else None
     plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
     source = config.section(params, "hv_model", "arx_source")

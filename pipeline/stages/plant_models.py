@@ -442,9 +442,8 @@ def main(params):
         mine = {}   # the own plant's residual fit and table
         with progress(total=len(jobs), desc="plant models", unit="model") as bar:
             for phase in ("first", "then"):
-                tasks = first if phase == "first" else [
-                    replace(t, warm=replace(w, start=done[w.source]["start"])) if (w := after.get(t.name)) else t
-                    for t in then]
+                tasks = first if phase == "first" else [   # every job of the second phase starts from a first one
+                    replace(t, warm=replace(after[t.name], start=done[after[t.name].source]["start"])) for t in then]
                 if not tasks:
                     continue
                 for n, result in map_unordered(train_job, tasks, workers, mc.get("backend", "loky"),

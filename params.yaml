@@ -30,6 +30,13 @@ data:
              logdata2_D059, logdata3_D059, logdata1_D069, logdata2_D069, logdata3_D069,
              logdata1_D079, logdata2_D079, logdata3_D079, logdata1_D089, logdata2_D089,
              logdata3_D089, logdata1_D099, logdata2_D099, logdata3_D099]
+    ngsim:
+      # 120 NGSIM I-80 car-following pairs (real drivers, congested traffic), placed in data_raw/ by
+      # `python -m pipeline import-pairs PATH` (docs/ngsim.md); each pair is one run of its own driver, split as
+      # the folder's manifest says
+      sources:
+        - path: data_raw/ngsim_i80
+          format: pairs
     g1:
       sources:
         - path: data_raw/G1.mat
@@ -97,6 +104,32 @@ identify_spacing:
     k_g: [-0.5, 2.0]      # 1/s; negative (speeding up as the gap closes) is allowed, so the sign is measured
     g0: [0.0, 60.0]       # m, positions as logged (the gap includes a vehicle length)
     h: [0.0, 4.0]         # s
+
+# The human models on car-following pairs (stage car_following, docs/ngsim.md): each calibrated pooled on the
+# train runs by seeded differential evolution, then free-run on the test runs from their recorded states and
+# scored by spacing (net gap) and speed RMSE; beside the published calibrations when the pair folder has them.
+car_following:
+  optimiser: {maxiter: 60, popsize: 15}   # scipy's differential_evolution, seeded by `seed`, L-BFGS-B polish
+  comparison:                             # IDM, Gipps and OVM (pipeline/hv/carfollowing.py), one fit per objective
+    models: [idm, gipps, ovm]
+    objectives: [spacing, speed]          # RMSE of the gap, of the speed
+    aggregate: pooled                     # pooled: RMSE over all samples | mean: mean of the pairs' RMSEs
+  human:                                  # the toolkit's human: eq. (1) + the spacing response (lag form, K = 1)
+    objective: spacing
+    aggregate: mean
+    bounds:
+      K: [1.0, 1.0]
+      Tz: [0.0, 15.0]
+      gamma: [0.2, 4.0]
+      Tw: [0.3, 10.0]
+      Td: [0.05, 2.0]
+      k_g: [-0.5, 2.0]
+      g0: [0.0, 20.0]       # m, net gap at standstill
+      h: [0.0, 4.0]
+      anchor: [0.0, 1.0]    # share of g0 taken from the pair's initial gap (pipeline/hv/pairs.py anchored_g0)
+  protocol_tolerance: 0.03  # the toolkit's IDM on the published IDM parameters within 3 % of the published RMSE
+  workers: 2
+  backend: loky
 
 discretise:
   pade_order: 2

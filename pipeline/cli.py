@@ -27,6 +27,7 @@ STAGES = {
     "average": "pipeline.stages.average",
     "identify": "pipeline.stages.identify",
     "identify_spacing": "pipeline.stages.identify_spacing",
+    "car_following": "pipeline.stages.car_following",
     "discretise": "pipeline.stages.discretise",
     "evaluate_arx": "pipeline.stages.evaluate_arx",
     "discrepancy": "pipeline.stages.discrepancy",
@@ -54,6 +55,8 @@ HELP = {
     "average": "per-scenario and pooled average traces -> data_processed/averages.parquet",
     "identify": "fit the delayed 2nd-order TF (eq. 1) -> models/transfer_function.json",
     "identify_spacing": "does the human answer to the gap? the spacing response -> models/spacing.json",
+    "car_following": "the human models (spacing model, eq. 1, IDM, Gipps, OVM) calibrated on the train pairs and "
+                     "free-run on the test pairs, beside published calibrations -> reports/metrics/car_following.json",
     "discretise": "Pade + ZOH to the ARX model (eq. 2-3) -> models/arx.json",
     "evaluate_arx": "open-loop ARX RMSE per run -> reports/metrics/identify.json",
     "discrepancy": "GP discrepancy datasets (eq. 9-10) -> data_processed/discrepancy.parquet",
@@ -146,6 +149,11 @@ def build_parser():
     a.add_argument("--split", choices=["train", "test"], help="force the split of its runs (default: train)")
     a.add_argument("--columns", help="column mapping NAME=COLUMN,... (names: time, v_leader, v_follower, ...)")
     a.add_argument("--units", default="m/s", choices=["m/s", "km/h", "ft/s"], help="velocity unit of the file")
+    ip = sub.add_parser("import-pairs", help="validate a folder of car-following pairs (e.g. NGSIM I-80) and its "
+                                             "manifest, copy it into data_raw/ and select it")
+    ip.add_argument("path", metavar="PATH", help="the folder (manifest.csv, the pair files, published/)")
+    ip.add_argument("--dataset", default="ngsim", help="the data.datasets entry to import into (default ngsim)")
+    ip.add_argument("--pairs", type=int, help="keep the manifest's first N pairs, train and test in proportion")
     u = sub.add_parser("ui", help="start the MLflow UI on this repository's store and print the links to the runs")
     u.add_argument("--host", default="127.0.0.1")
     u.add_argument("--port", type=int, default=5000)
@@ -199,6 +207,12 @@ def run(args):
             print(f"`dvc repro` will rerun the stages that read the data; {stages}: run `dvc status` to see them")
         else:
             print("`dvc repro` will rerun: " + (", ".join(stages) if stages else "nothing"))
+        return 0
+    if args.command == "import-pairs":
+        target, n_train, n_test = importlib.import_module("pipeline.commands.import_pairs").main(
+            params, args.path, name=args.dataset, pairs=args.pairs)
+        print(f"{target}: {n_train} train and {n_test} test pairs from {args.path}; params.yaml now selects "
+              f"data.dataset = {args.dataset}")
         return 0
     if args.command == "bench-repro":
         bench = importlib.import_module("pipeline.bench.repro")

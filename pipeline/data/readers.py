@@ -178,7 +178,9 @@ def read_source(spec):
     ----------
     spec : dict
         ``path`` plus, for tables, optional ``driver``, ``scenario``, ``run``,
-        ``columns``, and for any format ``units``.
+        ``columns``, and for any format ``units``.  (A folder of car-following pairs,
+        ``format: pairs``, is read by :func:`pipeline.data.pairs.read_pairs`; :func:`pipeline.data.tidy.read_all`
+        reads both.)
     """
     path = Path(spec["path"])
     units = spec.get("units", "m/s")

@@ -11,6 +11,7 @@ import pandas as pd
 import pandera.pandas as pa
 
 from pipeline.data import quality
+from pipeline.data.pairs import is_pairs, read_pairs
 from pipeline.data.readers import OPTIONAL, read_source
 from pipeline.common.errors import DataError, PipelineError
 
@@ -53,10 +54,10 @@ def process_run(raw, dt, max_gap, quality_params):
 
 
 def read_all(sources):
-    """Read every source; two files defining one run id is an error."""
+    """Read every source (a log file, or a folder of car-following pairs); two files defining one run id is an error."""
     runs, origin = [], {}
     for spec in sources:
-        for run in read_source(spec):
+        for run in read_pairs(spec["path"], units=spec.get("units")) if is_pairs(spec) else read_source(spec):
             if run.run_id in origin:
                 raise DataError(run.source, f"run id also defined in {origin[run.run_id]}", run=run.run_id)
             origin[run.run_id] = run.source

@@ -14,7 +14,9 @@ def check_sources_exist(ds):
         path = Path(spec["path"])
         if not path.exists():
             hint = (" (run `python -m pipeline fetch-paper-data [--from PATH]` to place the paper's data)"
-                    if ds["name"] == "g1" else "")
+                    if ds["name"] == "g1" else
+                    " (run `python -m pipeline import-pairs PATH` to place a folder of car-following pairs; "
+                    "docs/ngsim.md)" if spec.get("format") == "pairs" else "")
             raise PipelineError(f"{path}: file not found{hint}")
 
 

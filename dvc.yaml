@@ -23,6 +23,7 @@ stages:
       - pipeline/common/progress.py
       - pipeline/common/signals.py
       - pipeline/data/__init__.py
+      - pipeline/data/pairs.py
       - pipeline/data/quality.py
       - pipeline/data/readers.py
       - pipeline/data/tidy.py
@@ -128,6 +129,54 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/groups.py
       - pipeline/study/spacing.py
+
+  car_following:
+    cmd: python -m pipeline car_following
+    params:
+      - sample_time
+      - seed
+      - data
+      - car_following
+      - identify.bounds
+      - discretise.pade_order
+    outs:
+      - models/car_following.json:
+          cache: false
+    metrics:
+      - reports/metrics/car_following.json:
+          cache: false
+    plots:
+      - reports/figures/car_following:
+          cache: false
+    deps:
+      - data_processed/runs.parquet
+      - data_raw
+      - pipeline/__init__.py
+      - pipeline/__main__.py
+      - pipeline/cli.py
+      - pipeline/common/__init__.py
+      - pipeline/common/atomic.py
+      - pipeline/common/config.py
+      - pipeline/common/errors.py
+      - pipeline/common/pool.py
+      - pipeline/common/progress.py
+      - pipeline/common/signals.py
+      - pipeline/data/__init__.py
+      - pipeline/data/pairs.py
+      - pipeline/data/readers.py
+      - pipeline/hv/__init__.py
+      - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
+      - pipeline/hv/pairs.py
+      - pipeline/hv/spacing.py
+      - pipeline/hv/tf.py
+      - pipeline/paper.py
+      - pipeline/report/__init__.py
+      - pipeline/report/figures.py
+      - pipeline/stages/__init__.py
+      - pipeline/stages/car_following.py
+      - pipeline/study/__init__.py
+      - pipeline/study/car_following.py
 
   discretise:
     cmd: python -m pipeline discretise
@@ -1063,6 +1112,8 @@ stages:
     deps:
       - models/spacing.json
       - reports/metrics/spacing.json
+      - reports/metrics/car_following.json
+      - reports/figures/car_following
       - reports/metrics/plant_models.json
       - reports/data_quality.json
       - models/transfer_function.json
@@ -1111,6 +1162,7 @@ stages:
       - pipeline/mpc/settings.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
+      - pipeline/report/car_following.py
       - pipeline/report/control.py
       - pipeline/report/format.py
       - pipeline/report/gp.py

@@ -58,13 +58,17 @@ def spacing_error(gap, v_h, g0, h):
     return gap - g0 - h * v_h
 
 
-def _columns(c, b, s, g0, h, p0, vl, pl, half, gain):
+def _columns(c, b, s, g0, h, p0, vl, pl, half, gain, v0, u0, floor):
     n, m = vl.shape
     v_out = np.empty((n, m))
     p_out = np.empty((n, m))
     vh = np.zeros((4, m))       # v^H_{k-1} .. v^H_{k-4} of each column
     ul = np.zeros((4, m))       # v^{N_a}_{k-1} ..
     e = np.zeros((4, m))        # spacing errors e_{k-1} ..
+    for i in range(4):          # the histories before the first sample: at rest, or a recorded steady state
+        for j in range(m):
+            vh[i, j] = v0[j]
+            ul[i, j] = u0[j]
     p = 0.0 + p0
     for k in range(n):          # the samples in order; the columns, independent, side by side
         for j in range(m):
@@ -77,6 +81,8 @@ def _columns(c, b, s, g0, h, p0, vl, pl, half, gain):
                                         (e[0, j], e[1, j], e[2, j], e[3, j]))
             else:
                 y = _compiled_recursion(cj, bj, past_h, past_l)
+            if y < floor:       # a car that does not reverse (floor 0), or none (-inf)
+                y = floor
             if k:
                 p[j] = p[j] + half * (past_h[0] + y)
             v_out[k, j] = y
@@ -105,9 +111,15 @@ def compiled():
     return _compiled_recursion, _compiled_error, njit(cache=True)(_columns)
 
 
-def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=0.0, dt=0.0):
+def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=0.0, dt=0.0, v_h0=0.0, v_l0=0.0,
+                     floor=-np.inf):
     """Free runs of eq. (3) from rest, one per column of ``v_leader``; with ``s``, the spacing input of
     :func:`pipeline.hv.spacing.free_run` (which documents the arguments).
+
+    From rest, every history before the first sample is zero (the paper's convention).  A run recorded at speed
+    starts from a steady state instead: the HV's velocity history ``v_h0``, the velocity ahead's ``v_l0`` (the
+    input that holds ``v_h0``: ``v_h0`` itself for a unit gain) and zero spacing errors.  ``floor`` bounds each
+    output from below (0: a car that stops but does not reverse); the default bounds nothing.
 
     Parameters
     ----------
@@ -122,6 +134,9 @@ def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=
         Needed with a non-zero ``s``.
     dt : float
         Sample time (the HV's position is the trapezoid of its velocity).
+    v_h0, v_l0 : float or array_like, shape (m,)
+        The histories before the first sample (0: from rest).
+    floor : float
 
     Returns
     -------
@@ -146,7 +161,8 @@ def free_run_columns(c, b, v_leader, s=None, g0=0.0, h=0.0, p_leader=None, p_h0=
     gain = s is not None and bool(np.any(np.asarray(s, dtype=float) != 0.0))
     return compiled()[2](per_column(c), per_column(b), per_column(0.0 if s is None else s), array(g0, (m,)),
                          array(h, (m,)), array(p_h0, (m,)), array(vl, (n, m)),
-                         array(vl if p_leader is None else p_leader, (n, m)), float(0.5 * dt), gain)
+                         array(vl if p_leader is None else p_leader, (n, m)), float(0.5 * dt), gain,
+                         array(v_h0, (m,)), array(v_l0, (m,)), float(floor))
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ are not in it: they are the benchmark pipeline's ``reports/benchmarks.md``
 from pipeline.common import config
 from pipeline.common.atomic import write_text
 from pipeline.montecarlo.settings import MonteCarlo
+from pipeline.report.car_following import section_car_following
 from pipeline.report.control import section_measurement, section_mpc, section_published
 from pipeline.report.format import Metrics, revision
 from pipeline.report.gp import section_gp
@@ -38,6 +39,8 @@ def main(params):
         section_data(dq), "", section_tf(tf, arx, ident, ident.get("test_runs")), "", section_drivers(tf, ident), "",
         section_spacing(sp, spm, params["sample_time"], config.section(params, "mpc", "N"),
                         config.section(params, "discretise", "pade_order"), Metrics(config.PLANT_METRICS), gp), "",
+        section_car_following(Metrics(config.CAR_FOLLOWING_METRICS), config.section(params, "data", "dataset"),
+                              config.CAR_FOLLOWING_FIGURE), "",
         section_gp(gp, variants, Metrics(GP_CHOICE)), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
         section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp,

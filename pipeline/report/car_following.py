@@ -1,0 +1,72 @@
+"""Report section: the human models on car-following pairs, beside published calibrations (stage ``car_following``)."""
+
+from pipeline.report.format import figure, fmt, table
+
+LABELS = {
+    "spacing_model": ("spacing model, anchored standstill gap (toolkit)", "spacing, mean of pairs"),
+    "spacing_model_unanchored": ("spacing model, issue 22's form (toolkit)", "spacing, mean of pairs"),
+    "eq1_velocity_only": ("eq. (1), velocity only (toolkit)", "spacing, mean of pairs"),
+    "eq11": ("eq. (11) as printed", "not calibrated"),
+}
+MODEL_NAMES = {"idm": "IDM", "gipps": "Gipps", "ovm": "OVM"}
+PUBLISHED_OBJECTIVES = {"phase": "segment-based", "sample_spacing": "spacing, pooled samples",
+                        "sample_speed": "speed, pooled samples"}
+
+
+def _label(name, cal):
+    if name in LABELS:
+        return LABELS[name]
+    model, objective = name.split("_", 1)
+    return (f"{MODEL_NAMES.get(model, model)} (toolkit)", f"{objective}, {cal[name]['aggregate']} samples"
+            if cal[name]["aggregate"] == "pooled" else f"{objective}, mean of pairs")
+
+
+def section_car_following(m, dataset, figure_path):
+    """The comparison table, the protocol check and the figure of one test pair (``m``: car_following.json)."""
+    title = "## Real drivers on a highway (NGSIM I-80)" if dataset == "ngsim" else \
+        "## Car-following models on this dataset's runs"
+    if not m.get("fitted"):
+        return "\n".join([title, "", "Not measured: the dataset needs train and test runs with positions "
+                          f"(runs without positions: {len(m.get('without_positions'))})."])
+    check = m.get("protocol_check")
+    out = [title, "",
+           f"Every model is calibrated pooled on the {m.get('train_pairs')} train runs by seeded differential "
+           f"evolution and then free-run on the {m.get('test_pairs')} test runs, each behind its recorded leader "
+           "from its recorded position and speed, at the data's sample time (stage `car_following`, docs/ngsim.md). "
+           "Spacing is the net gap to the leader's rear; a pair is collision-free when its simulated gap stays "
+           "above zero.", ""]
+    if check:
+        idm = check.get("idm_sample_spacing")
+        if idm:
+            verdict = "within" if idm["within"] else "**outside**"
+            out += [f"**Protocol check.** The toolkit's IDM on the published IDM parameters (sample spacing "
+                    f"calibration) gives {fmt(idm['toolkit'], 4)} m mean spacing RMSE on these test pairs, against the "
+                    f"published {fmt(idm['published'], 4)} m ({fmt(100 * idm['relative'], 3)} %, {verdict} "
+                    f"{fmt(100 * m.get('protocol_tolerance'), 0)} %)."
+                    + ("" if idm["within"] else " The protocols differ: the comparison below is not like for like."),
+                    ""]
+        rows = [[k, fmt(v["toolkit"], 4), fmt(v["published"], 4), f"{fmt(100 * v['relative'], 3)} %"]
+                for k, v in sorted(check.items())]
+        out += ["The published parameters of every model, simulated by the toolkit:", "",
+                table(["published calibration", "toolkit (m)", "published (m)", "difference"], rows), ""]
+    cal = m.get("calibration")
+    rows = []
+    for name, s in sorted(m.get("test").items(), key=lambda kv: kv[1]["spacing_rmse_mean"]):
+        label, objective = _label(name, cal) if name in cal or name in LABELS else (name, "")
+        rows.append([label, objective, fmt(s["spacing_rmse_mean"], 2), fmt(s["spacing_rmse_median"], 2),
+                     fmt(s["speed_rmse_mean"], 2), f"{fmt(100 * s['collision_free'], 0)} %"])
+    for name, s in sorted(m.get("published").items(), key=lambda kv: kv[1]["spacing_rmse_mean"]):
+        model, objective = name.split("_", 1)
+        cf = "n/a" if s["collision_free"] is None else f"{fmt(100 * s['collision_free'], 0)} %"
+        rows.append([f"{MODEL_NAMES.get(model, model)} (published)", PUBLISHED_OBJECTIVES.get(objective, objective),
+                     fmt(s["spacing_rmse_mean"], 2), fmt(s["spacing_rmse_median"], 2), fmt(s["speed_rmse_mean"], 2),
+                     cf])
+    out += [f"Test runs ({m.get('test_pairs')}), free run:", "",
+            table(["model", "calibration objective", "spacing RMSE mean (m)", "median (m)", "speed RMSE mean (m/s)",
+                   "collision-free"], rows), ""]
+    best = m.get("test", "spacing_model")
+    out += [f"The toolkit's spacing model: {fmt(best['spacing_rmse_mean'], 2)} m mean spacing RMSE, speed "
+            f"{fmt(best['speed_rmse_mean'], 3)} m/s, {fmt(100 * best['collision_free'], 0)} % of the pairs "
+            "collision-free.", "",
+            figure(figure_path, f"{m.get('figure_pair')}: recorded and simulated gap"), ""]
+    return "\n".join(out)

@@ -1,0 +1,127 @@
+"""Stage ``car_following``: the human models on the dataset's pairs, beside published calibrations.
+
+Every model of :mod:`pipeline.study.car_following` is calibrated pooled on the train runs and free-run on the test
+runs from their recorded states (the protocol of :mod:`pipeline.hv.pairs`).  When the dataset is a pair folder
+with published results (``published/`` beside its manifest, as the NGSIM I-80 benchmark has), they are read,
+and the toolkit's IDM, Gipps and OVM simulate the published parameters first: the protocol check.  Runs without
+positions are left out with one warning line.
+"""
+
+import logging
+
+import numpy as np
+import pandas as pd
+
+from pipeline.common import config
+from pipeline.common.atomic import Staged
+from pipeline.common.errors import PipelineError
+from pipeline.common.progress import progress
+from pipeline.data.pairs import is_pairs, read_published
+from pipeline.hv.pairs import PairBatch
+from pipeline.report import figures as plots
+from pipeline.study.car_following import CarFollowingSettings, calibrate_all, protocol_check, score_all, simulate, vector
+
+log = logging.getLogger(__name__)
+
+MODELS_JSON, METRICS, FIGURE = config.CAR_FOLLOWING_JSON, config.CAR_FOLLOWING_METRICS, config.CAR_FOLLOWING_FIGURE
+#: the published check that decides whether the protocols agree (issue 43): IDM on its sample-spacing calibration
+CHECK = "idm_sample_spacing"
+
+
+def published_rows(published, names):
+    """The published figures on the test pairs ``names``: the published means when they are the whole test set,
+    else the means of the published per-pair figures over the same pairs."""
+    rows = {}
+    for m, pub in published.items():
+        for obj, agg in pub["test_aggregate"].items():
+            per = pub["per_pair"].get(obj, {})
+            same = set(per) == set(names)
+            if not same and not all(n in per for n in names):
+                continue
+            if same:
+                row = {"spacing_rmse_mean": agg["spacing_rmse_mean"], "spacing_rmse_median": agg["spacing_rmse_median"],
+                       "speed_rmse_mean": agg["speed_rmse_mean"], "collision_free": agg.get("collision_free_frac")}
+            else:
+                sp = [per[n] for n in names]
+                vs = [pub["per_pair_speed"][obj][n] for n in names]
+                row = {"spacing_rmse_mean": float(np.mean(sp)), "spacing_rmse_median": float(np.median(sp)),
+                       "speed_rmse_mean": float(np.mean(vs)), "collision_free": None}
+            rows[f"{m}_{obj}"] = {**row, "pairs": len(names), "all_test_pairs": same}
+    return rows
+
+
+def figure(batch, fits, s, out):
+    """The recorded and simulated gap of the test pair whose spacing-model RMSE is the median one."""
+    label = "spacing_model"
+    gap, _ = simulate(fits[label]["kind"], vector(fits[label]), batch, s.dt, s.pade_order)
+    rmse = np.array([np.sqrt(np.nanmean((gap[:n, j] - batch.gap[:n, j]) ** 2)) for j, n in enumerate(batch.lengths)])
+    j = int(np.argsort(rmse)[len(rmse) // 2])
+    n = int(batch.lengths[j])
+    t = np.arange(n) * s.dt
+    traces = {}
+    for name, title in (("spacing_model", "spacing model"), ("idm_spacing", "IDM (toolkit, spacing RMSE)")):
+        if name in fits:
+            g, _ = simulate(fits[name]["kind"], vector(fits[name]), batch, s.dt, s.pade_order)
+            traces[title] = g[:n, j]
+    name = batch.names[j] if len(batch.names[j]) <= 32 else "..." + batch.names[j][-20:]
+    fig = plots.velocity_traces(t, batch.gap[:n, j], traces, title=f"test pair {name}: free-run gap",
+                                ylabel="net gap [m]", measured_label="recorded gap")
+    plots.save(fig, out.path(FIGURE))
+    return batch.names[j]
+
+
+def main(params):
+    s = CarFollowingSettings.from_params(params)
+    ds = config.dataset(params)
+    runs = pd.read_parquet(config.RUNS)
+    has = runs.groupby("run_id")[["p_leader", "p_follower"]].apply(
+        lambda g: bool(np.isfinite(g.to_numpy(dtype=float)).all())) if {"p_leader", "p_follower"} <= set(runs) else \
+        pd.Series(False, index=sorted(runs.run_id.unique()))
+    without = sorted(has.index[~has.to_numpy(dtype=bool)])
+    if without:
+        log.warning("car_following: %d run(s) without positions left out (velocity only), e.g. %s", len(without),
+                    without[0])
+    runs = runs[runs.run_id.isin(has.index[has.to_numpy(dtype=bool)])]
+    split = {r: g.split.iloc[0] for r, g in runs.groupby("run_id", sort=True)}
+    train = [r for r, sp in split.items() if sp == "train"]
+    test = [r for r, sp in split.items() if sp == "test"]
+    result = {"dataset": ds["name"], "without_positions": without, "fitted": bool(train and test)}
+    if not (train and test):
+        with Staged() as out:
+            out.json(MODELS_JSON, result)
+            out.json(METRICS, result)
+        return result
+    frames = {r: g.sort_values("time") for r, g in runs.groupby("run_id", sort=True)}
+    batch_train = PairBatch.from_runs([(r, frames[r]) for r in train])
+    batch_test = PairBatch.from_runs([(r, frames[r]) for r in test])
+    folders = [src["path"] for src in ds["sources"] if is_pairs(src)]
+    published = {}
+    for folder in folders:
+        published.update(read_published(folder))
+    check = protocol_check(published, batch_test, s)
+    if CHECK in check and not check[CHECK]["within"]:
+        log.warning("car_following: the toolkit's IDM on the published %s parameters gives %.3f m against the "
+                    "published %.3f m: the protocols differ", CHECK, check[CHECK]["toolkit"], check[CHECK]["published"])
+    try:
+        fits = calibrate_all(batch_train, s, progress=lambda it, total: progress(it, total=total, desc="car_following",
+                                                                                 unit="fit"))
+    except ValueError as e:
+        raise PipelineError(f"car_following: {e}") from None
+    on_test = score_all(fits, batch_test, s)
+    on_train = score_all(fits, batch_train, s)
+    result.update({
+        "train_pairs": len(train), "test_pairs": len(test),
+        "protocol_check": check, "protocols_agree": bool(check.get(CHECK, {}).get("within", False)),
+        "protocol_tolerance": s.protocol_tolerance,
+        "test": {k: v["summary"] for k, v in on_test.items()},
+        "train": {k: v["summary"] for k, v in on_train.items()},
+        "published": published_rows(published, batch_test.names),
+        "test_pairs_scores": {k: v["pairs"] for k, v in on_test.items()},
+        "calibration": {k: {kk: f[kk] for kk in ("objective", "aggregate", "value", "evaluations", "at_bound")}
+                        for k, f in fits.items()},
+    })
+    with Staged() as out:
+        result["figure_pair"] = figure(batch_test, fits, s, out)
+        out.json(MODELS_JSON, {"dataset": ds["name"], "models": fits})
+        out.json(METRICS, result)
+    return result

@@ -139,6 +139,9 @@ stages:
       - car_following
       - identify.bounds
       - discretise.pade_order
+      - gp.sparse
+      - gp.health
+      - gp_data.subsample
     outs:
       - models/car_following.json:
           cache: false
@@ -164,6 +167,17 @@ stages:
       - pipeline/data/__init__.py
       - pipeline/data/pairs.py
       - pipeline/data/readers.py
+      - pipeline/gp/__init__.py
+      - pipeline/gp/discrepancy.py
+      - pipeline/gp/export.py
+      - pipeline/gp/health.py
+      - pipeline/gp/marginal.py
+      - pipeline/gp/models.py
+      - pipeline/gp/portable.py
+      - pipeline/gp/residuals.py
+      - pipeline/gp/sgpr.py
+      - pipeline/gp/train.py
+      - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/carfollowing.py

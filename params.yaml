@@ -128,6 +128,9 @@ car_following:
       h: [0.0, 4.0]
       anchor: [0.0, 1.0]    # share of g0 taken from the pair's initial gap (pipeline/hv/pairs.py anchored_g0)
   protocol_tolerance: 0.03  # the toolkit's IDM on the published IDM parameters within 3 % of the published RMSE
+  # the GP on top of the spacing model (gp.sparse on the train pairs' eq. 10 rows, every gp_data.subsample-th): its
+  # one-step scores, and the free-run band of the gap from `samples` seeded runs of the GP-corrected model
+  band: {samples: 200, level: 0.95}
   workers: 2
   backend: loky
 

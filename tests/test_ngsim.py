@@ -229,3 +229,23 @@ def test_import_pairs_copies_a_subset_and_selects_it_and_refuses_a_bad_folder(tm
     assert out.returncode == 1 and "pair_1.csv" in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert "Traceback" not in out.stderr
     assert sorted(p.relative_to(work).as_posix() for p in (work / "data_raw").rglob("*")) == before
+
+
+class _ZeroGP:
+    """A GP whose mean and variance are zero everywhere: the GP-corrected model is the model itself."""
+
+    def predict(self, a, include_noise=False):
+        n = len(a)
+        return np.zeros(n), np.zeros(n)
+
+
+def test_the_band_of_a_gp_that_corrects_nothing_is_the_models_free_run():
+    from pipeline.study.car_following import Population, gap_band
+
+    _, batch = synthetic_batch(3, pairs=2)
+    model = HumanModel(HumanTF(K=1.0, Tz=0.5, gamma=1.2, Tw=0.8, Td=0.3), Spacing(k_g=0.2, g0=2.0, h=1.3))
+    gap, _ = human_free_run(model, batch, 0.1, anchor=0.3)
+    for j, n in enumerate(batch.lengths):
+        pop = Population([model], 0.1, anchor=0.3)
+        lo, hi = gap_band(_ZeroGP(), 0.9, pop, batch, j, 5, 0.95, np.random.default_rng(0), 0.1)
+        assert np.max(np.abs(lo - gap[:n, j])) < 1e-9 and np.max(np.abs(hi - gap[:n, j])) < 1e-9

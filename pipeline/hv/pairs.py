@@ -51,6 +51,13 @@ class PairBatch:
                    x0=np.array([x[0] for x in cols["p_follower"]]), v0=np.array([v[0] for v in cols["v_follower"]]),
                    lengths=np.array([len(x) for x in cols["v_leader"]], dtype=np.int64), names=names)
 
+    def single(self, j):
+        """Pair ``j`` alone, as a batch of one."""
+        n = int(self.lengths[j])
+        return PairBatch(v_leader=self.v_leader[:n, j:j + 1], p_leader=self.p_leader[:n, j:j + 1],
+                         gap=self.gap[:n, j:j + 1], speed=self.speed[:n, j:j + 1], x0=self.x0[j:j + 1],
+                         v0=self.v0[j:j + 1], lengths=self.lengths[j:j + 1], names=(self.names[j],))
+
     def mask(self):
         m = np.zeros(self.gap.shape, dtype=bool)
         for j, n in enumerate(self.lengths):

@@ -7,6 +7,7 @@ LABELS = {
     "spacing_model_unanchored": ("spacing model, issue 22's form (toolkit)", "spacing, mean of pairs"),
     "eq1_velocity_only": ("eq. (1), velocity only (toolkit)", "spacing, mean of pairs"),
     "eq11": ("eq. (11) as printed", "not calibrated"),
+    "spacing_model_gp": ("spacing model + its GP's mean (toolkit)", "spacing, mean of pairs; GP on its discrepancy"),
 }
 MODEL_NAMES = {"idm": "IDM", "gipps": "Gipps", "ovm": "OVM"}
 PUBLISHED_OBJECTIVES = {"phase": "segment-based", "sample_spacing": "spacing, pooled samples",
@@ -64,6 +65,37 @@ def section_car_following(m, dataset, figure_path):
     out += [f"Test runs ({m.get('test_pairs')}), free run:", "",
             table(["model", "calibration objective", "spacing RMSE mean (m)", "median (m)", "speed RMSE mean (m/s)",
                    "collision-free"], rows), ""]
+    g = m.get("gp")
+    out += [f"**The GP on top of the spacing model** ({g['variant']}, trained on {g['train_rows']} discrepancy rows of "
+            "the train runs, eq. (10) with the model's free run). One step ahead on the test runs (eq. 9b, the "
+            f"measured state): velocity RMSE {fmt(g['one_step']['rmse_model_mean'], 3)} m/s for the model alone, "
+            f"{fmt(g['one_step']['rmse_model_gp_mean'], 3)} m/s with the GP, +/-2 sigma coverage "
+            f"{fmt(100 * g['one_step']['coverage_2sigma'], 1)} %.", "",
+            f"**Free-run band of the gap.** {g['samples']} seeded runs of the GP-corrected model per test run, as the "
+            "Monte-Carlo plants simulate their human (the GP's draws AR(1)-correlated with "
+            f"rho = {fmt(g['rho'], 4)}, the model answering the gap they open), from the run's recorded state:", "",
+            table(["runs drawn from", f"{fmt(100 * g['level'], 0)} % band covers (recorded gap samples)",
+                   "median over test runs", "mean width (m)"],
+                  [[f"the {g['drivers_in_population']} train drivers whose own spacing response (k_g, g0, h) stopped "
+                    "on no bound, one drawn per run; a GP on what the drivers' own models leave "
+                    f"(rho = {fmt(g['population_gp']['rho'], 4)})", f"{fmt(100 * g['band']['coverage'], 1)} %",
+                    f"{fmt(100 * g['band']['coverage_per_pair_median'], 1)} %", fmt(g['band']['width_mean'], 1)],
+                   ["the pooled spacing model and its GP", f"{fmt(100 * g['band_pooled']['coverage'], 1)} %",
+                    f"{fmt(100 * g['band_pooled']['coverage_per_pair_median'], 1)} %",
+                    fmt(g['band_pooled']['width_mean'], 1)]]), "",
+            ("The pooled model's GP learns how far a driver's velocity strays from the model, not that drivers keep "
+             "different gaps: the model answers every deviation the draws open, and its band covers less than the "
+             "level for an unseen driver. Drawing each run's spacing response from the train drivers' own fits "
+             "carries that difference into the band."
+             if g["band_pooled"]["coverage"] < g["level"] - 0.05 < g["band"]["coverage"] else
+             "Both bands are within 5 points of their level." if min(g["band_pooled"]["coverage"], g["band"]["coverage"])
+             >= g["level"] - 0.05 else "The population's band too covers less than its level by more than 5 points."),
+            ""]
+    d = m.get("drivers")
+    out += [f"**The train drivers' own spacing responses** ({d['drivers']} drivers, each fitted on its own run with "
+            f"the pooled dynamics held; {d['at_bound']} stopped on a bound), 5th / 50th / 95th percentiles: "
+            + ", ".join(f"{n} {fmt(d[n]['p5'], 2)} / {fmt(d[n]['p50'], 2)} / {fmt(d[n]['p95'], 2)} {u}"
+                        for n, u in (("k_g", "1/s"), ("g0", "m"), ("h", "s"))) + ".", ""]
     best = m.get("test", "spacing_model")
     out += [f"The toolkit's spacing model: {fmt(best['spacing_rmse_mean'], 2)} m mean spacing RMSE, speed "
             f"{fmt(best['speed_rmse_mean'], 3)} m/s, {fmt(100 * best['collision_free'], 0)} % of the pairs "

@@ -13,7 +13,8 @@ def save(fig, path):
     plt.close(fig)
 
 
-def velocity_traces(time, measured, models, title, band=None, ylabel="HV velocity [m/s]", measured_label="measured HV"):
+def velocity_traces(time, measured, models, title, band=None, ylabel="HV velocity [m/s]", measured_label="measured HV",
+                    band_color="tab:orange"):
     """Measured HV velocity against model predictions, optionally with a +/-2 sigma band.
 
     Parameters
@@ -30,7 +31,7 @@ def velocity_traces(time, measured, models, title, band=None, ylabel="HV velocit
     ax.plot(time, measured, color="k", lw=1.2, label=measured_label)
     if band is not None:
         center, half, label = band
-        ax.fill_between(time, center - half, center + half, color="tab:orange", alpha=0.25, lw=0, label=label)
+        ax.fill_between(time, center - half, center + half, color=band_color, alpha=0.25, lw=0, label=label)
     for (label, pred), color in zip(models.items(), ("tab:blue", "tab:orange", "tab:green", "tab:red")):
         ax.plot(time, pred, lw=1.0, color=color, label=label)
     ax.set_xlabel("time [s]")

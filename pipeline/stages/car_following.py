@@ -1,7 +1,8 @@
 """Stage ``car_following``: the human models on the dataset's pairs, beside published calibrations.
 
 Every model of :mod:`pipeline.study.car_following` is calibrated pooled on the train runs and free-run on the test
-runs from their recorded states (the protocol of :mod:`pipeline.hv.pairs`).  When the dataset is a pair folder
+runs from their recorded states (the protocol of :mod:`pipeline.hv.pairs`); a GP on top of the spacing model
+gives its one-step scores and the free-run band of the gap (:func:`pipeline.study.car_following.gp_on_top`).  When the dataset is a pair folder
 with published results (``published/`` beside its manifest, as the NGSIM I-80 benchmark has), they are read,
 and the toolkit's IDM, Gipps and OVM simulate the published parameters first: the protocol check.  Runs without
 positions are left out with one warning line.
@@ -19,7 +20,8 @@ from pipeline.common.progress import progress
 from pipeline.data.pairs import is_pairs, read_published
 from pipeline.hv.pairs import PairBatch
 from pipeline.report import figures as plots
-from pipeline.study.car_following import CarFollowingSettings, calibrate_all, protocol_check, score_all, simulate, vector
+from pipeline.study.car_following import (CarFollowingSettings, calibrate_all, driver_fits, gp_on_top, protocol_check,
+                                          score_all, simulate, vector)
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +52,18 @@ def published_rows(published, names):
     return rows
 
 
-def figure(batch, fits, s, out):
-    """The recorded and simulated gap of the test pair whose spacing-model RMSE is the median one."""
+def population_summary(drivers):
+    """Percentiles of the train drivers' own ``k_g``, ``g0``, ``h`` and how many fits stopped on a bound."""
+    out = {"drivers": len(drivers), "at_bound": sum(bool(d["at_bound"]) for d in drivers)}
+    for n in ("k_g", "g0", "h"):
+        v = np.array([d["parameters"][n] for d in drivers])
+        out[n] = {f"p{q}": float(np.percentile(v, q)) for q in (5, 25, 50, 75, 95)}
+    return out
+
+
+def figure(batch, fits, s, out, bands):
+    """The recorded and simulated gap of the test pair whose spacing-model RMSE is the median one, with the
+    spacing model's free-run band (its GP on top)."""
     label = "spacing_model"
     gap, _ = simulate(fits[label]["kind"], vector(fits[label]), batch, s.dt, s.pade_order)
     rmse = np.array([np.sqrt(np.nanmean((gap[:n, j] - batch.gap[:n, j]) ** 2)) for j, n in enumerate(batch.lengths)])
@@ -64,8 +76,10 @@ def figure(batch, fits, s, out):
             g, _ = simulate(fits[name]["kind"], vector(fits[name]), batch, s.dt, s.pade_order)
             traces[title] = g[:n, j]
     name = batch.names[j] if len(batch.names[j]) <= 32 else "..." + batch.names[j][-20:]
-    fig = plots.velocity_traces(t, batch.gap[:n, j], traces, title=f"test pair {name}: free-run gap",
-                                ylabel="net gap [m]", measured_label="recorded gap")
+    lo, hi = bands[j]
+    band = (0.5 * (lo + hi), 0.5 * (hi - lo), f"{100 * s.band_level:.0f} % band, the drivers' spacing models + GP")
+    fig = plots.velocity_traces(t, batch.gap[:n, j], traces, title=f"test pair {name}: free-run gap", band=band,
+                                ylabel="net gap [m]", measured_label="recorded gap", band_color="tab:blue")
     plots.save(fig, out.path(FIGURE))
     return batch.names[j]
 
@@ -107,21 +121,27 @@ def main(params):
                                                                                  unit="fit"))
     except ValueError as e:
         raise PipelineError(f"car_following: {e}") from None
+    drivers = driver_fits(fits["spacing_model"], batch_train, s,
+                          progress=lambda it, total: progress(it, total=total, desc="car_following drivers", unit="fit"))
+    bands, gp = gp_on_top(fits["spacing_model"], batch_train, batch_test, s, drivers)
     on_test = score_all(fits, batch_test, s)
+    on_test["spacing_model_gp"] = gp.pop("free_run_mean")
     on_train = score_all(fits, batch_train, s)
     result.update({
         "train_pairs": len(train), "test_pairs": len(test),
         "protocol_check": check, "protocols_agree": bool(check.get(CHECK, {}).get("within", False)),
         "protocol_tolerance": s.protocol_tolerance,
         "test": {k: v["summary"] for k, v in on_test.items()},
-        "train": {k: v["summary"] for k, v in on_train.items()},
+        "train": {k: v["summary"] for k, v in on_train.items()},   # (the GP-corrected run: on the test runs only)
         "published": published_rows(published, batch_test.names),
+        "gp": gp,
+        "drivers": population_summary(drivers),
         "test_pairs_scores": {k: v["pairs"] for k, v in on_test.items()},
         "calibration": {k: {kk: f[kk] for kk in ("objective", "aggregate", "value", "evaluations", "at_bound")}
                         for k, f in fits.items()},
     })
     with Staged() as out:
-        result["figure_pair"] = figure(batch_test, fits, s, out)
-        out.json(MODELS_JSON, {"dataset": ds["name"], "models": fits})
+        result["figure_pair"] = figure(batch_test, fits, s, out, bands)
+        out.json(MODELS_JSON, {"dataset": ds["name"], "models": fits, "drivers": drivers})
         out.json(METRICS, result)
     return result

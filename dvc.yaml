@@ -163,6 +163,7 @@ stages:
       - pipeline/common/errors.py
       - pipeline/common/pool.py
       - pipeline/common/progress.py
+      - pipeline/common/scoring.py
       - pipeline/common/signals.py
       - pipeline/data/__init__.py
       - pipeline/data/pairs.py
@@ -181,6 +182,8 @@ stages:
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/carfollowing.py
+      - pipeline/hv/identify.py
+      - pipeline/hv/identify_spacing.py
       - pipeline/hv/pairs.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
@@ -191,6 +194,8 @@ stages:
       - pipeline/stages/car_following.py
       - pipeline/study/__init__.py
       - pipeline/study/car_following.py
+      - pipeline/study/groups.py
+      - pipeline/study/spacing.py
 
   discretise:
     cmd: python -m pipeline discretise

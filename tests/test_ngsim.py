@@ -249,3 +249,18 @@ def test_the_band_of_a_gp_that_corrects_nothing_is_the_models_free_run():
         pop = Population([model], 0.1, anchor=0.3)
         lo, hi = gap_band(_ZeroGP(), 0.9, pop, batch, j, 5, 0.95, np.random.default_rng(0), 0.1)
         assert np.max(np.abs(lo - gap[:n, j])) < 1e-9 and np.max(np.abs(hi - gap[:n, j])) < 1e-9
+
+
+def test_import_pairs_refuses_two_pairs_of_one_follower_as_ingest_would(tmp_path):
+    from test_bad_input import run_cli
+
+    work = tmp_path / "work"
+    (work / "data_raw").mkdir(parents=True)
+    shutil.copy(REPO / "params.yaml", work / "params.yaml")
+    folder = pair_folder(tmp_path, [pair_frame(), pair_frame(gap=15.0)])
+    man = pd.read_csv(folder / "manifest.csv")
+    man["follower"] = 10
+    man.to_csv(folder / "manifest.csv", index=False)
+    out = run_cli(work, "import-pairs", str(folder))
+    assert out.returncode == 1 and "same follower" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert not (work / "data_raw" / "ngsim_i80").exists()

@@ -15,7 +15,7 @@ from pipeline.commands.fetch import select_dataset
 from pipeline.common import config
 from pipeline.common.atomic import atomic_dir
 from pipeline.common.errors import PipelineError
-from pipeline.data.pairs import MANIFEST, read_manifest, read_pair, driver_name
+from pipeline.data.pairs import MANIFEST, read_manifest, read_pairs
 from pipeline.data.tidy import process_run
 
 PUBLISHED = "published"
@@ -49,10 +49,7 @@ def main(params, source, name="ngsim", pairs=None):
     src = Path(source)
     man = subset(read_manifest(src), pairs)
     ing = config.section(params, "ingest")
-    for _, row in man.iterrows():
-        rel = Path(str(row["path"]))
-        units = str(row["units"]) if "units" in man.columns else "ft"
-        raw = read_pair(src / rel, units, rel.stem, driver_name(row), str(row["split"]))
+    for raw in read_pairs(src, manifest=man):   # as ingest will read them
         process_run(raw, params["sample_time"], ing["max_gap"], ing["quality"])
     target = target_of(params, name)
     with atomic_dir(target) as tmp:

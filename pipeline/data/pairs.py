@@ -142,7 +142,7 @@ def check_rate(path, run_id, t, x, v):
                               "positions and velocities in different units", run=run_id)
 
 
-def read_pairs(folder, units=None):
+def read_pairs(folder, units=None, manifest=None):
     """Every pair of the folder's manifest, in the manifest's order (list of :class:`RawRun`).
 
     Parameters
@@ -150,9 +150,11 @@ def read_pairs(folder, units=None):
     folder : str or Path
     units : str, optional
         The files' length unit (:data:`LENGTH_UNITS`); default: the manifest's ``units`` column, else ``ft``.
+    manifest : DataFrame, optional
+        Rows of the folder's manifest to read (default: all of :func:`read_manifest`).
     """
     folder = Path(folder)
-    man = read_manifest(folder)
+    man = read_manifest(folder) if manifest is None else manifest
     runs, seen = [], {}
     for _, row in man.iterrows():
         rel = Path(str(row["path"]))

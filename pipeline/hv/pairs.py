@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from pipeline.common.scoring import rmse
 from pipeline.hv.arx import free_run_columns
 from pipeline.hv.spacing import side_by_side
 
@@ -65,8 +66,9 @@ class PairBatch:
         return m
 
 
-def anchored_g0(g0, h, anchor, batch):
-    """Each pair's standstill gap: ``(1 - anchor) g0 + anchor max(s_init - h v_init, 0)`` (m, shape (m,)).
+def anchored_g0(g0, h, anchor, s_init, v_init):
+    """The standstill gap ``(1 - anchor) g0 + anchor max(s_init - h v_init, 0)`` (m; element-wise, e.g. one per
+    pair of a batch, ``s_init = batch.gap[0]``, ``v_init = batch.v0``).
 
     With ``anchor = 0`` every pair has the pooled ``g0``.  With ``anchor > 0`` a share of it comes from the gap the
     driver keeps when first seen, ``s_init`` at speed ``v_init``, taken back to standstill along the time headway
@@ -74,8 +76,12 @@ def anchored_g0(g0, h, anchor, batch):
     Theory and empirics*, Transp. Res. C 19, 2011), and a pooled model that reads the recorded initial state, as
     the protocol hands it to every model, can take part of that difference from it.
     """
-    s_init = batch.gap[0]
-    return (1.0 - anchor) * g0 + anchor * np.maximum(s_init - h * batch.v0, 0.0)
+    return (1.0 - anchor) * g0 + anchor * np.maximum(s_init - h * v_init, 0.0)
+
+
+def holding_gain(arx):
+    """The steady-state gain ``sum(b) / (1 + sum(c))`` of eq. (3): the input ``v_init / gain`` holds ``v_init``."""
+    return float(np.sum(arx.b) / (1.0 + np.sum(arx.c)))
 
 
 def human_free_run(model, batch, dt, anchor=0.0, pade_order=2, floor=0.0):
@@ -92,8 +98,8 @@ def human_free_run(model, batch, dt, anchor=0.0, pade_order=2, floor=0.0):
         Net gap (m) and HV velocity (m/s); NaN after a pair's end.
     """
     d = model.discretise(dt, pade_order)
-    gain = float(np.sum(d.arx.b) / (1.0 + np.sum(d.arx.c)))
-    g0 = anchored_g0(d.g0, d.h, anchor, batch)
+    gain = holding_gain(d.arx)
+    g0 = anchored_g0(d.g0, d.h, anchor, batch.gap[0], batch.v0)
     v, p = free_run_columns(d.arx.c, d.arx.b, batch.v_leader, s=d.s, g0=g0, h=d.h, p_leader=batch.p_leader,
                             p_h0=batch.x0, dt=dt, v_h0=batch.v0, v_l0=batch.v0 / gain, floor=floor)
     gap = batch.p_leader - p
@@ -106,11 +112,7 @@ def human_free_run(model, batch, dt, anchor=0.0, pade_order=2, floor=0.0):
 
 def pair_rmse(sim, rec, lengths):
     """Each pair's RMSE of ``sim`` against ``rec`` over its own samples (shape (m,))."""
-    out = np.empty(len(lengths))
-    for j, n in enumerate(lengths):
-        d = sim[:n, j] - rec[:n, j]
-        out[j] = np.sqrt(np.mean(d * d))
-    return out
+    return np.array([rmse(sim[:n, j], rec[:n, j]) for j, n in enumerate(lengths)])
 
 
 def scores(gap, speed, batch):

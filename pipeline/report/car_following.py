@@ -28,7 +28,8 @@ def section_car_following(m, dataset, figure_path):
         "## Car-following models on this dataset's runs"
     if not m.get("fitted"):
         return "\n".join([title, "", "Not measured: the dataset needs train and test runs with positions "
-                          f"(runs without positions: {len(m.get('without_positions'))})."])
+                          "(without positions: " + ("; ".join(f"{k}, {v}" for k, v in m.get("without_positions").items())
+                                                    or "none") + ")."])
     check = m.get("protocol_check")
     out = [title, "",
            f"Every model is calibrated pooled on the {m.get('train_pairs')} train runs by seeded differential "

@@ -20,6 +20,7 @@ from pipeline.common.progress import progress
 from pipeline.data.pairs import is_pairs, read_published
 from pipeline.hv.pairs import PairBatch
 from pipeline.report import figures as plots
+from pipeline.study.spacing import with_positions
 from pipeline.study.car_following import (CarFollowingSettings, calibrate_all, driver_fits, gp_on_top, protocol_check,
                                           score_all, simulate, vector)
 
@@ -61,13 +62,10 @@ def population_summary(drivers):
     return out
 
 
-def figure(batch, fits, s, out, bands):
-    """The recorded and simulated gap of the test pair whose spacing-model RMSE is the median one, with the
-    spacing model's free-run band (its GP on top)."""
-    label = "spacing_model"
-    gap, _ = simulate(fits[label]["kind"], vector(fits[label]), batch, s.dt, s.pade_order)
-    rmse = np.array([np.sqrt(np.nanmean((gap[:n, j] - batch.gap[:n, j]) ** 2)) for j, n in enumerate(batch.lengths)])
-    j = int(np.argsort(rmse)[len(rmse) // 2])
+def figure(batch, fits, s, out, bands, rows):
+    """The recorded and simulated gap of the test pair whose spacing-model RMSE (``rows``: the spacing model's
+    per-pair scores on ``batch``) is the median one, with the spacing model's free-run band (its GP on top)."""
+    j = int(np.argsort([r["spacing_rmse"] for r in rows])[len(rows) // 2])
     n = int(batch.lengths[j])
     t = np.arange(n) * s.dt
     traces = {}
@@ -85,17 +83,14 @@ def figure(batch, fits, s, out, bands):
 
 
 def main(params):
-    s = CarFollowingSettings.from_params(params)
+    try:
+        s = CarFollowingSettings.from_params(params)
+    except ValueError as e:
+        raise PipelineError(f"{config.PARAMS_FILE}: {e}") from None
     ds = config.dataset(params)
-    runs = pd.read_parquet(config.RUNS)
-    has = runs.groupby("run_id")[["p_leader", "p_follower"]].apply(
-        lambda g: bool(np.isfinite(g.to_numpy(dtype=float)).all())) if {"p_leader", "p_follower"} <= set(runs) else \
-        pd.Series(False, index=sorted(runs.run_id.unique()))
-    without = sorted(has.index[~has.to_numpy(dtype=bool)])
-    if without:
-        log.warning("car_following: %d run(s) without positions left out (velocity only), e.g. %s", len(without),
-                    without[0])
-    runs = runs[runs.run_id.isin(has.index[has.to_numpy(dtype=bool)])]
+    runs, without = with_positions(pd.read_parquet(config.RUNS))
+    for name, why in without.items():
+        log.warning("car_following: %s: %s; left out (velocity only)", name, why)
     split = {r: g.split.iloc[0] for r, g in runs.groupby("run_id", sort=True)}
     train = [r for r, sp in split.items() if sp == "train"]
     test = [r for r, sp in split.items() if sp == "test"]
@@ -116,11 +111,8 @@ def main(params):
     if CHECK in check and not check[CHECK]["within"]:
         log.warning("car_following: the toolkit's IDM on the published %s parameters gives %.3f m against the "
                     "published %.3f m: the protocols differ", CHECK, check[CHECK]["toolkit"], check[CHECK]["published"])
-    try:
-        fits = calibrate_all(batch_train, s, progress=lambda it, total: progress(it, total=total, desc="car_following",
-                                                                                 unit="fit"))
-    except ValueError as e:
-        raise PipelineError(f"car_following: {e}") from None
+    fits = calibrate_all(batch_train, s, progress=lambda it, total: progress(it, total=total, desc="car_following",
+                                                                             unit="fit"))
     drivers = driver_fits(fits["spacing_model"], batch_train, s,
                           progress=lambda it, total: progress(it, total=total, desc="car_following drivers", unit="fit"))
     bands, gp = gp_on_top(fits["spacing_model"], batch_train, batch_test, s, drivers)
@@ -141,7 +133,7 @@ def main(params):
                         for k, f in fits.items()},
     })
     with Staged() as out:
-        result["figure_pair"] = figure(batch_test, fits, s, out, bands)
+        result["figure_pair"] = figure(batch_test, fits, s, out, bands, on_test["spacing_model"]["pairs"])
         out.json(MODELS_JSON, {"dataset": ds["name"], "models": fits, "drivers": drivers})
         out.json(METRICS, result)
     return result

@@ -16,13 +16,16 @@ inputs and the seed alone, so the numbers do not depend on the number of workers
 
 import warnings
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 
 from pipeline import paper
 from pipeline.common.pool import map_unordered
+from pipeline.common.scoring import rms
 from pipeline.hv import carfollowing as cf
-from pipeline.hv.pairs import calibrate, human_free_run, scores, summary
+from pipeline.hv.identify import at_bounds
+from pipeline.hv.pairs import AGGREGATES, OBJECTIVES, anchored_g0, calibrate, holding_gain, human_free_run, scores, summary
 from pipeline.hv.spacing import HumanModel, Spacing
 from pipeline.hv.tf import HumanTF
 
@@ -68,6 +71,13 @@ class CarFollowingSettings:
         unknown = [m for m in s["comparison"]["models"] if m not in cf.MODELS]
         if unknown:
             raise ValueError(f"car_following.comparison.models: unknown {', '.join(unknown)}; use {', '.join(cf.MODELS)}")
+        for key, values, allowed in (("comparison.objectives", s["comparison"]["objectives"], OBJECTIVES),
+                                     ("comparison.aggregate", [s["comparison"]["aggregate"]], AGGREGATES),
+                                     ("human.objective", [human["objective"]], OBJECTIVES),
+                                     ("human.aggregate", [human["aggregate"]], AGGREGATES)):
+            bad = [v for v in values if v not in allowed]
+            if bad:
+                raise ValueError(f"car_following.{key}: unknown {', '.join(map(str, bad))}; use {', '.join(allowed)}")
         return cls(comparison=tuple(s["comparison"]["models"]), objectives=tuple(s["comparison"]["objectives"]),
                    comparison_aggregate=s["comparison"]["aggregate"], human_objective=human["objective"],
                    human_aggregate=human["aggregate"], human_bounds=bounds,
@@ -93,21 +103,10 @@ def simulate(kind, x, batch, dt, pade_order):
     if kind in cf.MODELS:
         m = cf.from_array(cf.MODELS[kind], x)
         return cf.free_run(m, batch.v_leader, batch.p_leader, batch.x0, batch.v0, batch.lengths, dt)
-    names = HUMAN_NAMES if kind == "human" else TF_NAMES
-    model, anchor = human_of(x, names)
+    model, anchor = human_of(x, names_of(kind))
     with warnings.catch_warnings():   # scipy flags the zero leading numerator coefficient (Tz = 0)
         warnings.simplefilter("ignore")
         return human_free_run(model, batch, dt, anchor=anchor, pade_order=pade_order)
-
-
-class _Simulate:
-    """A picklable ``simulate(x, batch)`` of one model kind."""
-
-    def __init__(self, kind, dt, pade_order):
-        self.kind, self.dt, self.pade_order = kind, dt, pade_order
-
-    def __call__(self, x, batch):
-        return simulate(self.kind, x, batch, self.dt, self.pade_order)
 
 
 def jobs(s):
@@ -129,12 +128,13 @@ def jobs(s):
 
 def calibrate_task(item):
     label, kind, names, bounds, objective, aggregate, batch, s = item
-    x, value, nfev = calibrate(_Simulate(kind, s.dt, s.pade_order), bounds, batch, objective=objective,
-                               aggregate=aggregate, seed=s.seed, maxiter=s.maxiter, popsize=s.popsize)
+    x, value, nfev = calibrate(partial(simulate, kind, dt=s.dt, pade_order=s.pade_order), bounds, batch,
+                               objective=objective, aggregate=aggregate, seed=s.seed, maxiter=s.maxiter,
+                               popsize=s.popsize)
+    parameters = dict(zip(names, (float(v) for v in x)))
+    free = [n for n, (lo, hi) in zip(names, bounds) if lo < hi]
     return {"kind": kind, "objective": objective, "aggregate": aggregate, "value": value, "evaluations": nfev,
-            "parameters": dict(zip(names, (float(v) for v in x))),
-            "at_bound": {n: ("low" if v <= lo else "high") for n, v, (lo, hi) in zip(names, x, bounds)
-                         if lo < hi and (v <= lo or v >= hi)}}
+            "parameters": parameters, "at_bound": at_bounds(parameters, dict(zip(names, bounds)), 0.0, free)}
 
 
 def calibrate_all(train, s, progress=None):
@@ -288,15 +288,15 @@ class Population:
     def __init__(self, models, dt, pade_order=2, anchor=0.0):
         ds = [m.discretise(dt, pade_order) for m in models]
         self.c, self.b = ds[0].arx.c, ds[0].arx.b
-        self.gain = float(np.sum(self.b) / (1.0 + np.sum(self.c)))
+        self.gain = holding_gain(ds[0].arx)
         self.s = np.array([d.s for d in ds]).T          # (4, models)
         self.g0 = np.array([d.g0 for d in ds])
         self.h = np.array([d.h for d in ds])
         self.anchor = float(anchor)
 
     def g0_of(self, batch, j):
-        s_init, v_init = batch.gap[0, j], batch.v0[j]
-        return (1.0 - self.anchor) * self.g0 + self.anchor * np.maximum(s_init - self.h * v_init, 0.0)
+        """Each model's standstill gap on pair ``j`` of ``batch`` (:func:`pipeline.hv.pairs.anchored_g0`)."""
+        return anchored_g0(self.g0, self.h, self.anchor, batch.gap[0, j], batch.v0[j])
 
 
 def driver_task(item):
@@ -319,11 +319,9 @@ def driver_task(item):
 
     z0 = np.clip([start[n] for n in free], lo, hi)
     res = least_squares(residual, z0, bounds=(lo, hi), x_scale="jac", max_nfev=100)
-    rmse = float(np.sqrt(np.mean(res.fun ** 2)))
-    return {"pair": name, "parameters": dict(zip(free, (float(v) for v in res.x))), "spacing_rmse": rmse,
-            "evaluations": int(res.nfev),
-            "at_bound": {n: ("low" if v <= a + 1e-6 * (b - a) else "high") for n, v, a, b in zip(free, res.x, lo, hi)
-                         if v <= a + 1e-6 * (b - a) or v >= b - 1e-6 * (b - a)}}
+    parameters = dict(zip(free, (float(v) for v in res.x)))
+    return {"pair": name, "parameters": parameters, "spacing_rmse": rms(res.fun), "evaluations": int(res.nfev),
+            "at_bound": at_bounds(parameters, bounds, 1e-6, free)}
 
 
 def driver_fits(pooled, train, s, progress=None):

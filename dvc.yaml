@@ -145,6 +145,7 @@ stages:
     outs:
       - models/car_following.json:
           cache: false
+      - models/car_following_plants
     metrics:
       - reports/metrics/car_following.json:
           cache: false
@@ -450,6 +451,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -552,6 +554,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -626,6 +629,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/mpc/__init__.py
@@ -716,6 +720,7 @@ stages:
       - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/identify.py
       - pipeline/hv/identify_spacing.py
       - pipeline/hv/spacing.py
@@ -829,6 +834,7 @@ stages:
       - models/gp/svgp
       - reports/metrics/gp_choice.json
       - models/plants
+      - models/car_following_plants
       - pipeline/__init__.py
       - pipeline/__main__.py
       - pipeline/cli.py
@@ -847,6 +853,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -963,6 +970,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -1075,6 +1083,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -1171,6 +1180,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py

@@ -131,6 +131,10 @@ car_following:
   # the GP on top of the spacing model (gp.sparse on the train pairs' eq. 10 rows, every gp_data.subsample-th): its
   # one-step scores, and the free-run band of the gap from `samples` seeded runs of the GP-corrected model
   band: {samples: 200, level: 0.95}
+  # the train drivers as Monte-Carlo plants (models/car_following_plants/; montecarlo plants car_following and
+  # car_following_idm): a driver is in the tail plant when its desired gap g0 + h v at v = tail_speed (m/s, the
+  # platoon's speeds) is at or below the `tail` quantile of the population's
+  plants: {tail: 0.05, tail_speed: 15.0}
   workers: 2
   backend: loky
 
@@ -370,6 +374,11 @@ montecarlo:
     # spacing model + GP, or lodo, velocity only) against the controller of the fold that held the driver out;
     # P(step) and the collision rate also get intervals over the drivers drawn (docs/montecarlo.md)
     population: {model: population, drivers: lodo_gap, correlation: estimated}
+    # real drivers (a dataset of car-following pairs; docs/ngsim.md): the car_following stage's fits of the train
+    # drivers from their recorded runs against the study's own controllers; `datasets`: only on those datasets
+    real_population: {model: car_following, drivers: population, correlation: estimated, datasets: [ngsim]}
+    real_tail: {model: car_following, drivers: tail, correlation: estimated, datasets: [ngsim]}
+    real_idm: {model: car_following_idm, datasets: [ngsim]}
   mismatch_gp:              # GP variants trained by plant_models
     plant: exact
     controller: sparse

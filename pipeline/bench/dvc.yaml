@@ -90,6 +90,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -183,6 +184,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
@@ -284,6 +286,7 @@ stages:
       - pipeline/gp/portable.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
+      - pipeline/hv/carfollowing.py
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py

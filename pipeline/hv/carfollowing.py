@@ -156,6 +156,37 @@ def compiled():
     return njit(cache=True)(_runs)
 
 
+def _batch(kind, th, s, v, vl):
+    out = np.empty(len(s))
+    for i in range(len(s)):
+        out[i] = _accel(kind, th, s[i], v[i], vl[i])
+    return out
+
+
+@functools.cache
+def _compiled_batch():
+    from numba import njit
+
+    compiled()   # _accel: the compiled acceleration
+    return njit(cache=True)(_batch)
+
+
+def accelerations(model, s, v, v_l):
+    """The model's accelerations at gaps ``s``, speeds ``v`` and speeds ahead ``v_l`` (arrays of one shape), the
+    formulas of :func:`free_run` (a closed-loop plant's car-following human, :class:`pipeline.mpc.plant.Plant`).
+
+    Examples
+    --------
+    >>> m = IDM(v0=30.0, T=1.0, s0=2.0)
+    >>> s_e = (2.0 + 10.0 * 1.0) / np.sqrt(1 - (10.0 / 30.0) ** 4)   # the equilibrium gap at 10 m/s: no acceleration
+    >>> float(abs(accelerations(m, np.array([s_e]), np.array([10.0]), np.array([10.0]))[0])) < 1e-12
+    True
+    """
+    shape = np.shape(s)
+    flat = [np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), shape)).ravel() for x in (s, v, v_l)]
+    return _compiled_batch()(type(model).KIND, as_array(model), *flat).reshape(shape)
+
+
 def free_run(model, v_leader, p_leader, x0, v0, lengths, dt):
     """Free runs of one model behind recorded leaders, side by side.
 
@@ -180,8 +211,8 @@ def free_run(model, v_leader, p_leader, x0, v0, lengths, dt):
     --------
     >>> vl, pl = np.full((600, 1), 10.0), 30.0 + 10.0 * 0.1 * np.arange(600.0)[:, None]
     >>> gap, v = free_run(IDM(v0=30.0, T=1.0, s0=2.0), vl, pl, np.zeros(1), np.full(1, 10.0), np.array([600]), 0.1)
-    >>> s_e = 2.0 + 10.0 / np.sqrt(1 - (10.0 / 30.0) ** 4)   # IDM's equilibrium gap at 10 m/s
-    >>> bool(abs(gap[-1, 0] - s_e) < 0.05), bool(abs(v[-1, 0] - 10.0) < 1e-3)
+    >>> s_e = (2.0 + 10.0 * 1.0) / np.sqrt(1 - (10.0 / 30.0) ** 4)   # IDM's equilibrium gap at 10 m/s
+    >>> bool(abs(gap[-1, 0] - s_e) < 0.01), bool(abs(v[-1, 0] - 10.0) < 1e-3)
     (True, True)
     """
     cls = type(model)

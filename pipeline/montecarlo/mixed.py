@@ -91,15 +91,19 @@ class MixedSpacing:
 
 
 def humans(models, load_gp):
-    """``(arx, gp, spacing)`` for :class:`pipeline.mpc.plant.Plant` of a batch whose rollout ``r`` follows
+    """``(arx, gp, spacing, follower)`` for :class:`pipeline.mpc.plant.Plant` of a batch whose rollout ``r`` follows
     ``models[r]`` (:class:`pipeline.montecarlo.plants.HVModel`); ``load_gp(model)`` gives a model's GP.
 
-    One model for every rollout gives that model's own objects; several, the ``Mixed`` stand-ins.
+    One model for every rollout gives that model's own objects; several, the ``Mixed`` stand-ins (of humans of
+    eq. 3; a car-following human, ``follower``, is one model's).
     """
     distinct = list(dict.fromkeys(models))
     if len(distinct) == 1:
         m = distinct[0]
-        return m.arx(), load_gp(m), m.spacing()
+        return m.arx(), load_gp(m), m.spacing(), m.car_following()
+    if any(m.follower is not None for m in distinct):
+        raise ValueError("a batch of several drivers mixes in a car-following human: "
+                         + ", ".join(m.name for m in distinct))
     spacings = [m.spacing() for m in models]
     if any(s is None for s in spacings) and not all(s is None for s in spacings):
         raise ValueError("a batch mixes humans who answer the gap with humans who do not: "
@@ -110,4 +114,4 @@ def humans(models, load_gp):
     index = {m: k for k, m in enumerate(distinct)}
     gp = MixedGP([load_gp(m) for m in distinct], [index[m] for m in models])
     return (MixedARX([m.arx() for m in models]), gp,
-            None if spacings[0] is None else MixedSpacing(spacings))
+            None if spacings[0] is None else MixedSpacing(spacings), None)

@@ -6,7 +6,11 @@ A ``montecarlo.plants`` entry names a model kind (``own``: the controller's ARX 
 of ``identify_spacing`` with a GP trained on that model's discrepancies, against the velocity-only
 controllers of ``own`` and ``leave_one_driver_out``; ``population``: each rollout draws a driver at random,
 :func:`population_draws`, and meets that driver's own fitted model, ``lodo_gap`` or ``lodo``, against the
-controller of the fold that held the driver out)
+controller of the fold that held the driver out; ``car_following``: each rollout draws one of the drivers the
+``car_following`` stage fitted from their recorded runs (``drivers: population``, those whose fit stopped on no
+bound, or ``tail``, the population's shortest-headway tail); ``car_following_idm``: that stage's calibrated IDM, a
+deterministic human; both against controllers that predict the human with the models that stage identified on the
+same drivers' recorded runs, :func:`car_following_folds`)
 and an AR(1) correlation of the human's deviation; :func:`plant_folds` turns it into
 ``(fold, controller model, plant model)`` triples that a worker loads by path (:class:`HVModel`).
 """
@@ -25,7 +29,14 @@ from pipeline.hv.spacing import DiscreteHuman
 from pipeline.montecarlo.settings import population_drivers, speed_limit
 from pipeline.study.artifacts import PLANTS, resolve_gp
 
-MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population")
+MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population", "car_following",
+               "car_following_idm")
+#: kinds whose rollouts each draw a driver (:func:`population_draws`)
+DRAWN = ("population", "car_following")
+#: kinds of the car_following stage's export (``models/car_following_plants/``): its plants and its controllers
+CAR_FOLLOWING_KINDS = ("car_following", "car_following_idm")
+#: a car_following plant's drivers: the flags of ``models/car_following_plants/drivers.json``
+CAR_FOLLOWING_DRIVERS = ("population", "tail")
 #: a population plant's human, per driver: the gap-answering fit (default) or the velocity-only one
 POPULATION_DRIVERS = {"lodo_gap": "lodo_gap/{}", "lodo": "lodo/{}/plant"}
 #: the random stream of a population plant's driver draws (apart from the rollouts' deviation streams)
@@ -52,6 +63,7 @@ class HVModel:
     s: tuple = None       # the spacing input of a human who answers the gap (pipeline/hv/spacing.py)
     g0: float = None
     h: float = None
+    follower: tuple = None   # a car-following human instead of eq. (3): (model name, parameters), pipeline/hv/carfollowing.py
 
     def arx(self):
         return ARX(c=np.array(self.c), b=np.array(self.b))
@@ -59,6 +71,15 @@ class HVModel:
     def spacing(self):
         """The plant HV's spacing model (:class:`pipeline.hv.spacing.DiscreteHuman`), or ``None`` (eq. 13)."""
         return None if self.s is None else DiscreteHuman(self.arx(), self.s, self.g0, self.h)
+
+    def car_following(self):
+        """The plant HV's car-following model (:mod:`pipeline.hv.carfollowing`), or ``None`` (eq. 3)."""
+        if self.follower is None:
+            return None
+        from pipeline.hv import carfollowing as cf
+
+        name, values = self.follower
+        return cf.MODELS[name](*values)
 
 
 def _model(name, arx_dict, gp_dir, grid=None):
@@ -139,11 +160,56 @@ def plant_folds(mc, plant):
             raise PipelineError(f"montecarlo: a population plant needs two drivers or more with {family} models "
                                 "(plant_models); remove it from montecarlo.plants")
         return [(d, _controller(f"lodo/{d}/controller"), _stored(path.format(d), form)) for d in usable]
+    if kind in CAR_FOLLOWING_KINDS:
+        return car_following_folds(plant)
     raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
 
 
+def car_following_export():
+    """``models/car_following_plants/drivers.json`` (written by the ``car_following`` stage), checked."""
+    path = config.CAR_FOLLOWING_PLANTS / "drivers.json"
+    if not path.exists():
+        raise PipelineError(f"{path}: missing; run `dvc repro car_following` (a dataset of car-following pairs)")
+    exported = json.loads(path.read_text())
+    if not exported["drivers"]:
+        raise PipelineError(f"{path}: no drivers (the dataset has no train and test pairs with positions); remove "
+                            "the car_following plants from montecarlo.plants")
+    return exported
+
+
+def car_following_controller(gap=False):
+    """The controllers' model of a car_following plant: eq. (1) velocity only with its GP, or (``gap``) the pooled
+    spacing model with the GP on top of it, both identified by the ``car_following`` stage on the train pairs."""
+    root = config.CAR_FOLLOWING_PLANTS
+    name = "controller_gap" if gap else "controller"
+    return _model(f"car_following/{name}", car_following_export()["controllers"]["gap" if gap else "velocity"],
+                  root / name)
+
+
+def car_following_folds(plant):
+    """The folds of a ``car_following`` or ``car_following_idm`` plant, ``(driver, controller, plant model)``: the
+    drivers of ``models/car_following_plants/`` against :func:`car_following_controller`."""
+    root = config.CAR_FOLLOWING_PLANTS
+    exported = car_following_export()
+    controller = car_following_controller()
+    if plant["model"] == "car_following_idm":
+        if exported.get("idm") is None:
+            raise PipelineError(f"{root / 'drivers.json'}: no calibrated IDM (car_following.comparison.models lacks idm)")
+        return [(None, controller, HVModel("car_following/idm", (0.0,) * 4, (0.0,) * 4,
+                                           follower=("idm", tuple(map(float, exported["idm"]["values"])))))]
+    family = plant.get("drivers", "population")
+    if family not in CAR_FOLLOWING_DRIVERS:
+        raise PipelineError(f"params.yaml: montecarlo car_following plant drivers = {family!r}; use one of "
+                            f"{', '.join(CAR_FOLLOWING_DRIVERS)}")
+    folds = [(d["name"], controller, _model(f"car_following/{d['name']}", d, root / "gp"))
+             for d in exported["drivers"] if d[family]]
+    if not folds:
+        raise PipelineError(f"{root / 'drivers.json'}: no {family} drivers; remove the plant from montecarlo.plants")
+    return folds
+
+
 def population_draws(seed, count, n):
-    """The drivers (fold indices ``0..n-1``) of a population plant's rollouts ``0..count-1``: each a uniform draw
+    """The drivers (fold indices ``0..n-1``) of a population (or car_following) plant's rollouts ``0..count-1``: each a uniform draw
     of its own seeded stream, so that rollout ``i`` meets the same driver in every configuration and sample size."""
     return [int(np.random.default_rng([int(seed), POPULATION_STREAM, i]).integers(n)) for i in range(int(count))]
 
@@ -156,8 +222,8 @@ def plant_health(mc, plant):
     Monte Carlo never uses one silently."""
     bad, checked = [], 0
     for _, _, model in plant_folds(mc, plant):
-        path = Path(model.gp_dir) / "health.json"
-        if path.exists():
+        path = None if model.gp_dir is None else Path(model.gp_dir) / "health.json"
+        if path is not None and path.exists():
             checked += 1
             if json.loads(path.read_text())["degenerate"]:
                 bad.append(model.name)
@@ -178,7 +244,9 @@ def gap_controller(fold):
 def plant_correlation(plant):
     """The AR(1) coefficient of a plant definition (``estimated``: from ``models/plants/noise.json``)."""
     rho = plant.get("correlation", 0.0)
-    if rho == "estimated":
+    if rho == "estimated" and plant.get("model") in CAR_FOLLOWING_KINDS:   # of the drivers' own GP's residuals
+        rho = car_following_export()["rho"]
+    elif rho == "estimated":
         rho = json.loads((PLANTS / "noise.json").read_text())["estimated"]
     rho = float(rho)
     if not -1.0 < rho < 1.0:

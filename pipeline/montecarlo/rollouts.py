@@ -33,7 +33,8 @@ def rollout_rng(seed, scenario, plant, index):
 
 
 def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rngs, correlation=0.0,
-             include_noise=True, exclude_start=5.0, options=PlantOptions(), calibrate=False, gap_response=None):
+             include_noise=True, exclude_start=5.0, options=PlantOptions(), calibrate=False, gap_response=None,
+             follower=None):
     """Closed loops of ``len(rngs)`` rollouts in lockstep against stochastic HVs; ``(summary, gap_hv_av)``.
 
     Parameters
@@ -64,6 +65,8 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
         (:func:`pipeline.mpc.loop_metrics.calibration` with ``phi^-1(p_def)``).
     gap_response : optional
         The plant HV's spacing input (``Plant(spacing=...)``): a human who answers the gap.
+    follower : optional
+        A car-following human in place of eq. (3) (``Plant(follower=...)``, :mod:`pipeline.hv.carfollowing`).
 
     Returns
     -------
@@ -84,7 +87,7 @@ def rollouts(controller, plant_arx, plant_gp, s, segments, duration, spacing, rn
     stochastic = not isinstance(rngs, (int, np.integer))
     plant = Plant(arx=plant_arx, gp=plant_gp, T=s.T, p_av=p_av, p_h=p_h, batch=None if stochastic else int(rngs),
                   rngs=rngs if stochastic else None, correlation=correlation, include_noise=include_noise,
-                  options=options, spacing=gap_response)
+                  options=options, spacing=gap_response, follower=follower)
     rec = run(controller, plant, segments, duration, s.T, s.N, keep_predictions=calibrate)
     gap, gap_av = gaps(rec)
     late = rec["t"] >= exclude_start

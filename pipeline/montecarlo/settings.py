@@ -45,7 +45,11 @@ class MonteCarlo:
     closed_loop : ClosedLoop
         The controllers, scenarios and plant conventions of the ``mpc`` section.
     plants : dict
-        ``montecarlo.plants``: each a model kind and the AR(1) correlation of the human's deviation.
+        ``montecarlo.plants``: each a model kind and the AR(1) correlation of the human's deviation; an entry
+        with ``datasets`` only when ``data.dataset`` is one of them (e.g. real drivers' plants, which only a
+        dataset of car-following pairs has).
+    skipped_plants : dict
+        ``{plant: its datasets}``: the entries left out for ``data.dataset``.
     scenarios, controllers : tuple of str
         ``montecarlo.scenarios`` and ``montecarlo.controllers`` (kinds or ``mpc.variants`` names).
     rollouts, chunk, workers : int
@@ -66,6 +70,7 @@ class MonteCarlo:
 
     closed_loop: ClosedLoop
     plants: dict
+    skipped_plants: dict
     scenarios: tuple
     controllers: tuple
     rollouts: int
@@ -87,7 +92,11 @@ class MonteCarlo:
         """Read and check the section once; a bad value is a one-line :class:`PipelineError`."""
         need = lambda *k: config.section(params, "montecarlo", *k)   # noqa: E731
         mc = need()
-        return cls(closed_loop=ClosedLoop.from_params(params), plants=dict(need("plants")),
+        dataset = config.section(params, "data", "dataset")
+        listed = dict(need("plants"))
+        kept = {k: v for k, v in listed.items() if dataset in v.get("datasets", [dataset])}
+        return cls(closed_loop=ClosedLoop.from_params(params), plants=kept,
+                   skipped_plants={k: list(v["datasets"]) for k, v in listed.items() if k not in kept},
                    scenarios=tuple(need("scenarios")), controllers=tuple(need("controllers")),
                    rollouts=int(need("rollouts")), chunk=int(need("chunk")), workers=int(need("workers")),
                    backend=need("backend"), scheduler=mc.get("scheduler"), include_noise=bool(need("include_noise")),

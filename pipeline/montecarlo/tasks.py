@@ -108,7 +108,9 @@ def gp_key(model, grid=True):
 
 
 def _gp(model, grid=True):
-    """The model's GP as a worker keeps it (:func:`gp_kept`), loaded once per process."""
+    """The model's GP as a worker keeps it (:func:`gp_kept`), loaded once per process (``None`` without one)."""
+    if model.gp_dir is None:
+        return None
     key = gp_key(model, grid)
     if key not in _GPS:
         table, with_gp = gp_kept(model, grid)
@@ -126,11 +128,11 @@ def run_task(task):
         _CONTROLLERS[key] = make_controller(task.controller, task.settings, arx=m.arx(),
                                             gp=_gp(m, grid=False) if task.controller == "gp" else None,
                                             spacing=m.spacing())
-    arx, gp, spacing = mixed.humans(task.rollout_plants, _gp)
+    arx, gp, spacing, follower = mixed.humans(task.rollout_plants, _gp)
     rngs = [rollout_rng(task.seed, task.scenario, task.plant, i) for i in task.indices]
     out = rollouts(_CONTROLLERS[key], arx, gp, task.settings, [list(s) for s in task.segments],
                    task.duration, task.spacing, rngs, task.correlation, task.include_noise, task.exclude_start,
-                   task.plant_options, task.calibrate, gap_response=spacing)
+                   task.plant_options, task.calibrate, gap_response=spacing, follower=follower)
     return TaskResult(np.asarray(task.indices), out[0], out[1].astype(np.float32), time.perf_counter() - t0,
                       resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, os.getpid(),
                       out[2] if task.calibrate else None)
@@ -180,13 +182,16 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     folds = plants.plant_folds(mc, plant)
     segments = tuple(tuple(x) for x in cl.segments(scenario))
     tasks = []
-    draws = plants.population_draws(mc.seed, count, len(folds)) if plant.get("model") == "population" else None
+    draws = plants.population_draws(mc.seed, count, len(folds)) if plant.get("model") in plants.DRAWN else None
     correlation = plants.plant_correlation(plant)
+    # the car_following stage's drivers face its controllers (no leave-out fold), with its residuals' rho
+    exported = plant.get("model") in plants.CAR_FOLLOWING_KINDS
+    residuals = plants.car_following_export()["residuals"] if exported else None
     groups = {}   # (kind, settings, controller model) -> [(rollout, fold, plant model)], in the folds' order
     for f, (fold, cm, pm) in enumerate(folds):
-        kind, variant = cl.variant(controller, fold)
+        kind, variant = cl.variant(controller, None if exported else fold, residuals=residuals)
         if variant.pop("spacing_prediction", False):   # the controller's human answers the gap too
-            cm = plants.gap_controller(fold)
+            cm = plants.car_following_controller(gap=True) if exported else plants.gap_controller(fold)
         s = cl.settings(kind=kind, profile=profile, **{**variant, **overrides})
         groups.setdefault((kind, s, cm), []).extend(
             (i, fold, pm) for i in range(count) if (i % len(folds) if draws is None else draws[i]) == f)

@@ -21,6 +21,11 @@ takes the spacing input of :mod:`pipeline.hv.spacing`, computed from the *actual
 last AV and the actual velocity, so that a deviation which closes the gap is answered by the
 human's own dynamics; the GP and the draws are added as above.
 
+A car-following human (``follower``, the Monte-Carlo plant of a calibrated IDM, Gipps or OVM,
+:mod:`pipeline.hv.carfollowing`) replaces eq. (3): its acceleration at the actual gap, velocity and
+last-AV velocity, integrated as the plant integrates every vehicle (explicit Euler at ``T``):
+``v^H_{k+1} = v~_k + T a(p_last_AV - p_H, v~_k, v^{N_a}_k)``, clamped at zero as eq. (13a) clamps.
+
 Stochastic HV (the Monte-Carlo plants): given one random generator per rollout
 the plant adds to the GP mean a draw of the GP's predictive distribution at
 the same state, ``sqrt(Sigma + sigma^2) z_k`` (latent variance plus the
@@ -50,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.hv.arx import recursion
+from pipeline.hv.carfollowing import accelerations
 from pipeline.hv.spacing import error as spacing_error
 from pipeline.mpc.measurement import Measurements
 
@@ -123,6 +129,8 @@ class Plant:
         Compute the GP's latent variance at every step (``var``).  A plant without ``rngs`` uses only
         the GP's mean; ``False`` there skips the variance (``var`` is NaN), for a caller that does not
         read it (the exact GP's variance is a triangular solve with all its points per step).
+    follower : IDM, Gipps or OVM, optional
+        A car-following model in place of eq. (3) (see the module doc); ``arx`` is then not used.
 
     Attributes
     ----------
@@ -137,7 +145,8 @@ class Plant:
     """
 
     def __init__(self, arx, gp, T, p_av, p_h, v_av=None, batch=None, rngs=None, correlation=0.0,
-                 include_noise=True, options=PlantOptions(), spacing=None, variance=True):
+                 include_noise=True, options=PlantOptions(), spacing=None, variance=True,
+                 follower=None):
         p_av = np.asarray(p_av, dtype=float)
         if batch is None:
             batch = len(rngs) if rngs is not None else (p_av.shape[0] if p_av.ndim == 2 else 1)
@@ -154,6 +163,7 @@ class Plant:
         self.actual_hist = np.zeros((B, 5))     # v~_k, ..., v~_{k-4}
         self.options = options
         self.spacing = spacing
+        self.follower = follower
         self.e_hist = np.zeros((B, 4))          # spacing errors e_{k-1}, ..., e_{k-4}
         self.rngs, self.correlation, self.include_noise = rngs, float(correlation), include_noise
         self.variance = bool(variance) or rngs is not None
@@ -207,7 +217,10 @@ class Plant:
         drive = vl_past if o.av_delay == 0 else [self.vl_hist[:, 0], self.vl_hist[:, 1], self.vl_hist[:, 2],
                                                  self.vl_hist[:, 3]]
         h = self.vh_hist
-        if self.spacing is None:
+        if self.follower is not None:
+            vh_next = self.vh_actual + self.T * accelerations(self.follower, self.p_av[:, -1] - self.p_h,
+                                                              self.vh_actual, vl_now)
+        elif self.spacing is None:
             vh_next = self.arx.step([h[:, 0], h[:, 1], h[:, 2], h[:, 3]], drive)
         else:
             sp, e = self.spacing, self.e_hist

@@ -21,12 +21,13 @@ from pipeline.data.pairs import is_pairs, read_published
 from pipeline.hv.pairs import PairBatch
 from pipeline.report import figures as plots
 from pipeline.study.spacing import with_positions
-from pipeline.study.car_following import (CarFollowingSettings, calibrate_all, driver_fits, gp_on_top, protocol_check,
-                                          score_all, simulate, vector)
+from pipeline.study.car_following import (CarFollowingSettings, calibrate_all, driver_fits, gp_on_top, plant_export,
+                                          protocol_check, score_all, simulate, vector)
 
 log = logging.getLogger(__name__)
 
 MODELS_JSON, METRICS, FIGURE = config.CAR_FOLLOWING_JSON, config.CAR_FOLLOWING_METRICS, config.CAR_FOLLOWING_FIGURE
+PLANTS = config.CAR_FOLLOWING_PLANTS
 #: the published check that decides whether the protocols agree (issue 43): IDM on its sample-spacing calibration
 CHECK = "idm_sample_spacing"
 
@@ -99,6 +100,7 @@ def main(params):
         with Staged() as out:
             out.json(MODELS_JSON, result)
             out.json(METRICS, result)
+            out.json(PLANTS / "drivers.json", {"drivers": [], "idm": None})
         return result
     frames = {r: g.sort_values("time") for r, g in runs.groupby("run_id", sort=True)}
     batch_train = PairBatch.from_runs([(r, frames[r]) for r in train])
@@ -115,7 +117,8 @@ def main(params):
                                                                              unit="fit"))
     drivers = driver_fits(fits["spacing_model"], batch_train, s,
                           progress=lambda it, total: progress(it, total=total, desc="car_following drivers", unit="fit"))
-    bands, gp = gp_on_top(fits["spacing_model"], batch_train, batch_test, s, drivers)
+    bands, plants, gp = gp_on_top(fits["spacing_model"], batch_train, batch_test, s, drivers)
+    exported, gps = plant_export(drivers, plants, fits, batch_train, s, s.plant_tail, s.plant_tail_speed)
     on_test = score_all(fits, batch_test, s)
     on_test["spacing_model_gp"] = gp.pop("free_run_mean")
     on_train = score_all(fits, batch_train, s)
@@ -128,6 +131,8 @@ def main(params):
         "published": published_rows(published, batch_test.names),
         "gp": gp,
         "drivers": population_summary(drivers),
+        "plants": {"population": sum(d["population"] for d in exported["drivers"]),
+                   "tail": sum(d["tail"] for d in exported["drivers"]), "tail_thresholds": exported["tail"]},
         "test_pairs_scores": {k: v["pairs"] for k, v in on_test.items()},
         "calibration": {k: {kk: f[kk] for kk in ("objective", "aggregate", "value", "evaluations", "at_bound")}
                         for k, f in fits.items()},
@@ -135,5 +140,9 @@ def main(params):
     with Staged() as out:
         result["figure_pair"] = figure(batch_test, fits, s, out, bands, on_test["spacing_model"]["pairs"])
         out.json(MODELS_JSON, {"dataset": ds["name"], "models": fits, "drivers": drivers})
+        for name, (gp_model, health) in gps.items():
+            gp_model.save_to(out.path(PLANTS / name / "portable.npz"), out.path(PLANTS / name / "portable.json"))
+            out.json(PLANTS / name / "health.json", health)
+        out.json(PLANTS / "drivers.json", exported)
         out.json(METRICS, result)
     return result

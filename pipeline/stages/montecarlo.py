@@ -52,10 +52,12 @@ def main(params):
     mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
     cl = settings.closed_loop
-    tasks = [t for scenario in mc["scenarios"] for plant in mc["plants"] for controller in mc["controllers"]
+    tasks = [t for scenario in mc["scenarios"] for plant in settings.plants for controller in mc["controllers"]
              for t in make_tasks(settings, scenario, plant, controller, settings.rollouts,
                                  calibrate=settings.calibration)]
-    health = {plant: plant_health(settings, d) for plant, d in mc["plants"].items()}
+    for plant, datasets in settings.skipped_plants.items():
+        log.info("montecarlo: plant %s left out (its datasets: %s)", plant, ", ".join(datasets))
+    health = {plant: plant_health(settings, d) for plant, d in settings.plants.items()}
     for plant, h in health.items():
         if h["degenerate"]:
             log.warning("montecarlo: plant %s uses %d degenerate GP fit(s) (%s; see their health.json): its rows "
@@ -71,8 +73,8 @@ def main(params):
         metrics = {"results": summaries(frame, settings), "rollouts_total": n, "wall_seconds": c.seconds,
                    "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
                    "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(settings.plant_gp),
-                   "correlation": {p: plant_correlation(d) for p, d in mc["plants"].items()},
-                   "plant_health": health,
+                   "correlation": {p: plant_correlation(d) for p, d in settings.plants.items()},
+                   "plant_health": health, "plants_left_out": settings.skipped_plants,
                    "hv_speed_limit": mc["hv_speed_limit"], "v_max": v_max,
                    "delta": cl.base["delta"], "p_def": p_def,
                    "solver": cl.base["solver"], "controllers": list(mc["controllers"]),
@@ -88,12 +90,12 @@ def main(params):
         for scenario in mc["scenarios"]:
             sub = frame[frame.scenario == scenario]
             path = fig_dir / f"min_gap_{scenario}.png"
-            plots.save(plots.min_gap_histograms(sub, mc["plants"], mc["controllers"], delta,
+            plots.save(plots.min_gap_histograms(sub, settings.plants, mc["controllers"], delta,
                                                 title=f"{scenario}: minimum HV-AV gap after the first "
                                                       f"{cl.exclude_start} s"),
                        out.path(path))
             figures.append(path)
-            for plant in mc["plants"]:
+            for plant in settings.plants:
                 fans = {name: (pct[(scenario, plant, name, p_def)], metrics["results"][scenario][plant][name]["rollouts"])
                         for name in mc["controllers"]}
                 path = fig_dir / f"gap_fan_{scenario}_{plant}.png"

@@ -52,6 +52,8 @@ class CarFollowingSettings:
     gp_health: dict
     band_samples: int
     band_level: float
+    plant_tail: float
+    plant_tail_speed: float
     workers: int
     backend: str
     dt: float
@@ -87,7 +89,9 @@ class CarFollowingSettings:
                    gp=dict(config.section(params, "gp", "sparse")),
                    gp_subsample=int(config.section(params, "gp_data", "subsample")),
                    gp_health=dict(config.section(params, "gp", "health")),
-                   band_samples=int(s["band"]["samples"]), band_level=float(s["band"]["level"]), workers=int(s["workers"]),
+                   band_samples=int(s["band"]["samples"]), band_level=float(s["band"]["level"]),
+                   plant_tail=float(s["plants"]["tail"]), plant_tail_speed=float(s["plants"]["tail_speed"]),
+                   workers=int(s["workers"]),
                    backend=s["backend"], dt=float(params["sample_time"]),
                    pade_order=int(config.section(params, "discretise", "pade_order")), seed=int(params["seed"]))
 
@@ -336,6 +340,26 @@ def driver_fits(pooled, train, s, progress=None):
     return out
 
 
+def discrepancy_gp(train, free_speed, s):
+    """The sparse GP (params ``gp.sparse``, checked by ``gp.health``) on the train pairs' eq. (10) rows from the
+    free run ``free_speed`` (every ``gp_data.subsample``-th, :func:`discrepancy_rows`), and the AR(1) coefficient of
+    its standardised residuals on every row (:func:`pipeline.gp.residuals.ar1`, per pair).
+
+    Returns ``(portable GP, rho, training result, rows trained on)``.
+    """
+    from pipeline.gp.export import to_portable
+    from pipeline.gp.residuals import ar1
+    from pipeline.gp.train import fit as train_gp
+
+    X, d, _ = discrepancy_rows(train, free_speed, s.gp_subsample)
+    res = train_gp("sparse", X, d, s.gp, s.seed, health=s.gp_health, where="car_following")
+    gp = to_portable("sparse", res.model, res.likelihood, X)
+    Xa, da, pa = discrepancy_rows(train, free_speed)
+    mean, var = gp.predict(Xa, include_noise=True)
+    rho = ar1([((da - mean) / np.sqrt(var))[pa == j] for j in range(len(train.lengths))])["rho"]
+    return gp, float(rho), res, len(d)
+
+
 def gp_on_top(fit, train, test, s, drivers):
     """The GP on top of a calibrated model (eq. 10 with its free run): one-step scores and free-run bands.
 
@@ -349,25 +373,19 @@ def gp_on_top(fit, train, test, s, drivers):
     (``drivers``: :func:`driver_fits`; the drivers whose fit stopped on no bound, whose run pins their response),
     the population a test driver comes from, and a second GP trained on what
     the drivers' own models leave (the within-driver discrepancy, so that the drivers' differences are not counted
-    twice); ``band_pooled``, every run the pooled model with the first GP.  The returned bands (for a figure) are the population's.
-    """
-    from pipeline.gp.export import to_portable
-    from pipeline.gp.residuals import ar1
-    from pipeline.gp.train import fit as train_gp
+    twice); ``band_pooled``, every run the pooled model with the first GP.
 
+    Returns ``(bands, plants, metrics)``: the population's bands (for a figure); the population's parts for the
+    Monte-Carlo plants (:func:`plant_export`): its GP, that GP's health, the indices of the drivers in it and the
+    pooled dynamics; and the metrics.
+    """
     kind, x = fit["kind"], vector(fit)
     model, anchor = human_of(x, names_of(kind))
     _, v_tr = simulate(kind, x, train, s.dt, s.pade_order)
     gap_te, v_te = simulate(kind, x, test, s.dt, s.pade_order)
     samples, level = s.band_samples, s.band_level
-    def trained(free_speed):   # the GP on the train pairs' discrepancy from ``free_speed``, and its AR(1) coefficient
-        X, d, _ = discrepancy_rows(train, free_speed, s.gp_subsample)
-        res = train_gp("sparse", X, d, s.gp, s.seed, health=s.gp_health, where="car_following")
-        gp = to_portable("sparse", res.model, res.likelihood, X)
-        Xa, da, pa = discrepancy_rows(train, free_speed)
-        mean, var = gp.predict(Xa, include_noise=True)
-        rho = ar1([((da - mean) / np.sqrt(var))[pa == j] for j in range(len(train.lengths))])["rho"]
-        return gp, float(rho), res, len(d)
+    def trained(free_speed):
+        return discrepancy_gp(train, free_speed, s)
 
     gp, rho, res, rows_used = trained(v_tr)
     own = [HumanModel(model.tf, Spacing(**dr["parameters"]), "lag") for dr in drivers]
@@ -409,7 +427,11 @@ def gp_on_top(fit, train, test, s, drivers):
                 "coverage_per_pair_median": float(np.median([r[f"band_{name}_coverage"] for r in rows])),
                 "width_mean": float(np.mean([r[f"band_{name}_width_mean"] for r in rows]))}
 
-    return bands, {
+    g0_mean = float(np.mean(anchored_g0(model.spacing.g0, model.spacing.h, anchor, train.gap[0], train.v0)))
+    gap_model = HumanModel(model.tf, Spacing(model.spacing.k_g, g0_mean, model.spacing.h), "lag")
+    plants = {"gp": gp_own, "health": res_own.health, "rho": rho_own, "identified": identified, "pooled_tf": model.tf,
+              "gap_controller": {"model": gap_model, "gp": gp, "rho": rho, "health": res.health}}
+    return bands, plants, {
         "variant": "sparse", "train_rows": int(rows_used), "rho": rho, "samples": int(samples), "level": level,
         "population_gp": {"rho": rho_own, "noise": float(gp_own.noise), "outputscale": float(gp_own.outputscale),
                           "lengthscale": [float(v) for v in gp_own.lengthscale], "health": res_own.health},
@@ -421,3 +443,64 @@ def gp_on_top(fit, train, test, s, drivers):
         "health": res.health, "noise": float(gp.noise), "outputscale": float(gp.outputscale),
         "lengthscale": [float(v) for v in gp.lengthscale], "pairs": rows, "seconds": float(res.seconds),
     }
+
+
+def discrete(model, s):
+    """A model's eq. (3) coefficients (and its spacing input's, for a :class:`HumanModel`) at ``s.dt``, as a dict."""
+    d = model.discretise(s.dt, s.pade_order)
+    arx = d.arx if isinstance(model, HumanModel) else d
+    out = {"c": [float(v) for v in arx.c], "b": [float(v) for v in arx.b]}
+    if isinstance(model, HumanModel):
+        out.update(s=[float(v) for v in d.s], g0=float(d.g0), h=float(d.h))
+    return out
+
+
+def driver_rows(drivers, identified, tf, s, tail, speed):
+    """Each driver of :func:`driver_fits` as a plant row (:func:`plant_export`) and the tail's desired-gap cut."""
+    identified = set(identified)
+
+    def desired(p):
+        return p["g0"] + p["h"] * speed
+
+    cut = float(np.quantile([desired(drivers[i]["parameters"]) for i in sorted(identified)], tail))
+    rows = []
+    for i, dr in enumerate(drivers):
+        p = dr["parameters"]
+        rows.append({"name": dr["pair"], **discrete(HumanModel(tf, Spacing(**p), "lag"), s), "k_g": float(p["k_g"]),
+                     "desired_gap": float(desired(p)), "population": i in identified,
+                     "tail": i in identified and desired(p) <= cut})
+    return rows, cut
+
+
+def plant_export(drivers, plants, fits, train, s, tail, speed):
+    """The train drivers as Monte-Carlo plants, and the controllers' models of them (:mod:`pipeline.montecarlo.plants`,
+    kinds ``car_following`` and ``car_following_idm``).
+
+    * Each driver's spacing model discretised at ``s.dt`` (eq. 3 with the spacing input,
+      :class:`pipeline.hv.spacing.DiscreteHuman`), flagged ``population`` (its fit stopped on no bound: the band's
+      population) and ``tail`` (in the population, a desired gap ``g0 + h v`` at ``speed`` at or below the
+      population's ``tail`` quantile: the shortest headways at the platoon's speeds, which these drivers' data do
+      not reach); they share the population's GP (``gp``) and its AR(1) coefficient.
+    * The calibrated IDM (spacing objective), a deterministic human.
+    * What the controllers facing them predict, identified on the same train pairs from their recorded runs:
+      ``controller``, eq. (1) velocity only (the pooled ``eq1_velocity_only`` fit) with a GP on its eq. (10) rows
+      (:func:`discrepancy_gp`); ``controller_gap``, the pooled spacing model (its standstill gap the train pairs'
+      mean anchored one) with the GP on top of it; and the AR(1) coefficients of both GPs' residuals, in the form of
+      ``models/plants/residuals.json``.
+
+    Returns ``(drivers.json document, {directory name: (portable GP, health)})``.
+    """
+    rows, cut = driver_rows(drivers, plants["identified"], plants["pooled_tf"], s, tail, speed)
+    idm = next((f for f in fits.values() if f["kind"] == "idm" and f["objective"] == "spacing"), None)
+    eq1 = fits["eq1_velocity_only"]
+    _, v_eq1 = simulate(eq1["kind"], vector(eq1), train, s.dt, s.pade_order)
+    gp_v, rho_v, res_v, _ = discrepancy_gp(train, v_eq1, s)
+    gap = plants["gap_controller"]
+    doc = {"dt": s.dt, "tail": {"quantile": tail, "speed": speed, "desired_gap": cut},
+           "drivers": rows, "rho": plants["rho"],
+           "idm": None if idm is None else {"parameters": idm["parameters"], "values": vector(idm).tolist()},
+           "controllers": {"velocity": discrete(HumanTF(**eq1["parameters"]), s),
+                           "gap": discrete(gap["model"], s)},
+           "residuals": {"pooled": {"rho": rho_v}, "lodo": {}, "gap": {"pooled": {"rho": gap["rho"]}, "lodo": {}}}}
+    return doc, {"gp": (plants["gp"], plants["health"]), "controller": (gp_v, res_v.health),
+                 "controller_gap": (gap["gp"], gap["health"])}

@@ -125,13 +125,14 @@ class ClosedLoop:
         except (TypeError, ValueError) as exc:
             raise PipelineError(f"params.yaml: mpc (profile {name}): {exc}") from None
 
-    def variant(self, name, fold=None):
+    def variant(self, name, fold=None, residuals=None):
         """``(kind, overrides)`` of a controller name: a kind (nominal, gp, csm) or an entry of ``mpc.variants``.
 
         A variant's ``residual_rho: estimated`` is the AR(1) coefficient of the controller's own residual model
         (``models/plants/residuals.json``): pooled, or, for the leave-one-driver-out fold of ``fold``, the fit on
         the other drivers' runs only; for a variant with ``spacing_prediction`` (kept in the overrides: it names
-        the controller's model, not a setting) the residuals of its spacing model's GP (``gap``).
+        the controller's model, not a setting) the residuals of its spacing model's GP (``gap``).  ``residuals``:
+        another document of that form instead of the file (the car_following stage's controllers').
         """
         if name in KINDS:
             return name, {}
@@ -144,10 +145,10 @@ class ClosedLoop:
             raise PipelineError(f"params.yaml: mpc.variants.{name}.kind = {kind!r}; use one of {', '.join(KINDS)}")
         if v.get("residual_rho") == "estimated":
             path = PLANTS / "residuals.json"
-            if not path.exists():
+            if residuals is None and not path.exists():
                 raise PipelineError(f"{path}: missing; run `dvc repro plant_models` (mpc.variants.{name} estimates "
                                     "its rho)")
-            res = json.loads(path.read_text())
+            res = json.loads(path.read_text()) if residuals is None else residuals
             if v.get("spacing_prediction"):
                 if "gap" not in res:
                     raise PipelineError(f"{path}: no residual model of a gap-predicting controller (mpc.variants."

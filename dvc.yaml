@@ -1174,6 +1174,8 @@ stages:
       - pipeline/common/peak.py
       - pipeline/common/progress.py
       - pipeline/common/signals.py
+      - pipeline/data/__init__.py
+      - pipeline/data/quality.py
       - pipeline/gp/__init__.py
       - pipeline/gp/health.py
       - pipeline/gp/memory.py
@@ -1184,6 +1186,7 @@ stages:
       - pipeline/hv/spacing.py
       - pipeline/hv/tf.py
       - pipeline/montecarlo/__init__.py
+      - pipeline/montecarlo/plants.py
       - pipeline/montecarlo/settings.py
       - pipeline/mpc/__init__.py
       - pipeline/mpc/measurement.py

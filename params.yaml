@@ -135,6 +135,8 @@ car_following:
   # car_following_idm): a driver is in the tail plant when its desired gap g0 + h v at v = tail_speed (m/s, the
   # platoon's speeds) is at or below the `tail` quantile of the population's
   plants: {tail: 0.05, tail_speed: 15.0}
+  # level of the per-driver intervals of k_g, g0, h (Wald, the residuals' AR(1) counted: pipeline/hv/pairs.py)
+  driver_intervals: 0.95
   workers: 2
   backend: loky
 

@@ -180,3 +180,23 @@ def test_valid_file_passes_validate(workdir):
     proc = run_cli(tmp, "validate", GOOD)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert [ln.split(": ")[1] for ln in proc.stdout.splitlines()] == ["logdata1_BB", "logdata2_BB"]
+
+
+def test_the_quality_report_counts_frame_gaps_and_standing_periods(tmp_path):
+    """A log with two dropped frames and a 3 s stop: the clock and standing figures count exactly those."""
+    from conftest import write_mat
+
+    from pipeline.data.quality import standing
+    from pipeline.data.tidy import load_runs
+
+    log = g1_like_log(n=300)
+    log[100:130, 7] = 0.0                              # the follower stands for 3 s (30 samples at 0.1 s)
+    log = np.delete(log, [50, 200], axis=0)            # two dropped frames: steps of 0.2 s
+    path = write_mat(tmp_path / "gaps.mat", {"logdata1_QQ": log})
+    q = {"policy": "keep", "speed_min": 0.0, "speed_max": 70.0, "accel_max": 15.0}
+    table, _, _, clocks = load_runs([{"path": str(path)}], dt=0.1, max_gap=1.0, quality_params=q, with_clocks=True)
+    c = clocks["logdata1_QQ"]
+    assert c["frame_gaps"] == 2 and c["step_max"] == pytest.approx(0.2) and c["step_median"] == pytest.approx(0.1)
+    run = table[table.run_id == "logdata1_QQ"]
+    # the stop's samples lie on the 0.1 s grid (the dropped frames are elsewhere): 30 samples, 3 s
+    assert standing(run.time.to_numpy(), run.v_follower.to_numpy()) == {"periods": 1, "seconds": 3.0}

@@ -264,3 +264,23 @@ def test_import_pairs_refuses_two_pairs_of_one_follower_as_ingest_would(tmp_path
     out = run_cli(work, "import-pairs", str(folder))
     assert out.returncode == 1 and "same follower" in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert not (work / "data_raw" / "ngsim_i80").exists()
+
+
+def test_the_ar1_interval_covers_the_true_mean_at_its_level():
+    """Known ground truth: the mean of AR(1) noise (rho 0.9) is zero; the naive interval would cover far less."""
+    from pipeline.hv.pairs import interval_ar1
+
+    rng = np.random.default_rng(11)
+    hits, naive = 0, 0
+    reps, n, rho = 400, 2000, 0.9
+    for _ in range(reps):
+        e = np.empty(n)
+        e[0] = rng.standard_normal()
+        for k in range(1, n):
+            e[k] = rho * e[k - 1] + np.sqrt(1 - rho * rho) * rng.standard_normal()
+        mu = e.mean()                        # least squares of y = mu + e; residuals e - mu, Jacobian ones
+        low, high, _, _ = interval_ar1(np.ones((n, 1)), e - mu, np.array([mu]), np.array([-9.0]), np.array([9.0]))
+        hits += low[0] <= 0.0 <= high[0]
+        naive += abs(mu) <= 1.96 * np.std(e - mu) / np.sqrt(n)
+    assert 0.92 <= hits / reps <= 0.98
+    assert naive / reps < 0.6

@@ -157,3 +157,22 @@ def test_a_missing_export_is_a_one_line_error(tmp_path, monkeypatch, params_defa
     mc = monte_carlo(params_default, {"model": "car_following"})
     with pytest.raises(PipelineError, match="car_following_plants/drivers.json: missing"):
         plants.car_following_folds(mc.plant("real"))
+
+
+def test_the_paired_comparison_pairs_rollouts_by_index(params_default):
+    import pandas as pd
+
+    from pipeline.montecarlo.outputs import paired
+
+    mc = monte_carlo(params_default, {"model": "own"})
+    rng = np.random.default_rng(4)
+    base = rng.uniform(0.5, 1.0, 50)
+    rows = []
+    for c, share in (("gp_ar1", base), ("gp_ar1_gap", base - 0.1 * (np.arange(50) % 2))):
+        for i in rng.permutation(50):   # any order: the rollouts pair by index
+            rows.append({"scenario": "braking", "plant": "real", "controller": c, "rollout": i,
+                         "frac_steps_gap_ok": share[i], "collision": bool(c == "gp_ar1" and i == 3)})
+    out = paired(pd.DataFrame(rows), mc)["braking"]["real"]
+    assert out["difference"]["value"] == pytest.approx(-0.05, abs=1e-12)
+    assert out["less_safe"] and out["difference"]["ci_high"] < 0.0
+    assert out["collisions"] == {"gp_ar1_gap": 0, "gp_ar1": 1} and out["rollouts"] == 50

@@ -16,6 +16,9 @@ Suspicious values are returned as flags ``{run, time, kind, column, value}``:
 ``nonfinite``
     NaN or inf in a velocity (only when the policy repairs it).
 
+Reported per run beside the flags (the data-quality report): the raw clock's steps and frame gaps
+(:func:`clock`), the follower's standing periods (:func:`standing`) and its largest acceleration.
+
 The ``policy`` acts on flagged samples of the two model signals, ``v_leader``
 and ``v_follower`` (acceleration flags and other channels are reported only):
 
@@ -35,6 +38,11 @@ from pipeline.common.errors import DataError
 
 MODEL_SIGNALS = ("v_leader", "v_follower")
 POLICIES = ("keep", "interpolate", "mask")
+#: a clock step longer than this many median steps is a frame gap (reported, :func:`clock`)
+FRAME_GAP_FACTOR = 1.5
+#: the follower stands when slower than this (m/s) for at least STANDING_SECONDS (reported, :func:`standing`)
+STANDING_SPEED = 0.1
+STANDING_SECONDS = 1.0
 
 
 def check_structure(run, max_gap, min_samples=10):
@@ -81,6 +89,34 @@ def find_flags(run, speed_min, speed_max, accel_max):
             with np.errstate(invalid="ignore"):
                 add(np.isfinite(x) & (np.abs(x) > accel_max), "accel_high", col, x)
     return flags
+
+
+def clock(run, factor=FRAME_GAP_FACTOR):
+    """The run's raw clock: its median and largest step (s) and its frame gaps, the steps longer than ``factor``
+    times the median (samples the logger dropped; ``max_gap`` refuses the long ones, :func:`check_structure`)."""
+    dt = np.diff(run.frame["time"].to_numpy())
+    med = float(np.median(dt))
+    return {"step_median": round(med, 6), "step_max": round(float(dt.max()), 6),
+            "frame_gaps": int(np.sum(dt > factor * med))}
+
+
+def standing(t, v, speed=STANDING_SPEED, at_least=STANDING_SECONDS):
+    """The standing periods of a speed trace on a uniform grid: spans of ``v < speed`` lasting ``at_least`` s or more.
+
+    Returns ``{"periods", "seconds"}``: how many and their total duration.
+
+    Examples
+    --------
+    >>> t = np.arange(100) * 0.1
+    >>> standing(t, np.r_[np.full(20, 5.0), np.zeros(30), np.full(45, 5.0), np.zeros(5)])   # 3 s, and 0.5 s
+    {'periods': 1, 'seconds': 3.0}
+    """
+    still = np.asarray(v) < speed
+    edges = np.flatnonzero(np.diff(np.r_[0, still.astype(int), 0]))
+    step = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    spans = [(b - a) * step for a, b in zip(edges[::2], edges[1::2])]
+    long = [s for s in spans if s >= at_least - 1e-9]
+    return {"periods": len(long), "seconds": round(float(sum(long)), 3)}
 
 
 def apply_policy(run, flags, policy):

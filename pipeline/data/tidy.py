@@ -88,7 +88,7 @@ def assign_split(run_ids, train, test):
     return split, unnamed
 
 
-def load_runs(sources, dt, max_gap, quality_params, train=(), test=(), progress=None):
+def load_runs(sources, dt, max_gap, quality_params, train=(), test=(), progress=None, with_clocks=False):
     """Read, validate, repair and resample all runs into one tidy table.
 
     Returns
@@ -98,14 +98,17 @@ def load_runs(sources, dt, max_gap, quality_params, train=(), test=(), progress=
     flags : list of dict
     unnamed : list of str
         Runs that went to train because no split named them.
+    clocks : dict, with ``with_clocks`` only
+        Each run's raw clock (:func:`pipeline.data.quality.clock`).
     """
     raws = read_all(sources)
     train = list(train) + [r.run_id for r in raws if r.split == "train"]
     test = list(test) + [r.run_id for r in raws if r.split == "test"]
     split, unnamed = assign_split([r.run_id for r in raws], train, test)
-    frames, flags = [], []
+    frames, flags, clocks = [], [], {}
     for raw in progress(raws) if progress else raws:
         grid, fl = process_run(raw, dt, max_gap, quality_params)
+        clocks[raw.run_id] = quality.clock(raw)
         grid.insert(0, "run_id", raw.run_id)
         grid.insert(1, "driver", raw.driver)
         grid.insert(2, "scenario", raw.scenario)
@@ -114,7 +117,8 @@ def load_runs(sources, dt, max_gap, quality_params, train=(), test=(), progress=
         frames.append(grid)
         flags.extend(fl)
     table = pd.concat(frames, ignore_index=True)
-    return SCHEMA.validate(table), flags, unnamed
+    table = SCHEMA.validate(table)
+    return (table, flags, unnamed, clocks) if with_clocks else (table, flags, unnamed)
 
 
 def summarise_flags(flags):

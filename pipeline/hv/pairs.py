@@ -194,3 +194,51 @@ def calibrate(simulate, bounds, batch, objective="spacing", aggregate="pooled", 
     res = differential_evolution(f, list(zip(lo[free], hi[free])), seed=seed, maxiter=maxiter, popsize=popsize,
                                  tol=tol, polish=True, workers=1, updating="immediate")
     return full(res.x), float(res.fun), int(res.nfev)
+
+
+def interval_ar1(jac, residuals, x, lo, hi, level=0.95):
+    """Wald intervals of a least-squares fit whose residuals are AR(1)-correlated, clipped to the bounds.
+
+    The covariance ``s^2 (J^T J)^{-1}`` of independent residuals, with ``s^2 = sum r^2 / (n - p)``, inflated by
+    ``(1 + rho) / (1 - rho)``: the variance of a mean of an AR(1) series of lag-1 autocorrelation ``rho`` over that
+    of independent samples, i.e. ``n`` samples count as ``n_eff = n (1 - rho) / (1 + rho)`` (Wilks, *Statistical
+    Methods in the Atmospheric Sciences*, 3rd ed., 2011, sec. 5.2.4).  A free run's gap error is smooth, so
+    ``rho`` is near one and one run pins a parameter far less than its sample count says.  With
+    ``n_eff <= p`` nothing is pinned: the interval is the bounds.
+
+    Parameters
+    ----------
+    jac : ndarray, shape (n, p)
+        The residuals' Jacobian at ``x`` (``scipy.optimize.least_squares``' ``jac``).
+    residuals : ndarray, shape (n,)
+    x, lo, hi : ndarray, shape (p,)
+        The estimate and the bounds of the search.
+    level : float
+
+    Returns
+    -------
+    low, high : ndarray, shape (p,)
+    rho, n_eff : float
+
+    Examples
+    --------
+    >>> r = np.array([1.0, -1.0] * 50)   # alternating: rho < 0, nothing inflated; 1.96 sqrt(1 / 99)
+    >>> low, high, rho, n_eff = interval_ar1(np.ones((100, 1)), r, np.array([0.0]), np.array([-5.0]), np.array([5.0]))
+    >>> round(float(high[0]), 3), n_eff
+    (0.197, 100.0)
+    """
+    from scipy.stats import norm
+
+    r = np.asarray(residuals, dtype=float)
+    n, p = np.shape(jac)
+    d = r - r.mean()
+    rho = float(np.dot(d[1:], d[:-1]) / np.dot(d, d)) if np.dot(d, d) > 0 else 0.0
+    rho_pos = min(max(rho, 0.0), 0.999999)
+    n_eff = n * (1.0 - rho_pos) / (1.0 + rho_pos)
+    lo, hi, x = (np.asarray(v, dtype=float) for v in (lo, hi, x))
+    if n_eff <= p or n <= p:
+        return lo.copy(), hi.copy(), rho, float(n_eff)
+    s2 = float(np.dot(r, r)) / (n - p)
+    cov = np.linalg.pinv(jac.T @ jac) * s2 * (n / n_eff)
+    half = norm.ppf(0.5 + 0.5 * level) * np.sqrt(np.maximum(np.diag(cov), 0.0))
+    return np.maximum(x - half, lo), np.minimum(x + half, hi), rho, float(n_eff)

@@ -80,6 +80,29 @@ def summaries(frame, mc):
     return out
 
 
+def paired(frame, mc, treated="gp_ar1_gap", baseline="gp_ar1"):
+    """``{scenario: {plant: comparison}}``: ``treated`` against ``baseline`` rollout by rollout, wherever both ran.
+
+    The rollouts of one index meet the same driver and the same draws (common random numbers), so the difference of
+    their shares of steps with gap >= Delta is a paired sample: its mean with a percentile-bootstrap interval over
+    the rollouts (``difference``, ``treated - baseline``; an interval below zero: ``treated`` is the less safe), and
+    the collisions of each.
+    """
+    out = {}
+    kw = dict(confidence=mc.confidence, resamples=mc.bootstrap_resamples, seed=mc.seed)
+    for (scenario, plant), g in frame.groupby(["scenario", "plant"], sort=True):
+        a, b = g[g.controller == treated], g[g.controller == baseline]
+        if a.empty or b.empty:
+            continue
+        both = a.set_index("rollout").join(b.set_index("rollout"), lsuffix="_t", rsuffix="_b", how="inner")
+        diff = stats.estimate(both.frac_steps_gap_ok_t - both.frac_steps_gap_ok_b, **kw)
+        out.setdefault(scenario, {})[plant] = {
+            "treated": treated, "baseline": baseline, "rollouts": int(len(both)), "difference": diff,
+            "less_safe": bool(diff["ci_high"] < 0.0),
+            "collisions": {treated: int(both.collision_t.sum()), baseline: int(both.collision_b.sum())}}
+    return out
+
+
 def plant_gp_accuracy(form):
     """The grid's measured interpolation error per plant model (``models/plants/summary.json``) under ``form``
     (``montecarlo.plant_gp``)."""

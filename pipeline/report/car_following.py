@@ -1,6 +1,6 @@
 """Report section: the human models on car-following pairs, beside published calibrations (stage ``car_following``)."""
 
-from pipeline.report.format import figure, fmt, table
+from pipeline.report.format import ci, figure, fmt, table
 
 LABELS = {
     "spacing_model": ("spacing model, anchored standstill gap (toolkit)", "spacing, mean of pairs"),
@@ -22,8 +22,10 @@ def _label(name, cal):
             if cal[name]["aggregate"] == "pooled" else f"{objective}, mean of pairs")
 
 
-def section_car_following(m, dataset, figure_path):
-    """The comparison table, the protocol check and the figure of one test pair (``m``: car_following.json)."""
+def section_car_following(m, dataset, figure_path, mc=None, settings=None):
+    """The comparison table, the protocol check, the figure of one test pair (``m``: car_following.json) and, when
+    the Monte Carlo ran plants of these drivers (``mc``: montecarlo.json, ``settings``: its MonteCarlo), their
+    safety table (:func:`safety`)."""
     title = "## Real drivers on a highway (NGSIM I-80)" if dataset == "ngsim" else \
         "## Car-following models on this dataset's runs"
     if not m.get("fitted"):
@@ -96,10 +98,84 @@ def section_car_following(m, dataset, figure_path):
     out += [f"**The train drivers' own spacing responses** ({d['drivers']} drivers, each fitted on its own run with "
             f"the pooled dynamics held; {d['at_bound']} stopped on a bound), 5th / 50th / 95th percentiles: "
             + ", ".join(f"{n} {fmt(d[n]['p5'], 2)} / {fmt(d[n]['p50'], 2)} / {fmt(d[n]['p95'], 2)} {u}"
+                        for n, u in (("k_g", "1/s"), ("g0", "m"), ("h", "s"))) + ". "
+            f"Each fit's {fmt(100 * m.get('driver_interval_level'), 0)} % interval counts its gap residuals' "
+            "AR(1) correlation (a free run's gap error is smooth, so a run of several hundred samples holds only "
+            f"a few independent ones: median {fmt(d['effective_samples_median'], 1)}; {d['unpinned']} runs pin "
+            "nothing, their interval the bounds). Median interval widths: "
+            + ", ".join(f"{n} {fmt(d[n]['interval_width_median'], 2)} {u}"
                         for n, u in (("k_g", "1/s"), ("g0", "m"), ("h", "s"))) + ".", ""]
     best = m.get("test", "spacing_model")
     out += [f"The toolkit's spacing model: {fmt(best['spacing_rmse_mean'], 2)} m mean spacing RMSE, speed "
             f"{fmt(best['speed_rmse_mean'], 3)} m/s, {fmt(100 * best['collision_free'], 0)} % of the pairs "
             "collision-free.", "",
             figure(figure_path, f"{m.get('figure_pair')}: recorded and simulated gap"), ""]
+    if mc is not None and settings is not None:
+        out += safety(m, mc, settings)
     return "\n".join(out)
+
+
+PLANT_WORDS = {"population": "each rollout one of the {n} population drivers, drawn at random",
+               "tail": "each rollout one of the {n} tail drivers (desired gap g0 + h v at {speed} m/s at or below "
+                       "{cut} m, the population's {q} % quantile)"}
+
+
+def safety(m, mc, settings):
+    """The Monte Carlo against these drivers: every controller against each plant of the ``car_following`` export,
+    the paired comparison of the gap-predicting controller with the one that does not predict the gap, and where
+    the drivers' models are extrapolated."""
+    from pipeline.montecarlo.plants import CAR_FOLLOWING_KINDS
+
+    plants = {k: v for k, v in settings.plants.items() if v.get("model") in CAR_FOLLOWING_KINDS}
+    if not plants:
+        return []
+    p = m.get("plants")
+    speeds = m.get("train_speed")
+    words = []
+    for name, d in plants.items():
+        if d["model"] == "car_following_idm":
+            words.append(f"`{name}`: the toolkit's IDM calibrated on the train pairs (spacing objective), a "
+                         "deterministic human (its rollouts differ only by the controllers' own numbers)")
+        else:
+            fam = d.get("drivers", "population")
+            words.append(f"`{name}`: " + PLANT_WORDS[fam].format(
+                n=p[fam], speed=fmt(p["tail_thresholds"]["speed"], 0), cut=fmt(p["tail_thresholds"]["desired_gap"], 1),
+                q=fmt(100 * p["tail_thresholds"]["quantile"], 0)) + ", its spacing model from its own run and the "
+                "population's GP on top, AR(1)-correlated")
+    out = ["### Safety against these drivers (Monte Carlo)", "",
+           "The controllers predict the human with the models identified on the same train pairs from their recorded "
+           "runs: eq. (1) velocity only with a GP on its discrepancies, and, for the controller that predicts the "
+           "human's answer to the gap (`gp_ar1_gap`), the pooled spacing model with its GP. Plants: "
+           + "; ".join(words) + ". "
+           f"The train runs' speeds span {fmt(speeds['p5'], 1)}-{fmt(speeds['p95'], 1)} m/s (5th-95th percentile, "
+           f"at most {fmt(speeds['max'], 1)} m/s); the platoon's scenarios drive at 10-20 m/s: above "
+           f"{fmt(speeds['max'], 1)} m/s every one of these models is extrapolated, the desired gaps g0 + h v "
+           "furthest of all.", ""]
+    rows = []
+    for scenario in settings.scenarios:
+        for plant in plants:
+            for c in settings.controllers:
+                r = mc.get("results", scenario, plant, c)
+                rows.append([scenario, plant, c, ci(r["collision_rate"], 1, pct=True), ci(r["p_step_gap_ok"], 3),
+                             ci(r["min_gap_p5"]), str(r.get("rollouts_hv_at_v_max", "n/a")),
+                             str(r.get("rollouts_av_at_v_max", "n/a"))])
+    out += [table(["scenario", "plant", "controller", "collisions", "P(step)", "min gap p5 (m)",
+                   "rollouts with the HV at v_max", "with the AVs at v_max"], rows), ""]
+    pairs = mc.data.get("gap_prediction", {})
+    lines = []
+    for scenario in settings.scenarios:
+        for plant in plants:
+            cmp = pairs.get(scenario, {}).get(plant)
+            if cmp is None:
+                continue
+            d = cmp["difference"]
+            verdict = "less safe" if cmp["less_safe"] else "not less safe"
+            lines.append([scenario, plant, ci(d, 4), f"{cmp['collisions'][cmp['treated']]} / "
+                          f"{cmp['collisions'][cmp['baseline']]}", verdict])
+    if lines:
+        out += ["**Predicting the human's answer to the gap, against drivers who answer differently.** "
+                "`gp_ar1_gap` minus `gp_ar1`, rollout by rollout (the same driver and draws): the difference of "
+                "their shares of steps with gap >= Delta, with a bootstrap interval; *less safe* when the interval "
+                "lies below zero.", "",
+                table(["scenario", "plant", "P(step) difference", "collisions (gap / no gap)", "verdict"], lines), ""]
+    return out

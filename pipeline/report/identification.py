@@ -1,6 +1,7 @@
 """Report sections on the data and the human model: data quality, eq. (1)/(11) and the ARX, per-driver fits."""
 
 from pipeline.common import config
+from pipeline.data.quality import FRAME_GAP_FACTOR, STANDING_SECONDS, STANDING_SPEED
 from pipeline.paper import EQ11 as PAPER_TF
 from pipeline.paper import RMSE as PAPER_RMSE
 from pipeline.report.format import figure, fmt, table
@@ -12,10 +13,17 @@ def section_data(dq):
     for run_id, r in sorted(runs.items()):
         flags = ", ".join(f"{k} {n}" for k, n in sorted(r["flags"].items())) or "none"
         rows.append([run_id, r["driver"], r["scenario"], r["split"], r["samples"], fmt(r["duration_s"], 1), flags])
+    s = dq.get("set")
     return "\n".join([
         "## Data and data quality", "",
         f"Dataset `{dq.get('dataset')}`, quality policy `{dq.get('policy')}`, {dq.get('n_flags')} flags "
-        "(details in `reports/data_quality.json`).", "",
+        "(details in `reports/data_quality.json`). "
+        f"Over the {s['runs']} runs: {s['frame_gaps']} frame gaps (clock steps above {FRAME_GAP_FACTOR} x the "
+        f"run's median) in {s['runs_with_frame_gaps']} runs, the longest step {fmt(s['step_max'], 3)} s; "
+        f"standing periods (follower below {STANDING_SPEED} m/s for {fmt(STANDING_SECONDS, 0)} s or more) in "
+        f"{s['runs_standing']} runs, {fmt(s['standing_seconds'], 1)} s in all; the largest follower acceleration "
+        f"on the resampled grid {fmt(s['accel_abs_max'], 2)} m/s^2 (raw samples beyond "
+        f"`ingest.quality.accel_max` = {fmt(dq.get('thresholds')['accel_max'], 0)} m/s^2 are flagged).", "",
         table(["run", "driver", "scenario", "split", "samples", "duration s", "flags"], rows)])
 
 

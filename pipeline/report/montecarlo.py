@@ -1,6 +1,7 @@
 """Report section on the Monte-Carlo safety study: plants, controllers, the p_def sweep, speed limits."""
 
 from pipeline.common import config
+from pipeline.montecarlo.plants import CAR_FOLLOWING_KINDS
 from pipeline.montecarlo.settings import population_drivers
 from pipeline.report.format import ci, figure, fmt, table
 
@@ -86,7 +87,8 @@ def answers_gap(plant):
     """Whether the human of ``plant`` (a ``montecarlo.plants`` entry) answers the gap: a gap model, or a
     population drawn from the gap-answering drivers (``drivers``, by default ``lodo_gap``)."""
     model = plant["model"]
-    return model in GAP_MODELS or (model == "population" and population_drivers(plant) in GAP_MODELS)
+    return (model in GAP_MODELS or model in CAR_FOLLOWING_KINDS
+            or (model == "population" and population_drivers(plant) in GAP_MODELS))
 
 
 def plants_text(mc, plants):

@@ -55,12 +55,24 @@ def published_rows(published, names):
 
 
 def population_summary(drivers):
-    """Percentiles of the train drivers' own ``k_g``, ``g0``, ``h`` and how many fits stopped on a bound."""
-    out = {"drivers": len(drivers), "at_bound": sum(bool(d["at_bound"]) for d in drivers)}
+    """Percentiles of the train drivers' own ``k_g``, ``g0``, ``h``, their intervals' median widths, how many fits
+    stopped on a bound, and how many runs pin nothing (effective samples at most the parameters,
+    :func:`pipeline.hv.pairs.interval_ar1`)."""
+    out = {"drivers": len(drivers), "at_bound": sum(bool(d["at_bound"]) for d in drivers),
+           "effective_samples_median": float(np.median([d["effective_samples"] for d in drivers])),
+           "unpinned": sum(d["effective_samples"] <= len(d["parameters"]) for d in drivers)}
     for n in ("k_g", "g0", "h"):
         v = np.array([d["parameters"][n] for d in drivers])
-        out[n] = {f"p{q}": float(np.percentile(v, q)) for q in (5, 25, 50, 75, 95)}
+        width = np.array([d["interval"][n][1] - d["interval"][n][0] for d in drivers])
+        out[n] = {**{f"p{q}": float(np.percentile(v, q)) for q in (5, 25, 50, 75, 95)},
+                  "interval_width_median": float(np.median(width))}
     return out
+
+
+def speed_range(batch):
+    """The 5th and 95th percentiles and the largest of the recorded follower speeds of a batch's samples (m/s)."""
+    v = batch.speed[batch.mask()]
+    return {"p5": float(np.percentile(v, 5)), "p95": float(np.percentile(v, 95)), "max": float(np.max(v))}
 
 
 def figure(batch, fits, s, out, bands, rows):
@@ -130,7 +142,8 @@ def main(params):
         "train": {k: v["summary"] for k, v in on_train.items()},   # (the GP-corrected run: on the test runs only)
         "published": published_rows(published, batch_test.names),
         "gp": gp,
-        "drivers": population_summary(drivers),
+        "drivers": population_summary(drivers), "driver_interval_level": s.driver_level,
+        "train_speed": speed_range(batch_train),
         "plants": {"population": sum(d["population"] for d in exported["drivers"]),
                    "tail": sum(d["tail"] for d in exported["drivers"]), "tail_thresholds": exported["tail"]},
         "test_pairs_scores": {k: v["pairs"] for k, v in on_test.items()},

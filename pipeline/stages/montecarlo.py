@@ -34,6 +34,7 @@ from pipeline.montecarlo.outputs import (
     calibration_table,
     children,
     mc_view,
+    paired,
     plant_gp_accuracy,
     summaries,
 )
@@ -70,7 +71,8 @@ def main(params):
                         scheduler=settings.scheduler, budget=settings.budget())
         frame, pct, n = c.frame, c.percentiles, len(c.frame)
         v_max = cl.base["v_max"]
-        metrics = {"results": summaries(frame, settings), "rollouts_total": n, "wall_seconds": c.seconds,
+        metrics = {"results": summaries(frame, settings), "gap_prediction": paired(frame, settings),
+                   "rollouts_total": n, "wall_seconds": c.seconds,
                    "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
                    "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(settings.plant_gp),
                    "correlation": {p: plant_correlation(d) for p, d in settings.plants.items()},

@@ -40,7 +40,7 @@ def main(params):
         section_spacing(sp, spm, params["sample_time"], config.section(params, "mpc", "N"),
                         config.section(params, "discretise", "pade_order"), Metrics(config.PLANT_METRICS), gp), "",
         section_car_following(Metrics(config.CAR_FOLLOWING_METRICS), config.section(params, "data", "dataset"),
-                              config.CAR_FOLLOWING_FIGURE), "",
+                              config.CAR_FOLLOWING_FIGURE, mc, MonteCarlo.from_params(params)), "",
         section_gp(gp, variants, Metrics(GP_CHOICE)), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
         section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp,

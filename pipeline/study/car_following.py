@@ -25,7 +25,8 @@ from pipeline.common.pool import map_unordered
 from pipeline.common.scoring import rms
 from pipeline.hv import carfollowing as cf
 from pipeline.hv.identify import at_bounds
-from pipeline.hv.pairs import AGGREGATES, OBJECTIVES, anchored_g0, calibrate, holding_gain, human_free_run, scores, summary
+from pipeline.hv.pairs import (AGGREGATES, OBJECTIVES, anchored_g0, calibrate, holding_gain, human_free_run,
+                               interval_ar1, scores, summary)
 from pipeline.hv.spacing import HumanModel, Spacing
 from pipeline.hv.tf import HumanTF
 
@@ -53,6 +54,7 @@ class CarFollowingSettings:
     band_samples: int
     band_level: float
     plant_tail: float
+    driver_level: float
     plant_tail_speed: float
     workers: int
     backend: str
@@ -90,7 +92,7 @@ class CarFollowingSettings:
                    gp_subsample=int(config.section(params, "gp_data", "subsample")),
                    gp_health=dict(config.section(params, "gp", "health")),
                    band_samples=int(s["band"]["samples"]), band_level=float(s["band"]["level"]),
-                   plant_tail=float(s["plants"]["tail"]), plant_tail_speed=float(s["plants"]["tail_speed"]),
+                   plant_tail=float(s["plants"]["tail"]), driver_level=float(s["driver_intervals"]), plant_tail_speed=float(s["plants"]["tail_speed"]),
                    workers=int(s["workers"]),
                    backend=s["backend"], dt=float(params["sample_time"]),
                    pade_order=int(config.section(params, "discretise", "pade_order")), seed=int(params["seed"]))
@@ -324,8 +326,11 @@ def driver_task(item):
     z0 = np.clip([start[n] for n in free], lo, hi)
     res = least_squares(residual, z0, bounds=(lo, hi), x_scale="jac", max_nfev=100)
     parameters = dict(zip(free, (float(v) for v in res.x)))
+    low, high, rho, n_eff = interval_ar1(res.jac, res.fun, res.x, lo, hi, s.driver_level)
     return {"pair": name, "parameters": parameters, "spacing_rmse": rms(res.fun), "evaluations": int(res.nfev),
-            "at_bound": at_bounds(parameters, bounds, 1e-6, free)}
+            "at_bound": at_bounds(parameters, bounds, 1e-6, free),
+            "interval": {n: [float(a), float(b)] for n, a, b in zip(free, low, high)},
+            "residual_rho": rho, "effective_samples": n_eff}
 
 
 def driver_fits(pooled, train, s, progress=None):

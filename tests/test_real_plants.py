@@ -150,6 +150,8 @@ def test_a_plant_listed_for_other_datasets_is_left_out(params_default):
     with pytest.raises(PipelineError, match="no plant 'real'"):
         mc.plant("real")
     assert "real" in monte_carlo(params_default, {"model": "car_following", "datasets": ["ngsim"]}).plants
+    with pytest.raises(PipelineError, match="montecarlo.plants.real.datasets names ngsm, not in data.datasets"):
+        monte_carlo(params_default, {"model": "car_following", "datasets": ["ngsm"]})
 
 
 def test_a_missing_export_is_a_one_line_error(tmp_path, monkeypatch, params_default):
@@ -176,3 +178,29 @@ def test_the_paired_comparison_pairs_rollouts_by_index(params_default):
     assert out["difference"]["value"] == pytest.approx(-0.05, abs=1e-12)
     assert out["less_safe"] and out["difference"]["ci_high"] < 0.0
     assert out["collisions"] == {"gp_ar1_gap": 0, "gp_ar1": 1} and out["rollouts"] == 50
+
+
+def test_the_ngsim_safety_table_reads_every_real_plant_row_and_verdict_from_the_committed_metrics(params_default):
+    """The report's NGSIM safety part against the full set's committed metrics (reports/ngsim/)."""
+    from pipeline.report.car_following import safety
+    from pipeline.report.format import Metrics, ci
+
+    repo = Path(__file__).resolve().parents[1]
+    m, mc = Metrics(repo / "reports/ngsim/car_following.json"), Metrics(repo / "reports/ngsim/montecarlo.json")
+    p = json.loads(json.dumps(params_default))
+    p["data"]["dataset"] = "ngsim"
+    settings = MonteCarlo.from_params(p)
+    text = "\n".join(safety(m, mc, settings))
+    real = [k for k, v in settings.plants.items() if v["model"] in plants.CAR_FOLLOWING_KINDS]
+    assert real == ["real_population", "real_tail", "real_idm"]
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.count("|") == 9]
+    assert len(rows) == 1 + len(settings.scenarios) * len(real) * len(settings.controllers)   # and the header
+    for scenario in settings.scenarios:
+        for plant in real:
+            for c in settings.controllers:
+                r = mc.get("results", scenario, plant, c)
+                assert f"| {scenario} | {plant} | {c} | {ci(r['collision_rate'], 1, pct=True)} | " \
+                       f"{ci(r['p_step_gap_ok'], 3)} |" in text
+            cmp = mc.get("gap_prediction", scenario, plant)
+            verdict = "less safe" if cmp["less_safe"] else "not less safe"
+            assert f"| {scenario} | {plant} | {ci(cmp['difference'], 4)} |" in text and verdict in text

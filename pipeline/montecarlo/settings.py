@@ -94,6 +94,12 @@ class MonteCarlo:
         mc = need()
         dataset = config.section(params, "data", "dataset")
         listed = dict(need("plants"))
+        known = config.section(params, "data", "datasets")
+        for name, plant in listed.items():
+            unknown = [d for d in plant.get("datasets", []) if d not in known]
+            if unknown:
+                raise PipelineError(f"params.yaml: montecarlo.plants.{name}.datasets names {', '.join(unknown)}, not "
+                                    f"in data.datasets ({', '.join(known)})")
         kept = {k: v for k, v in listed.items() if dataset in v.get("datasets", [dataset])}
         return cls(closed_loop=ClosedLoop.from_params(params), plants=kept,
                    skipped_plants={k: list(v["datasets"]) for k, v in listed.items() if k not in kept},

@@ -377,7 +377,7 @@ montecarlo:
     # P(step) and the collision rate also get intervals over the drivers drawn (docs/montecarlo.md)
     population: {model: population, drivers: lodo_gap, correlation: estimated}
     # real drivers (a dataset of car-following pairs; docs/ngsim.md): the car_following stage's fits of the train
-    # drivers from their recorded runs against the study's own controllers; `datasets`: only on those datasets
+    # drivers from their recorded runs against the controllers of the same export; `datasets`: only on those datasets
     real_population: {model: car_following, drivers: population, correlation: estimated, datasets: [ngsim]}
     real_tail: {model: car_following, drivers: tail, correlation: estimated, datasets: [ngsim]}
     real_idm: {model: car_following_idm, datasets: [ngsim]}

@@ -199,8 +199,13 @@ def test_the_ngsim_safety_table_reads_every_real_plant_row_and_verdict_from_the_
         for plant in real:
             for c in settings.controllers:
                 r = mc.get("results", scenario, plant, c)
-                assert f"| {scenario} | {plant} | {c} | {ci(r['collision_rate'], 1, pct=True)} | " \
-                       f"{ci(r['p_step_gap_ok'], 3)} |" in text
+                if plant == "real_idm":   # one deterministic loop repeated: its figures without intervals
+                    assert r["p_step_gap_ok"]["ci_low"] == r["p_step_gap_ok"]["ci_high"]
+                    cells = f"{100 * r['collision_rate']['value']:.1f} % | {r['p_step_gap_ok']['value']:.3f} |"
+                else:
+                    cells = f"{ci(r['collision_rate'], 1, pct=True)} | {ci(r['p_step_gap_ok'], 3)} |"
+                assert f"| {scenario} | {plant} | {c} | {cells}" in text
             cmp = mc.get("gap_prediction", scenario, plant)
             verdict = "less safe" if cmp["less_safe"] else "not less safe"
-            assert f"| {scenario} | {plant} | {ci(cmp['difference'], 4)} |" in text and verdict in text
+            row = [ln for ln in text.splitlines() if ln.startswith(f"| {scenario} | {plant} | {ci(cmp['difference'], 4)} |")]
+            assert len(row) == 1 and row[0].endswith(f"| {verdict} |"), row

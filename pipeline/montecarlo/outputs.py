@@ -94,7 +94,7 @@ def paired(frame, mc, treated="gp_ar1_gap", baseline="gp_ar1"):
         a, b = g[g.controller == treated], g[g.controller == baseline]
         if a.empty or b.empty:
             continue
-        both = a.set_index("rollout").join(b.set_index("rollout"), lsuffix="_t", rsuffix="_b", how="inner")
+        both = a.merge(b, on="rollout", suffixes=("_t", "_b"))
         diff = stats.estimate(both.frac_steps_gap_ok_t - both.frac_steps_gap_ok_b, **kw)
         out.setdefault(scenario, {})[plant] = {
             "treated": treated, "baseline": baseline, "rollouts": int(len(both)), "difference": diff,

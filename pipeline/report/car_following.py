@@ -100,9 +100,12 @@ def section_car_following(m, dataset, figure_path, mc=None, settings=None):
             + ", ".join(f"{n} {fmt(d[n]['p5'], 2)} / {fmt(d[n]['p50'], 2)} / {fmt(d[n]['p95'], 2)} {u}"
                         for n, u in (("k_g", "1/s"), ("g0", "m"), ("h", "s"))) + ". "
             f"Each fit's {fmt(100 * m.get('driver_interval_level'), 0)} % interval counts its gap residuals' "
-            "AR(1) correlation (a free run's gap error is smooth, so a run of several hundred samples holds only "
-            f"a few independent ones: median {fmt(d['effective_samples_median'], 1)}; {d['unpinned']} runs pin "
-            "nothing, their interval the bounds). Median interval widths: "
+            "AR(1) correlation. A free run's gap error is close to a unit root (lag-1 correlation near one), so the "
+            "count of independent samples falls below one (median "
+            f"{fmt(d['effective_samples_median'], 1)}) and {d['unpinned']} runs pin nothing: their interval is the "
+            "bounds. Read these intervals as a diagnostic (one run does not pin a driver's k_g, g0, h), not as "
+            "calibrated ones: the stationary AR(1) they assume does not hold that close to a unit root. "
+            "Median interval widths: "
             + ", ".join(f"{n} {fmt(d[n]['interval_width_median'], 2)} {u}"
                         for n, u in (("k_g", "1/s"), ("g0", "m"), ("h", "s"))) + ".", ""]
     best = m.get("test", "spacing_model")
@@ -115,7 +118,7 @@ def section_car_following(m, dataset, figure_path, mc=None, settings=None):
     return "\n".join(out)
 
 
-PLANT_WORDS = {"population": "each rollout one of the {n} population drivers, drawn at random",
+PLANT_WORDS = {"population": "each rollout one of the {n} population drivers (fits on no bound), drawn at random",
                "tail": "each rollout one of the {n} tail drivers (desired gap g0 + h v at {speed} m/s at or below "
                        "{cut} m, the population's {q} % quantile)"}
 
@@ -131,11 +134,13 @@ def safety(m, mc, settings):
         return []
     p = m.get("plants")
     speeds = m.get("train_speed")
+    refs = [v for sc in settings.scenarios for _, v in settings.closed_loop.segments(sc)]
     words = []
     for name, d in plants.items():
         if d["model"] == "car_following_idm":
             words.append(f"`{name}`: the toolkit's IDM calibrated on the train pairs (spacing objective), a "
-                         "deterministic human (its rollouts differ only by the controllers' own numbers)")
+                         "deterministic human: its rollouts are one closed loop repeated, so its rows give that "
+                         "loop's figures without intervals")
         else:
             fam = d.get("drivers", "population")
             words.append(f"`{name}`: " + PLANT_WORDS[fam].format(
@@ -145,10 +150,13 @@ def safety(m, mc, settings):
     out = ["### Safety against these drivers (Monte Carlo)", "",
            "The controllers predict the human with the models identified on the same train pairs from their recorded "
            "runs: eq. (1) velocity only with a GP on its discrepancies, and, for the controller that predicts the "
-           "human's answer to the gap (`gp_ar1_gap`), the pooled spacing model with its GP. Plants: "
+           "human's answer to the gap (`gp_ar1_gap`), the pooled spacing model with its GP. The plants are the same "
+           "train drivers, so the controllers' models meet drivers they were pooled over (an in-sample test of "
+           "them; each plant driver's own spacing response is its own fit, not the pooled one). Plants: "
            + "; ".join(words) + ". "
            f"The train runs' speeds span {fmt(speeds['p5'], 1)}-{fmt(speeds['p95'], 1)} m/s (5th-95th percentile, "
-           f"at most {fmt(speeds['max'], 1)} m/s); the platoon's scenarios drive at 10-20 m/s: above "
+           f"at most {fmt(speeds['max'], 1)} m/s); the platoon's scenarios drive at {fmt(min(refs), 0)}-"
+           f"{fmt(max(refs), 0)} m/s: above "
            f"{fmt(speeds['max'], 1)} m/s every one of these models is extrapolated, the desired gaps g0 + h v "
            "furthest of all.", ""]
     rows = []
@@ -156,9 +164,13 @@ def safety(m, mc, settings):
         for plant in plants:
             for c in settings.controllers:
                 r = mc.get("results", scenario, plant, c)
-                rows.append([scenario, plant, c, ci(r["collision_rate"], 1, pct=True), ci(r["p_step_gap_ok"], 3),
-                             ci(r["min_gap_p5"]), str(r.get("rollouts_hv_at_v_max", "n/a")),
-                             str(r.get("rollouts_av_at_v_max", "n/a"))])
+                once = plants[plant]["model"] == "car_following_idm"   # one deterministic loop, repeated
+                rows.append([scenario, plant, c,
+                             f"{fmt(100 * r['collision_rate']['value'], 1)} %" if once
+                             else ci(r["collision_rate"], 1, pct=True),
+                             fmt(r["p_step_gap_ok"]["value"], 3) if once else ci(r["p_step_gap_ok"], 3),
+                             fmt(r["min_gap_p5"]["value"]) if once else ci(r["min_gap_p5"]),
+                             str(r.get("rollouts_hv_at_v_max", "n/a")), str(r.get("rollouts_av_at_v_max", "n/a"))])
     out += [table(["scenario", "plant", "controller", "collisions", "P(step)", "min gap p5 (m)",
                    "rollouts with the HV at v_max", "with the AVs at v_max"], rows), ""]
     pairs = mc.data.get("gap_prediction", {})
@@ -175,7 +187,8 @@ def safety(m, mc, settings):
     if lines:
         out += ["**Predicting the human's answer to the gap, against drivers who answer differently.** "
                 "`gp_ar1_gap` minus `gp_ar1`, rollout by rollout (the same driver and draws): the difference of "
-                "their shares of steps with gap >= Delta, with a bootstrap interval; *less safe* when the interval "
-                "lies below zero.", "",
+                "their shares of steps with gap >= Delta, with a bootstrap interval over the rollouts, so "
+                "conditional on the drivers drawn (the tail has "
+                f"{p['tail']}); *less safe* when the interval lies below zero.", "",
                 table(["scenario", "plant", "P(step) difference", "collisions (gap / no gap)", "verdict"], lines), ""]
     return out

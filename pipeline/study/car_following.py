@@ -375,7 +375,7 @@ def gp_on_top(fit, train, test, s, drivers):
     ``car_following.band.samples`` seeded runs per pair, the GP's draws AR(1)-correlated with the coefficient of the
     train pairs' standardised residuals, :func:`pipeline.gp.residuals.ar1`), each with the share of the recorded gap
     samples inside it: ``band``, every run a train driver drawn at random with its own ``k_g``, ``g0`` and ``h``
-    (``drivers``: :func:`driver_fits`; the drivers whose fit stopped on no bound, whose run pins their response),
+    (``drivers``: :func:`driver_fits`; the drivers whose fit stopped on no bound),
     the population a test driver comes from, and a second GP trained on what
     the drivers' own models leave (the within-driver discrepancy, so that the drivers' differences are not counted
     twice); ``band_pooled``, every run the pooled model with the first GP.

@@ -125,10 +125,12 @@ def _controller(name):
 
 def plant_folds(mc, plant):
     """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition (``mc``: MonteCarlo)."""
+    kind = plant.get("model")
+    if kind in CAR_FOLLOWING_KINDS:   # their own controllers: no models/plants, no study ARX
+        return car_following_folds(plant)
     form = mc.plant_gp["form"]
     arx = mc.closed_loop.arx().to_dict()
     own_ctrl = _model("own", arx, config.GP_MODELS / resolve_gp(mc.closed_loop.controller_gp))
-    kind = plant.get("model")
     if kind == "own":
         return [(None, own_ctrl, _stored("own", form))]
     if kind == "fitted_tf":
@@ -160,17 +162,22 @@ def plant_folds(mc, plant):
             raise PipelineError(f"montecarlo: a population plant needs two drivers or more with {family} models "
                                 "(plant_models); remove it from montecarlo.plants")
         return [(d, _controller(f"lodo/{d}/controller"), _stored(path.format(d), form)) for d in usable]
-    if kind in CAR_FOLLOWING_KINDS:
-        return car_following_folds(plant)
     raise PipelineError(f"params.yaml: montecarlo plant model {kind!r}; use one of {', '.join(MODEL_KINDS)}")
 
 
+@lru_cache(maxsize=4)
+def _exported(path, mtime_ns):
+    """``drivers.json`` of the car_following export (read once per version of the file, as :func:`_same_as`)."""
+    return json.loads(Path(path).read_text())
+
+
 def car_following_export():
-    """``models/car_following_plants/drivers.json`` (written by the ``car_following`` stage), checked."""
+    """``models/car_following_plants/drivers.json`` (written by the ``car_following`` stage), checked; read once
+    per version of the file (the callers only read it)."""
     path = config.CAR_FOLLOWING_PLANTS / "drivers.json"
     if not path.exists():
         raise PipelineError(f"{path}: missing; run `dvc repro car_following` (a dataset of car-following pairs)")
-    exported = json.loads(path.read_text())
+    exported = _exported(str(path.resolve()), path.stat().st_mtime_ns)
     if not exported["drivers"]:
         raise PipelineError(f"{path}: no drivers (the dataset has no train and test pairs with positions); remove "
                             "the car_following plants from montecarlo.plants")
@@ -222,8 +229,10 @@ def plant_health(mc, plant):
     Monte Carlo never uses one silently."""
     bad, checked = [], 0
     for _, _, model in plant_folds(mc, plant):
-        path = None if model.gp_dir is None else Path(model.gp_dir) / "health.json"
-        if path is not None and path.exists():
+        if model.gp_dir is None:   # a human without a GP (the car-following IDM)
+            continue
+        path = Path(model.gp_dir) / "health.json"
+        if path.exists():
             checked += 1
             if json.loads(path.read_text())["degenerate"]:
                 bad.append(model.name)

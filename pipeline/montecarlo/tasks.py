@@ -187,11 +187,12 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     # the car_following stage's drivers face its controllers (no leave-out fold), with its residuals' rho
     exported = plant.get("model") in plants.CAR_FOLLOWING_KINDS
     residuals = plants.car_following_export()["residuals"] if exported else None
+    gap_model = plants.car_following_controller(gap=True) if exported else None
     groups = {}   # (kind, settings, controller model) -> [(rollout, fold, plant model)], in the folds' order
     for f, (fold, cm, pm) in enumerate(folds):
         kind, variant = cl.variant(controller, None if exported else fold, residuals=residuals)
         if variant.pop("spacing_prediction", False):   # the controller's human answers the gap too
-            cm = plants.car_following_controller(gap=True) if exported else plants.gap_controller(fold)
+            cm = gap_model if exported else plants.gap_controller(fold)
         s = cl.settings(kind=kind, profile=profile, **{**variant, **overrides})
         groups.setdefault((kind, s, cm), []).extend(
             (i, fold, pm) for i in range(count) if (i % len(folds) if draws is None else draws[i]) == f)

@@ -130,7 +130,7 @@ def main(params):
     drivers = driver_fits(fits["spacing_model"], batch_train, s,
                           progress=lambda it, total: progress(it, total=total, desc="car_following drivers", unit="fit"))
     bands, plants, gp = gp_on_top(fits["spacing_model"], batch_train, batch_test, s, drivers)
-    exported, gps = plant_export(drivers, plants, fits, batch_train, s, s.plant_tail, s.plant_tail_speed)
+    exported, gps = plant_export(drivers, plants, fits, batch_train, s)
     on_test = score_all(fits, batch_test, s)
     on_test["spacing_model_gp"] = gp.pop("free_run_mean")
     on_train = score_all(fits, batch_train, s)

@@ -92,8 +92,8 @@ class CarFollowingSettings:
                    gp_subsample=int(config.section(params, "gp_data", "subsample")),
                    gp_health=dict(config.section(params, "gp", "health")),
                    band_samples=int(s["band"]["samples"]), band_level=float(s["band"]["level"]),
-                   plant_tail=float(s["plants"]["tail"]), driver_level=float(s["driver_intervals"]), plant_tail_speed=float(s["plants"]["tail_speed"]),
-                   workers=int(s["workers"]),
+                   plant_tail=float(s["plants"]["tail"]), plant_tail_speed=float(s["plants"]["tail_speed"]),
+                   driver_level=float(s["driver_intervals"]), workers=int(s["workers"]),
                    backend=s["backend"], dt=float(params["sample_time"]),
                    pade_order=int(config.section(params, "discretise", "pade_order")), seed=int(params["seed"]))
 
@@ -389,15 +389,12 @@ def gp_on_top(fit, train, test, s, drivers):
     _, v_tr = simulate(kind, x, train, s.dt, s.pade_order)
     gap_te, v_te = simulate(kind, x, test, s.dt, s.pade_order)
     samples, level = s.band_samples, s.band_level
-    def trained(free_speed):
-        return discrepancy_gp(train, free_speed, s)
-
-    gp, rho, res, rows_used = trained(v_tr)
+    gp, rho, res, rows_used = discrepancy_gp(train, v_tr, s)
     own = [HumanModel(model.tf, Spacing(**dr["parameters"]), "lag") for dr in drivers]
     v_own = np.full(train.speed.shape, np.nan)
     for j, n in enumerate(train.lengths):   # each train driver's own model on its own run
         v_own[:n, j] = human_free_run(own[j], train.single(j), s.dt, pade_order=s.pade_order)[1][:, 0]
-    gp_own, rho_own, res_own, _ = trained(v_own)
+    gp_own, rho_own, res_own, _ = discrepancy_gp(train, v_own, s)
     Xt, dt_, pt = discrepancy_rows(test, v_te)
     mean, var = gp.predict(Xt, include_noise=True)
     err_model, err_gp = dt_, dt_ - mean
@@ -477,14 +474,14 @@ def driver_rows(drivers, identified, tf, s, tail, speed):
     return rows, cut
 
 
-def plant_export(drivers, plants, fits, train, s, tail, speed):
+def plant_export(drivers, plants, fits, train, s):
     """The train drivers as Monte-Carlo plants, and the controllers' models of them (:mod:`pipeline.montecarlo.plants`,
     kinds ``car_following`` and ``car_following_idm``).
 
     * Each driver's spacing model discretised at ``s.dt`` (eq. 3 with the spacing input,
       :class:`pipeline.hv.spacing.DiscreteHuman`), flagged ``population`` (its fit stopped on no bound: the band's
-      population) and ``tail`` (in the population, a desired gap ``g0 + h v`` at ``speed`` at or below the
-      population's ``tail`` quantile: the shortest headways at the platoon's speeds, which these drivers' data do
+      population) and ``tail`` (in the population, a desired gap ``g0 + h v`` at ``s.plant_tail_speed`` at or
+      below the population's ``s.plant_tail`` quantile: the shortest headways at the platoon's speeds, which these drivers' data do
       not reach); they share the population's GP (``gp``) and its AR(1) coefficient.
     * The calibrated IDM (spacing objective), a deterministic human.
     * What the controllers facing them predict, identified on the same train pairs from their recorded runs:
@@ -495,6 +492,7 @@ def plant_export(drivers, plants, fits, train, s, tail, speed):
 
     Returns ``(drivers.json document, {directory name: (portable GP, health)})``.
     """
+    tail, speed = s.plant_tail, s.plant_tail_speed
     rows, cut = driver_rows(drivers, plants["identified"], plants["pooled_tf"], s, tail, speed)
     idm = next((f for f in fits.values() if f["kind"] == "idm" and f["objective"] == "spacing"), None)
     eq1 = fits["eq1_velocity_only"]

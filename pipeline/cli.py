@@ -22,33 +22,6 @@ from pipeline.common.errors import PipelineError
 
 log = logging.getLogger("pipeline")
 
-STAGES = {
-    "ingest": "pipeline.stages.ingest",
-    "average": "pipeline.stages.average",
-    "identify": "pipeline.stages.identify",
-    "identify_spacing": "pipeline.stages.identify_spacing",
-    "car_following": "pipeline.stages.car_following",
-    "discretise": "pipeline.stages.discretise",
-    "evaluate_arx": "pipeline.stages.evaluate_arx",
-    "discrepancy": "pipeline.stages.discrepancy",
-    "train_gp": "pipeline.stages.train_gp",
-    "gp_metrics": "pipeline.stages.gp_metrics",
-    "bench_gp": "pipeline.stages.bench_gp",
-    "mpc": "pipeline.stages.mpc",
-    "mpc_metrics": "pipeline.stages.mpc_metrics",
-    "bench_mpc": "pipeline.stages.bench_mpc",
-    "plant_models": "pipeline.stages.plant_models",
-    "population": "pipeline.stages.population",
-    "montecarlo": "pipeline.stages.montecarlo",
-    "montecarlo_sweep": "pipeline.stages.montecarlo_sweep",
-    "bench_montecarlo": "pipeline.stages.bench_montecarlo",
-    "bench_scale": "pipeline.stages.bench_scale",
-    "replay": "pipeline.stages.replay",
-    "mpc_profiles": "pipeline.stages.mpc_profiles",
-    "montecarlo_profiles": "pipeline.stages.montecarlo_profiles",
-    "report": "pipeline.stages.report",
-    "bench_report": "pipeline.stages.bench_report",
-}
 
 HELP = {
     "ingest": "read, validate and resample the configured driver logs -> data_processed/runs.parquet",
@@ -83,6 +56,9 @@ HELP = {
     "report": "reports/report.md from the metrics and figures, beside the paper's numbers",
     "bench_report": "reports/benchmarks.md: every wall time and benchmark figure, from the benchmark metrics",
 }
+
+#: every stage command's module: ``pipeline.stages.<name>`` (dvc-deps derives it from the name the same way)
+STAGES = {name: f"pipeline.stages.{name}" for name in HELP}
 
 
 def parse_mapping(text):

@@ -3,7 +3,7 @@
 Every stage lists the import closure of its module in pipeline/ (as the generator writes it).
 
 A stage runs ``python -m pipeline <command>``: ``pipeline/__main__.py``, the CLI and
-what they import, then the command's module (``pipeline.cli.STAGES``) and
+what they import, then the command's module (``pipeline.stages.<command>``) and
 everything it imports, at module level or inside functions, within ``pipeline/``.
 The closure is computed from the source with :mod:`ast`, independently of the
 package's own import machinery; a package's ``__init__.py`` counts as imported
@@ -34,8 +34,12 @@ def module_file(name):
     return None
 
 
-def imported_modules(path):
-    """Dotted names a file imports (``from pkg import name`` yields ``pkg.name`` too, in case it is a module)."""
+def imported_modules(path, dynamic=False):
+    """Dotted names a file imports (``from pkg import name`` yields ``pkg.name`` too, in case it is a module).
+
+    With ``dynamic``, the string literals of ``importlib.import_module("...")`` calls count too (the CLI loads
+    its tools that way, so that a stage's closure holds only its own command).
+    """
     tree = ast.parse(path.read_text())
     package = ".".join(path.relative_to(REPO).with_suffix("").parts)
     if path.name == "__init__.py":
@@ -53,6 +57,10 @@ def imported_modules(path):
                 base = ".".join(parts[:len(parts) - node.level + 1] + ([base] if base else []))
             out.add(base)
             out.update(f"{base}.{a.name}" for a in node.names)
+        elif dynamic and isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            f = node.func
+            if (f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)) == "import_module":
+                out.add(node.args[0].value)
     return out
 
 
@@ -132,11 +140,12 @@ def test_generated_deps_equal_the_ast_closure():
 
 
 def module_graph():
-    """``{module: {imported pipeline modules}}`` over every file of pipeline/ (function-level imports included)."""
+    """``{module: {imported pipeline modules}}`` over every file of pipeline/ (function-level imports and
+    ``import_module("...")`` literals included)."""
     graph = {}
     for f in PKG.rglob("*.py"):
         name = ".".join(f.relative_to(REPO).with_suffix("").parts).removesuffix(".__init__")
-        graph[name] = {m for m in imported_modules(f) if module_file(m) is not None and m != name}
+        graph[name] = {m for m in imported_modules(f, dynamic=True) if module_file(m) is not None and m != name}
     return {k: {m for m in v if m in graph} for k, v in graph.items()}
 
 
@@ -158,6 +167,32 @@ def test_no_import_cycles():
         if node not in state:
             visit(node, [node])
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
+
+
+def test_the_cycle_check_sees_import_module_literals():
+    # the CLI loads dvc-deps by string: seen by the graph of the cycle check, not by a stage's closure
+    assert "pipeline.devtools.dvc_deps" in imported_modules(PKG / "cli.py", dynamic=True)
+    assert "pipeline.devtools.dvc_deps" not in imported_modules(PKG / "cli.py")
+    assert "pipeline.devtools.dvc_deps" in module_graph()["pipeline.cli"]
+
+
+def layer(module):
+    """The index in :data:`pipeline.LAYERS` of the package (or top-level module) ``module`` belongs to."""
+    from pipeline import LAYERS
+
+    top = module.split(".")[1] if "." in module else module
+    assert top in LAYERS, f"{module}: its package {top!r} is not in pipeline.LAYERS"
+    return LAYERS.index(top)
+
+
+def test_no_module_imports_from_a_layer_above_its_own():
+    """The packages are layered (``pipeline.LAYERS``, bottom first): a module imports its own layer and those below."""
+    found = []
+    for name, deps in module_graph().items():
+        if name == "pipeline":
+            continue
+        found += [f"{name} -> {d}" for d in sorted(deps) if d != "pipeline" and layer(d) > layer(name)]
+    assert not found, "imports from a layer above: " + ", ".join(found)
 
 
 def test_no_stage_module_imports_another():

@@ -1,7 +1,7 @@
 """``python -m pipeline dvc-deps``: write every stage's code dependencies in dvc.yaml from its import closure.
 
 A stage runs ``python -m pipeline <command>``: ``pipeline/__main__.py``, the CLI,
-the command's module (:data:`pipeline.cli.STAGES`) and every module of ``pipeline/``
+the command's module (``pipeline.stages.<command>``) and every module of ``pipeline/``
 they import, at module level or inside functions.  The closure is found by the
 standard library's :mod:`modulefinder` restricted to this repository (third-party
 packages are not followed).  Each stage's ``deps`` become its data dependencies as
@@ -11,6 +11,7 @@ Nothing else in dvc.yaml changes.  ``--check`` writes nothing and fails when
 a dvc.yaml differs from what would be written (``tests/test_dvc_deps.py`` does the same).
 """
 
+import importlib.util
 import io
 import modulefinder
 from pathlib import Path
@@ -37,16 +38,18 @@ def closure(module):
 
 
 def stage_module(cmd):
-    """The module that a ``python -m pipeline <command> ...`` command runs."""
-    from pipeline.cli import STAGES
+    """The module that a ``python -m pipeline <command> ...`` command runs: ``pipeline.stages.<command>``.
 
+    The module is derived from the command's name, as the CLI derives it, and looked up with
+    :func:`importlib.util.find_spec` (found, not imported), so this tool imports nothing of the CLI.
+    """
     words = cmd.split()
     if words[:3] != ["python", "-m", "pipeline"] or len(words) < 4:
         raise PipelineError(f"dvc.yaml: stage command {cmd!r} is not `python -m pipeline <command>`")
-    command = words[3].replace("-", "_")
-    if command not in STAGES:
-        raise PipelineError(f"dvc.yaml: `{cmd}` runs no stage module (pipeline.cli.STAGES)")
-    return STAGES[command]
+    module = f"pipeline.stages.{words[3].replace('-', '_')}"
+    if importlib.util.find_spec(module) is None:
+        raise PipelineError(f"dvc.yaml: `{cmd}` runs no stage module ({module} does not exist)")
+    return module
 
 
 def _yaml():

@@ -459,17 +459,26 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
       - pipeline/stages/__init__.py
@@ -562,17 +571,25 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/mpc_profiles.py
@@ -637,17 +654,25 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/replay.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -731,6 +756,7 @@ stages:
       - pipeline/mpc/measurement.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/settings.py
+      - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/plant_models.py
       - pipeline/study/__init__.py
@@ -872,17 +898,26 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
       - pipeline/stages/__init__.py
@@ -989,17 +1024,26 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
       - pipeline/stages/__init__.py
@@ -1102,17 +1146,26 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/montecarlo_profiles.py
       - pipeline/study/__init__.py

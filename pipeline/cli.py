@@ -8,6 +8,7 @@ worker processes are stopped and its staged outputs discarded, and it exits with
 """
 
 import argparse
+import contextlib
 import importlib
 import logging
 import os
@@ -242,15 +243,29 @@ def _terminate(signum, frame):
     raise Terminated(signum)
 
 
+@contextlib.contextmanager
+def unwinding():
+    """While the block runs, a SIGTERM raises :class:`Terminated` where the main thread is (as SIGINT raises
+    KeyboardInterrupt), so that pools are shut down and staged outputs removed on the way out; the previous
+    handler is restored after it.  Off the main thread (where Python allows no signal handler) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
     level = logging.DEBUG if args.verbose else logging.WARNING if args.quiet else logging.INFO
     logging.basicConfig(level=level, format="%(message)s")
     progress.ENABLED = not args.quiet
-    handler = threading.current_thread() is threading.main_thread()   # signal handlers: main thread only
-    previous = signal.signal(signal.SIGTERM, _terminate) if handler else None
     try:
-        return run(args)
+        with unwinding():
+            return run(args)
     except PipelineError as exc:
         if args.verbose:
             raise
@@ -262,6 +277,3 @@ def main(argv=None):
     except Terminated:
         print("terminated", file=sys.stderr)
         return 143
-    finally:
-        if handler:
-            signal.signal(signal.SIGTERM, previous if previous is not None else signal.SIG_DFL)

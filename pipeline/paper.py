@@ -17,6 +17,10 @@ EQ11_ARX = {"c1": -3.0227, "c2": 3.3543, "c3": -1.6329, "c4": 0.3014,
 RMSE = {"arx": 1.88, "arx_gp": 1.21, "improvement_pct": 35.64}
 #: Sec. 4.1: sample time (s), horizon, the chance constraint's probability
 T, N, P_DEF = 0.1, 10, 0.95
+#: Sec. 4.1: the cost weights of eq. (21a)
+Q1, Q2, R = 5.0, 5.0, 10.0
+#: Sec. 4.1: the AVs' acceleration (m/s^2) and velocity (m/s) limits
+ACC_MIN, ACC_MAX, V_MIN, V_MAX = -5.0, 5.0, -35.0, 35.0
 
 REPO = "https://raw.githubusercontent.com/CL2-UWaterloo/GP-MPC-of-Platooning/main/"
 PAGE = "https://github.com/CL2-UWaterloo/GP-MPC-of-Platooning"

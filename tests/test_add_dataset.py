@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import BIN, cli, sh
+from helpers import BIN, cli, sh
 
 def ft_csv(path):
     t = np.arange(0, 120, 0.1)

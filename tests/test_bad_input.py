@@ -5,19 +5,16 @@ The CLI runs in this process (``pipeline.cli.main``, what ``python -m pipeline``
 process, where the exit code and the absence of a traceback are the operating system's.
 """
 
-import contextlib
-import io
 import os
 import shutil
 import subprocess
 import sys
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO, g1_like_log, write_mat
+from helpers import REPO, g1_like_log, run_cli, write_mat
 
 GOOD = "good.mat"
 
@@ -30,29 +27,6 @@ def run_process(cwd, *args):
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     return subprocess.run([sys.executable, "-m", "pipeline", "--quiet", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=120)
-
-
-def run_cli(cwd, *args):
-    """``python -m pipeline --quiet ARGS`` in ``cwd``, in this process: exit code, stdout, stderr."""
-    from pipeline import cli
-    from pipeline.common import progress
-
-    out, err, enabled, here = io.StringIO(), io.StringIO(), progress.ENABLED, os.getcwd()
-    try:
-        os.chdir(cwd)
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            try:
-                code = cli.main(["--quiet", *args])
-            except SystemExit as e:          # argparse
-                code = e.code
-            except Exception:                # a traceback would have reached the user
-                import traceback
-                traceback.print_exc()
-                code = 1
-    finally:
-        os.chdir(here)
-        progress.ENABLED = enabled
-    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
 
 
 def make_csv(path, frame):
@@ -184,7 +158,7 @@ def test_valid_file_passes_validate(workdir):
 
 def test_the_quality_report_counts_frame_gaps_and_standing_periods(tmp_path):
     """A log with two dropped frames and a 3 s stop: the clock and standing figures count exactly those."""
-    from conftest import write_mat
+    from helpers import write_mat
 
     from pipeline.data.quality import standing
     from pipeline.data.tidy import load_runs

@@ -60,4 +60,4 @@ def test_stages_are_timed_and_their_memory_measured_in_dvc_order(repo):
                                            (60.0, "1 min 0 s"), (3612.4, "60 min 12 s")])
 def test_durations_round_to_whole_seconds_before_splitting_minutes(seconds, text):
     # 119.6 s was printed "1 min 60 s": the seconds were rounded after the split
-    assert benchrepro._duration(seconds) == text
+    assert benchrepro.duration(seconds) == text

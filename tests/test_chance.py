@@ -12,8 +12,8 @@ from pipeline.mpc.plant import Plant, initial_positions
 from pipeline.mpc.nlp import Controller
 from pipeline.mpc.observer import ARXObserver
 from pipeline.mpc.settings import Settings
-from conftest import ARX, CONTROL_TOL, make_exact_gp
-from conftest import make_gp
+from helpers import ARX, CONTROL_TOL, make_exact_gp
+from helpers import make_gp
 
 
 def closed_form(n, rho):

@@ -10,7 +10,7 @@ import textwrap
 import time
 
 import pytest
-from conftest import REPO
+from helpers import REPO
 
 STAGE = '''
 import os
@@ -289,14 +289,14 @@ def test_a_stop_while_outputs_are_published_publishes_all_of_them(tmp_path, monk
         done.append(dst)
 
     monkeypatch.setattr(atomic.os, "replace", replace)
-    previous = signal.signal(signum, cli._terminate if signum == signal.SIGTERM else signal.default_int_handler)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        with pytest.raises(cli.Terminated if signum == signal.SIGTERM else KeyboardInterrupt):
+        with pytest.raises(cli.Terminated if signum == signal.SIGTERM else KeyboardInterrupt), cli.unwinding():
             with atomic.Staged() as out:
                 for k in range(3):
                     out.json(tmp_path / f"{k}.json", {"k": k})
     finally:
-        signal.signal(signum, previous)
+        signal.signal(signal.SIGINT, previous)
     assert [(tmp_path / f"{k}.json").read_text() for k in range(3)] == [f'{{\n  "k": {k}\n}}\n' for k in range(3)]
     assert not list(tmp_path.glob(".*.tmp"))
 
@@ -321,12 +321,10 @@ def test_a_kill_while_the_ui_starts_its_server_stops_the_server(tmp_path, monkey
         return started[-1]
 
     monkeypatch.setattr(ui.subprocess, "Popen", popen)
-    previous = signal.signal(signal.SIGTERM, cli._terminate)
     try:
-        with pytest.raises(cli.Terminated):
+        with pytest.raises(cli.Terminated), cli.unwinding():
             ui.main("hv-discrepancy", port=1)
     finally:
-        signal.signal(signal.SIGTERM, previous)
         monkeypatch.undo()
         server = started[0] if started else None
         alive_after = server is not None and server.poll() is None

@@ -10,8 +10,8 @@ from pipeline.mpc.engine import run
 from pipeline.mpc.plant import Plant, initial_positions
 from pipeline.mpc.qp import DAQP_SETTINGS, QPController
 from pipeline.mpc.settings import Settings
-from conftest import ARX, make_exact_gp, make_gp
-from test_engine import GP_AR1, SCENARIOS, rngs
+from helpers import ARX, make_exact_gp, make_gp
+from helpers import GP_AR1, SCENARIOS, rngs
 
 pytestmark = pytest.mark.skipif(not daqp_c.available()[0], reason=f"compiled DAQP path: {daqp_c.available()[1]}")
 

@@ -14,8 +14,8 @@ from pipeline.montecarlo.collector import Collector, PERCENTILES, run_collect
 from pipeline.gp.grid import tabulate
 from pipeline.mpc.settings import Settings
 from pipeline.montecarlo.plants import HVModel
-from conftest import ARX, make_exact_gp
-from conftest import make_gp
+from helpers import ARX, make_exact_gp
+from helpers import make_gp
 
 BRAKING = ((0.0, 20.0), (2.0, 10.0))
 
@@ -103,7 +103,7 @@ def test_streamed_path_rows_and_percentiles_equal_the_direct_computation(models,
         for n, t in enumerate(tasks):
             col.add(len(tasks) - 1 - n, tasks[len(tasks) - 1 - n], distribute.run_task(tasks[len(tasks) - 1 - n]))
         np.testing.assert_array_equal(col.percentiles(block_bytes=1)[tasks[0].config], direct)
-        scratch = col._scratch
+        scratch = col.scratch
         assert scratch.exists()
     assert not scratch.exists()
     again = pd.read_parquet(tmp_path / "again.parquet")          # results added in reverse order: same file content

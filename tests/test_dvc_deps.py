@@ -212,6 +212,17 @@ def test_no_private_name_imported_across_modules():
     assert not found, "private names imported: " + ", ".join(found)
 
 
+def test_no_test_module_imports_another_or_conftest():
+    """Tests share code through tests/helpers.py (and fixtures), never by importing a test module or conftest."""
+    found = []
+    for f in (REPO / "tests").glob("*.py"):
+        for node in ast.walk(ast.parse(f.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            found += [f"{f.name}: {n}" for n in names if n == "conftest" or n.startswith("test_")]
+    assert not found, "test modules imported: " + ", ".join(found)
+
+
 # where the params file may be read: the stages and commands (the edge), the CLI, config itself
 EDGE = ("pipeline/stages/", "pipeline/commands/", "pipeline/cli.py", "pipeline/common/config.py")
 

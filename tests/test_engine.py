@@ -11,11 +11,7 @@ from pipeline.mpc.plant import Plant, PlantOptions, initial_positions
 from pipeline.mpc.nlp import Controller
 from pipeline.mpc.condense import Problem
 from pipeline.mpc.settings import Settings
-from conftest import make_gp
-from conftest import ARX, CONTROL_TOL, make_exact_gp
-
-SCENARIOS = {"constant": [[0.0, 20.0]], "braking": [[0.0, 20.0], [15.0, 10.0]]}
-
+from helpers import ARX, CONTROL_TOL, GP_AR1, SCENARIOS, make_exact_gp, make_gp, rngs
 
 def recorded_loop(kind, scenario, gp, **kw):
     s = Settings(**kw)
@@ -123,14 +119,6 @@ def test_compiled_gp_kernel_against_the_numpy_gp_and_finite_differences():
             f[c] = h
             fd2 = (gp.mean(a + e + f) - gp.mean(a + e - f) - gp.mean(a - e + f) + gp.mean(a - e - f)) / (4 * h * h)
             np.testing.assert_allclose(hess[:, d, c] / (gp.lengthscale[d] * gp.lengthscale[c]), fd2, atol=1e-4)
-
-
-def rngs(indices, seed=0):
-    return [np.random.default_rng(np.random.SeedSequence([seed, 7, i])) for i in indices]
-
-
-#: the residual-aware GP-MPC (``mpc.variants.gp_ar1``): more SQP iterations, line searches that halve
-GP_AR1 = {"residual_rho": 0.9, "residual_measured": True, "deviation_noise": True}
 
 
 @pytest.mark.parametrize("kind, extra", [("nominal", {}), ("gp", {}), ("csm", {}), ("gp", GP_AR1)],
@@ -276,7 +264,7 @@ def test_a_batch_of_drivers_tables_predicts_each_rollout_as_its_drivers_table_al
     assert inside.sum() > 50 and (~inside).sum() > 50
     for batch in (tables, [tables[0], tabulate(second, spacing=1.0, margin=2.0)[0]]):
         mixed = MixedGP(batch, owner)
-        assert mixed._tables == (batch is tables)
+        assert mixed.tabulated == (batch is tables)
         mean, var = mixed.predict(a, include_noise=include_noise)
         for k, gp in enumerate(batch):
             rows = owner == k
@@ -301,7 +289,7 @@ def test_grid_spacing_is_halved_until_the_interpolation_error_is_within_toleranc
 
 
 def test_compiled_positive_definite_test_agrees_with_lapack():
-    from pipeline.mpc.linearise import positive_definite
+    from pipeline.mpc.sqp.convexify import positive_definite
 
     rng = np.random.default_rng(11)
     verdicts = []
@@ -322,7 +310,7 @@ def test_sqp_line_search_halves_a_step_until_the_penalty_objective_does_not_incr
     """With a zero GP mean and no violated rows, the merit is ``0.5 |x|^2`` (H = I, f = 0): from x = 1 a step to
     xq = -3 (objective 4.5 > 0.5) is halved once, to -1 (0.5, not an increase); in the same batch a step from
     0.7 to 0.1 is taken whole, bit for bit."""
-    from pipeline.mpc.linearise import line_search
+    from pipeline.mpc.sqp.merit import line_search
 
     nx, N, soft0, hv0 = 3, 2, 0, 1     # one soft AV row (row 0), N = 2 HV rows (rows 1, 2)
     H, Ax = np.eye(nx), np.zeros((hv0 + N, nx))
@@ -346,7 +334,7 @@ def test_sqp_line_search_halves_a_step_until_the_penalty_objective_does_not_incr
 def test_psd_part_is_the_eigen_projection():
     """The 2x2 closed form against numpy's eigh: ``V max(lam, 0) V^T``, for definite, indefinite and negative
     matrices."""
-    from pipeline.mpc.linearise import psd_part
+    from pipeline.mpc.sqp.convexify import psd_part
 
     rng = np.random.default_rng(5)
     seen = set()
@@ -365,7 +353,7 @@ def test_convexified_hessian_is_definite_and_leaves_convex_stages_alone():
     """``H + convex_curvature`` has no eigenvalue below ``H``'s least (the stages' parts are semidefinite); where
     every stage's Hessian is semidefinite it is :func:`curvature` bit for bit; ``convexified`` keeps the largest
     fraction of the rest (to the bisection's resolution) that leaves every eigenvalue at the floor."""
-    from pipeline.mpc.linearise import convex_curvature, convexified, curvature
+    from pipeline.mpc.sqp.convexify import convex_curvature, convexified, curvature
 
     s = Settings()
     P = Problem("gp", s, ARX, lengthscale=(3.0, 3.0))
@@ -405,16 +393,17 @@ def test_sqp_through_indefinite_hessians_reaches_the_ipopt_controls(monkeypatch)
     """Where the Lagrangian's Hessian is indefinite (kind 2) the SQP convexifies it (``convexified``); it still
     converges to the controls IPOPT finds from the same states, and the compiled path gives the same numbers."""
     import pipeline.mpc.qp as qp_module
+    import pipeline.mpc.qp_reference as reference
 
     kinds = []
-    prepare = qp_module.sqp_prepare
+    prepare = reference.sqp_prepare
 
     def counting(*args):
         out = prepare(*args)
         kinds.extend(out[2][out[1]].tolist())
         return out
 
-    monkeypatch.setattr(qp_module, "sqp_prepare", counting)
+    monkeypatch.setattr(reference, "sqp_prepare", counting)   # the daqp.Model path's iterations
     gp, s = _curved_gp(), Settings()
     loops = {}
     for compiled in (False, True):

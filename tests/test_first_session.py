@@ -20,7 +20,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from conftest import BIN, REPO, copy_repository
+from helpers import BIN, REPO, copy_repository
 from pipeline.hv.simulator import G1_LIKE_PROFILES, DriverModel, simulate_run
 from pipeline.hv.spacing import Spacing
 from pipeline.hv.tf import HumanTF

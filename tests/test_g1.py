@@ -9,9 +9,7 @@ from pipeline.data.tidy import load_runs
 from pipeline.hv.tf import HumanTF
 from pipeline.common.scoring import rmse
 
-QUALITY = {"policy": "keep", "speed_min": 0.0, "speed_max": 70.0, "accel_max": 15.0}
-TRAIN = ["logdata1_YN", "logdata1_ZH", "logdata2_ZH", "logdata2_RZ", "logdata3_ZH", "logdata3_RZ"]
-TEST = ["logdata1_RZ", "logdata2_YN", "logdata3_YN"]
+from helpers import G1_QUALITY as QUALITY, G1_TEST as TEST, G1_TRAIN as TRAIN
 
 pytestmark = pytest.mark.g1
 

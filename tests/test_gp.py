@@ -120,7 +120,7 @@ def test_svgp_device_param(data):
 def test_rowwise_variance_is_each_row_alone_bit_for_bit(form):
     """A lockstep batch's variances equal each state's own (the plant asks for ``rowwise``), and the batched
     form agrees with them to rounding."""
-    from conftest import make_exact_gp, make_gp
+    from helpers import make_exact_gp, make_gp
 
     gp = make_exact_gp() if form == "exact" else make_gp()
     X = np.random.default_rng(5).uniform(0.0, 30.0, (7, 2))

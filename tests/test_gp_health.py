@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from conftest import REPO
+from helpers import REPO
 
 from pipeline.gp.health import bounds, check, resolution
 from pipeline.gp.train import fit, hyperparameters
@@ -73,7 +73,7 @@ def test_g1s_sparse_fit_is_not_flagged(g1):
     from pipeline.data.tidy import load_runs
     from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
     from pipeline.hv.tf import HumanTF
-    from test_g1 import QUALITY, TEST, TRAIN
+    from helpers import G1_QUALITY as QUALITY, G1_TEST as TEST, G1_TRAIN as TRAIN
 
     table = load_runs([{"path": str(g1)}], dt=0.1, max_gap=1.0, quality_params=QUALITY, train=TRAIN, test=TEST)[0]
     frame = discrepancy_frame(table, HumanTF(**paper.EQ11).discretise(paper.T), subsample=PARAMS["gp_data"]["subsample"], offset=PARAMS["gp_data"]["offset"])

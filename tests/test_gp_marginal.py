@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from conftest import REPO
+from helpers import REPO
 
 from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, ExactObjective
 from pipeline.gp.models import build, kernel_of

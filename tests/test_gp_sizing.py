@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO
+from helpers import REPO
 
 from pipeline.gp import sizing
 from pipeline.gp.export import to_portable

@@ -9,7 +9,7 @@ from pipeline.data.average import average_table
 from pipeline.hv.identify import fit_tf
 from pipeline.hv.simulator import DriverModel
 from pipeline.hv.tf import HumanTF
-from conftest import TRUTH, five_drivers, simulated_table
+from helpers import TRUTH, five_drivers, simulated_table
 
 # Far from eq. (11) (K = 1, Tz = 6.96, gamma = 0.65, Tw = 4.76, Td = 0.512).
 BOUNDS = {"K": [0.5, 1.5], "Tz": [0.0, 15.0], "gamma": [0.2, 2.0], "Tw": [0.3, 10.0], "Td": [0.05, 2.0]}
@@ -115,7 +115,7 @@ def test_identify_stage_writes_the_flags_and_warns(tmp_path, monkeypatch, caplog
     import shutil
 
     import yaml
-    from conftest import REPO
+    from helpers import REPO
 
     from pipeline.stages import average, identify, ingest
 

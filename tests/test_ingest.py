@@ -3,7 +3,7 @@
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import g1_like_log, write_mat
+from helpers import g1_like_log, write_mat
 
 from pipeline.data.tidy import assign_split, load_runs
 from pipeline.common.errors import PipelineError

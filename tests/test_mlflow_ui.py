@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO, copy_repository
+from helpers import REPO, copy_repository
 
 from pipeline.gp.portable import PortableGP
 

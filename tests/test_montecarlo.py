@@ -17,7 +17,7 @@ from pipeline.mpc.plant import Plant, initial_positions
 from pipeline.montecarlo.rollouts import rollout_rng, rollouts, summarise
 from pipeline.mpc.settings import Settings
 from pipeline.montecarlo.plants import HVModel
-from conftest import make_gp
+from helpers import make_gp
 
 ARX = HumanTF(**paper.EQ11).discretise(paper.T)
 BRAKING = [[0, 20], [2, 10]]

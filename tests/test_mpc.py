@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 from pipeline.mpc.engine import make_controller, run_one
+from pipeline.mpc.formulation import parameters
 from pipeline.mpc.loop_metrics import metrics
 from pipeline.mpc.plant import Plant, initial_positions
 from pipeline.mpc.nlp import Controller
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
 from pipeline.mpc.settings import Settings, tightening
-from conftest import ARX, make_gp
-
+from helpers import ARX, make_gp
 
 
 def test_casadi_gp_equals_numpy_predict():
@@ -38,7 +38,7 @@ def test_mpc_prediction_uses_the_plant_arx():
     m = plant.measure(np.full(s.N, 20.0)).row(0)
     acc = rng.uniform(-1, 1, (s.N, 2))
     x = np.concatenate([acc.T.ravel(), np.zeros(ctrl.nx - acc.size)])
-    pred = np.asarray(ctrl._traj(x, ctrl._params(m, np.zeros(s.N)))[3]).ravel()
+    pred = np.asarray(ctrl.problem.trajectories(x, parameters(m, np.zeros(s.N)))[3]).ravel()
     actual = []
     for i in range(s.N):
         plant.step(acc[i])

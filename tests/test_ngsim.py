@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
-from conftest import REPO
+from helpers import REPO
 
 from pipeline.common.errors import DataError
 from pipeline.data.pairs import read_pairs, read_published
@@ -205,7 +205,7 @@ def test_the_spacing_model_free_run_is_eq_1_and_the_spacing_response_on_the_one_
 
 
 def test_import_pairs_copies_a_subset_and_selects_it_and_refuses_a_bad_folder(tmp_path):
-    from test_bad_input import run_cli
+    from helpers import run_cli
 
     work = tmp_path / "work"
     (work / "data_raw").mkdir(parents=True)
@@ -252,7 +252,7 @@ def test_the_band_of_a_gp_that_corrects_nothing_is_the_models_free_run():
 
 
 def test_import_pairs_refuses_two_pairs_of_one_follower_as_ingest_would(tmp_path):
-    from test_bad_input import run_cli
+    from helpers import run_cli
 
     work = tmp_path / "work"
     (work / "data_raw").mkdir(parents=True)

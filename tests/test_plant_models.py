@@ -7,7 +7,7 @@ import pytest
 from pipeline.common import config
 from pipeline.common.pool import map_unordered
 from pipeline.stages.plant_models import Job, train_job
-from conftest import five_drivers
+from helpers import five_drivers
 
 
 @pytest.mark.slow

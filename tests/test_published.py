@@ -19,9 +19,9 @@ from pipeline.mpc.replay import agreement, recorded_measurements, replay
 from pipeline.mpc.scenario import reference_speed
 from pipeline.mpc.settings import Settings
 from pipeline.paper import REFERENCE_SHA256
-from conftest import ARX as PAPER_ARX
-from conftest import CONTROL_TOL, make_exact_gp
-from conftest import make_gp
+from helpers import ARX as PAPER_ARX
+from helpers import CONTROL_TOL, make_exact_gp
+from helpers import make_gp
 
 REPO = Path(__file__).resolve().parents[1]
 ARX4 = ARX(c=(-3.0227, 3.3543, -1.6329, 0.3014), b=(0.0063, -0.0303, 0.0495, -0.0254))   # eq. (11), 4 decimals
@@ -95,7 +95,8 @@ def test_change_terms_against_a_hand_computed_cost_on_a_two_step_horizon():
     assert qp_cost(a2) - qp_cost(a1) == pytest.approx(hand_cost(s, v0, vref, a2) - hand_cost(s, v0, vref, a1), rel=1e-12)
     # and the CasADi controller's objective (slacks at zero) is the hand cost itself
     ctrl = Controller("nominal", Settings(N=2, vel_change=3.0, acc_change=7.0, solver="ipopt"), arx=PAPER_ARX)
-    f = ca.Function("f", [ctrl._nlp["x"], ctrl._nlp["p"]], [ctrl._nlp["f"]])
+    nlp = ctrl.problem.nlp
+    f = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"]])
     for a in (a1, a2):
         x = np.concatenate([a.T.ravel(), np.zeros(ctrl.nx - 4)])
         p = np.concatenate([v0, [0.0, -20.0, -40.0], np.zeros(9), np.full(2, vref), np.zeros(5), np.zeros(2), np.zeros(4)])

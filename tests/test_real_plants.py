@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import yaml
 
-from pipeline import paper
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.hv import carfollowing as cf
@@ -19,7 +18,7 @@ from pipeline.montecarlo import tasks as distribute
 from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.mpc.plant import Plant
 from pipeline.study.car_following import CarFollowingSettings, discrete, driver_rows
-from conftest import make_gp
+from helpers import make_gp
 
 TF = HumanTF(K=1.0, Tz=2.0, gamma=0.9, Tw=2.5, Td=0.3)
 

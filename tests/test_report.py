@@ -5,7 +5,7 @@ import shutil
 
 import pytest
 import yaml
-from conftest import REPO
+from helpers import REPO
 
 from pipeline.common.errors import PipelineError
 from pipeline.stages import bench_report, report

@@ -9,7 +9,7 @@ from pipeline.hv.arx import recursion
 from pipeline.hv.identify import output_error
 from pipeline.hv.identify_spacing import Batch, GapTrace, fit_spacing, scores
 from pipeline.hv.simulator import G1_LIKE_PROFILES, lead_speed
-from pipeline.hv.spacing import HumanModel, Spacing, free_run
+from pipeline.hv.spacing import HumanModel, Spacing
 from pipeline.hv.tf import HumanTF
 
 EQ11 = HumanTF(**paper.EQ11)
@@ -143,7 +143,7 @@ def _stage_workspace(tmp_path, positions):
 
     import pandas as pd
     import yaml
-    from conftest import REPO
+    from helpers import REPO
 
     rows = []
     for i, (driver, source, prof, split) in enumerate([("AA", "a.mat", 1, "train"), ("AA", "a.mat", 2, "test"),
@@ -171,7 +171,7 @@ def _stage_workspace(tmp_path, positions):
 def test_a_dataset_without_positions_keeps_the_velocity_only_model(tmp_path, positions, caplog):
     import json
 
-    from test_bad_input import run_cli
+    from helpers import run_cli
 
     work = _stage_workspace(tmp_path, positions)
     res = run_cli(work, "identify_spacing")
@@ -198,7 +198,7 @@ def test_identification_recovers_the_simulators_gains_within_their_intervals():
     # drivers of known spacing response: each driver's bootstrap interval holds its k_g, g0 and h
     import pandas as pd
     import yaml
-    from conftest import REPO
+    from helpers import REPO
 
     from pipeline.commands.make_default_data import driver_model
     from pipeline.hv.simulator import simulate_run

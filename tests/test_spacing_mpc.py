@@ -12,7 +12,7 @@ from pipeline.mpc.nlp import Controller
 from pipeline.mpc.observer import PredictionStart
 from pipeline.mpc.plant import Plant, initial_positions
 from pipeline.mpc.settings import Settings
-from conftest import CONTROL_TOL, make_gp
+from helpers import CONTROL_TOL, make_gp
 
 T = 0.1
 GAP = HumanModel(HumanTF(**paper.EQ11), Spacing(k_g=0.25, g0=8.0, h=1.4)).discretise(T)
@@ -26,7 +26,7 @@ def _driven_plant(spacing, gp=None, steps=40, seed=0):
     start = PredictionStart(spacing.arx, True, spacing)
     rng = np.random.default_rng(seed)
     for _ in range(steps):
-        m = start.prepare(plant.measure(np.full(10, 20.0)))
+        start.prepare(plant.measure(np.full(10, 20.0)))
         plant.step(rng.uniform(0.0, 2.5, 2))
     return plant, start, rng
 

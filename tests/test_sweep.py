@@ -7,7 +7,7 @@ import time
 
 import pytest
 import yaml
-from conftest import BIN
+from helpers import BIN
 
 DVC = str(BIN / "dvc")
 

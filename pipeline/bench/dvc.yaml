@@ -101,16 +101,25 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_mpc.py
       - pipeline/study/__init__.py
@@ -202,17 +211,26 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py
       - pipeline/study/__init__.py
@@ -304,17 +322,26 @@ stages:
       - pipeline/mpc/condense.py
       - pipeline/mpc/daqp_c.py
       - pipeline/mpc/engine.py
+      - pipeline/mpc/formulation.py
       - pipeline/mpc/gp_casadi.py
-      - pipeline/mpc/linearise.py
       - pipeline/mpc/loop_metrics.py
       - pipeline/mpc/measurement.py
       - pipeline/mpc/nlp.py
       - pipeline/mpc/observer.py
       - pipeline/mpc/plant.py
       - pipeline/mpc/qp.py
+      - pipeline/mpc/qp_compiled.py
+      - pipeline/mpc/qp_reference.py
       - pipeline/mpc/scenario.py
       - pipeline/mpc/settings.py
-      - pipeline/mpc/sqp.py
+      - pipeline/mpc/sqp/__init__.py
+      - pipeline/mpc/sqp/convexify.py
+      - pipeline/mpc/sqp/fused.py
+      - pipeline/mpc/sqp/iteration.py
+      - pipeline/mpc/sqp/kkt.py
+      - pipeline/mpc/sqp/linearise.py
+      - pipeline/mpc/sqp/merit.py
+      - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_scale.py
       - pipeline/study/__init__.py

@@ -60,7 +60,7 @@ class ReferenceController(Controller):
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.hessian_approximation": "limited-memory", "ipopt.max_iter": self.s.max_iter,
                 "ipopt.tol": self.s.tol}
-        return ca.nlpsol("mpc_reference", "ipopt", self._nlp, opts)
+        return ca.nlpsol("mpc_reference", "ipopt", self.problem.nlp, opts)
 
     def _solve_one(self, m, b, measured):
         """Rebuild the whole problem and solver, then solve from a cold start."""

@@ -142,12 +142,12 @@ def table(record):
     lines = [f"`dvc repro` on {record['dataset']!r} (commit {record['commit']}, {record['machine']['cpus']} CPUs)", "",
              "| stage | wall time | peak memory, process tree (GiB) | largest process (GiB) |", "|---|---|---|---|"]
     for s in record["stages"]:
-        lines.append(f"| {s['stage']} | {_duration(s['seconds'])} | {s['peak_tree_gib']:.2f} | {s['peak_process_gib']:.2f} |")
-    lines.append(f"| **total** | **{_duration(record['total_seconds'])}** | **{record['peak_tree_gib']:.2f}** (max) | |")
+        lines.append(f"| {s['stage']} | {duration(s['seconds'])} | {s['peak_tree_gib']:.2f} | {s['peak_process_gib']:.2f} |")
+    lines.append(f"| **total** | **{duration(record['total_seconds'])}** | **{record['peak_tree_gib']:.2f}** (max) | |")
     return "\n".join(lines)
 
 
-def _duration(seconds):
+def duration(seconds):
     """``"33 min 54 s"`` (whole seconds from a minute on), ``"59.4 s"`` below."""
     if float(seconds) < 60.0:
         return f"{float(seconds):.1f} s"

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from pipeline.hv.arx import ARX, ORDER, free_run_columns, recursion
-from pipeline.hv.arx import spacing_error as error   # the one formula (pipeline.hv.arx)
+from pipeline.hv.arx import spacing_error as error  # noqa: F401  (re-exported: the one formula, pipeline.hv.arx)
 from pipeline.hv.tf import HumanTF
 
 

@@ -43,7 +43,8 @@ class Collector:
 
     def __init__(self, rows_path, sizes, steps):
         self.rows_path, self.sizes, self.steps = Path(rows_path), dict(sizes), int(steps)
-        self._scratch = Path(tempfile.mkdtemp(prefix="hvplatoon-gaps-"))
+        #: the folder of the memory-mapped traces (removed at close)
+        self.scratch = Path(tempfile.mkdtemp(prefix="hvplatoon-gaps-"))
         self._traces, self._columns, self._pending = {}, {}, {}
         self.calibration = {}
         self._next = 0
@@ -54,7 +55,7 @@ class Collector:
         """Add the :class:`TaskResult` of task ``number`` (tasks are numbered from 0)."""
         cfg = task.config
         if cfg not in self._traces:
-            path = self._scratch / f"{len(self._traces)}.npy"
+            path = self.scratch / f"{len(self._traces)}.npy"
             self._traces[cfg] = np.lib.format.open_memmap(path, mode="w+", dtype=np.float32,
                                                           shape=(self.sizes[cfg], self.steps))
         self._traces[cfg][res.indices] = res.gaps
@@ -104,7 +105,7 @@ class Collector:
             self._writer.close()
             self._writer = None
         self._traces.clear()
-        shutil.rmtree(self._scratch, ignore_errors=True)
+        shutil.rmtree(self.scratch, ignore_errors=True)
 
     def __enter__(self):
         return self

@@ -56,8 +56,9 @@ class MixedGP:
         self.noise = np.array([float(g.noise) for g in self.gps])[self.owner]
         # tables that predict their prior off the grid (no exact GP there): one bounds check and one prior
         # for the whole batch, per rollout, instead of one per driver (most of a step's plant cost with many drivers)
-        self._tables = all(isinstance(g, GriddedGP) and g.gp is None for g in self.gps)
-        if self._tables:
+        #: every GP a table that predicts its prior off the grid (the batch's fast path)
+        self.tabulated = all(isinstance(g, GriddedGP) and g.gp is None for g in self.gps)
+        if self.tabulated:
             self._lo = np.array([g.bounds[0] for g in self.gps])[self.owner]
             self._hi = np.array([g.bounds[1] for g in self.gps])[self.owner]
             self._prior = (np.array([g.mean_constant for g in self.gps])[self.owner],
@@ -68,7 +69,7 @@ class MixedGP:
         if len(a) != len(self.owner):
             raise ValueError(f"{len(a)} states for a batch of {len(self.owner)} rollouts")
         mean, var = np.empty(len(a)), np.empty(len(a))
-        if not self._tables:
+        if not self.tabulated:
             for gp, rows in zip(self.gps, self._rows):
                 mean[rows], var[rows] = gp.predict(a[rows], include_noise=include_noise, rowwise=rowwise)
             return mean, var

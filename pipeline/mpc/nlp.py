@@ -11,13 +11,7 @@ a warm-started SQP converges in one or two iterations.  Whenever it, or one of
 its QPs, fails the step is solved again by IPOPT from the same start (counted
 as a fallback), so every step returns the IPOPT answer at worst.
 
-Decision variables: the AV accelerations ``acc[i, n]`` (i = 0..N-1) and
-non-negative slacks on the safety constraints; AV states are eliminated with
-eq. (21b)-(21c), the HV prediction is eq. (21d) (ARX, :meth:`ARX.step`),
-(21e) (GP mean correction of the position) and (21f) (position variance).
-The safety constraints (21g), (21h) / (22c) are soft: ``gap + s >= margin``
-with an exact L1 penalty ``rho * s`` (plus a small quadratic term), so every
-step returns a control.
+The problem itself (variables, eq. 21b-21h / 22, bounds) is :mod:`pipeline.mpc.formulation`.
 
 **How the GP variance enters (21f).**  ``variance = "plan"`` (default):
 ``Sigma^d`` is the closed-form latent variance of the sparse GP evaluated
@@ -35,12 +29,11 @@ import casadi as ca
 import numpy as np
 
 from pipeline.mpc import chance
+from pipeline.mpc.formulation import formulate, parameters
 from pipeline.mpc.gp_casadi import gp_mean, gp_variance
-from pipeline.hv.arx import recursion
-from pipeline.hv.spacing import error as spacing_error
 from pipeline.mpc.observer import PredictionStart
 from pipeline.mpc.measurement import Measurement, Measurements  # noqa: F401  (Measurement: re-exported)
-from pipeline.mpc.settings import KINDS, Settings, tightening  # noqa: F401  (Settings: re-exported)
+from pipeline.mpc.settings import KINDS, Settings  # noqa: F401  (Settings: re-exported)
 
 QPSOL_OPTIONS = {
     "qrqp": {"print_iter": False, "print_header": False, "error_on_fail": True},
@@ -82,132 +75,12 @@ class Controller:
         self._build()
         self.reset(1)
 
-    # -- problem ------------------------------------------------------------
+    # -- problem (pipeline.mpc.formulation) and solvers -------------------------
     def _build(self):
-        s = self.s
-        N, na, T = s.N, s.n_av, s.T
-        S = self.SYM
-        acc = S.sym("acc", N, na)
-        s_av = S.sym("s_av", N, max(na - 1, 0))
-        s_hv = S.sym("s_hv", N, 1)
-        v0 = S.sym("v0", na)
-        p0 = S.sym("p0", na)
-        ph0 = S.sym("ph0")
-        vh_hist = S.sym("vh_hist", 5)      # v^H_k, ..., v^H_{k-4}
-        vl_hist = S.sym("vl_hist", 4)      # v^{Na}_{k-1}, ..., v^{Na}_{k-4}
-        v_ref = S.sym("v_ref", N)
-        e_hist = S.sym("e_hist", 5)        # spacing errors e_k, ..., e_{k-4} (a prediction that answers the gap)
-        var_plan = S.sym("var_plan", N)    # Sigma^d along the shifted plan ("plan" mode)
-        chance_p = S.sym("chance", 2 * N)  # margin and mean shift of a correlated chance constraint (pipeline.mpc.chance)
-
-        # AVs, eq. (21b)-(21c): v[i], p[i] for i = 0..N
-        v = [v0]
-        p = [p0]
-        for i in range(N):
-            p.append(p[i] + T * v[i])
-            v.append(v[i] + T * acc[i, :].T)
-        vl = [v[i][na - 1] for i in range(N + 1)]  # last AV, the vehicle ahead of the human
-        vl_past = [vl_hist[j] for j in range(4)]    # index -1..-4
-
-        def vl_at(i):
-            return vl[i] if i >= 0 else vl_past[-i - 1]
-
-        cost = 0
-        for i in range(1, N + 1):
-            cost += s.Q1 * (v[i][0] - v_ref[i - 1]) ** 2
-            for n in range(1, na):
-                cost += s.Q2 * (v[i][n] - v[i][n - 1]) ** 2
-        cost += s.R * ca.sumsqr(acc)
-        for i in range(N):       # change terms (off in eq. 21a; the published nominal script has them)
-            cost += s.vel_change * ca.sumsqr(v[i + 1] - v[i])
-            if i < N - 1:
-                cost += s.acc_change * ca.sumsqr(acc[i + 1, :] - acc[i, :])
-        slacks = ca.vertcat(ca.vec(s_av), ca.vec(s_hv))
-        cost += s.slack_l1 * ca.sum1(slacks) + s.slack_l2 * ca.sumsqr(slacks)
-
-        # HV prediction
-        if self.kind == "csm":   # eq. (22a)-(22b)
-            mu = [ph0]
-            for i in range(N):
-                mu.append(mu[i] + T * vl[i])
-            margin = [s.delta for _ in range(N)]
-            self._var_fn = None
-        else:                    # eq. (21d)-(21f)
-            vh = {0: vh_hist[0], -1: vh_hist[1], -2: vh_hist[2], -3: vh_hist[3], -4: vh_hist[4]}
-            if self.spacing is None:
-                for i in range(1, N + 1):
-                    vh[i] = self.arx.step([vh[i - j] for j in range(1, 5)], [vl_at(i - j) for j in range(1, 5)])
-            else:   # the nominal position of stage i gives its spacing error (pipeline.mpc.condense)
-                sp, c, b = self.spacing, self.arx.c, self.arx.b
-                e = {-j: e_hist[j] for j in range(4)}
-                pos = ph0
-                for i in range(1, N + 1):
-                    vh[i] = recursion(c, b, [vh[i - j] for j in range(1, 5)], [vl_at(i - j) for j in range(1, 5)],
-                                      sp.s, [e[i - j] for j in range(1, 5)])
-                    pos = pos + T * vh[i - 1]
-                    e[i] = spacing_error(p[i][na - 1] - pos, vh[i], sp.g0, sp.h)
-            mu, var = [ph0], [0]
-            var_terms = []
-            for i in range(N):
-                a_prev = ca.vertcat(vh[i - 1], vl_at(i - 1))
-                step = mu[i] + T * vh[i]
-                # the measured start already holds stage 0's correction (and its deviation)
-                gw = 0.0 if (i == 0 and s.prediction_start == "measured") else 1.0
-                if self.kind == "gp":
-                    step = step + gw * T * self.gp_mean(a_prev)
-                    var_d = self.gp_variance(a_prev)
-                    sd = var_d if s.variance == "symbolic" else var_plan[i]
-                    var_terms.append(var_d)
-                    var.append(var[i] + gw * T**2 * (ca.sqrt(sd + 1e-12) if s.tightening == "std" else sd))
-                    if s.correlated:   # the mean shift of the position is cumulative: add its increment
-                        step = step + chance_p[N + i] - (chance_p[N + i - 1] if i > 0 else 0)
-                mu.append(step)
-            if self.kind == "gp":
-                if s.correlated:      # the margins of pipeline.mpc.chance, computed along the plan
-                    margin = [chance_p[i] for i in range(N)]
-                else:
-                    margin = [s.delta + s.delta_ext + tightening(s.p_def, var[i] + 1e-12, sqrt=ca.sqrt)
-                              for i in range(1, N + 1)]
-                # Sigma^d along a given plan, for "plan" mode and for reporting
-                self._var_fn = ca.Function("var_d", [acc, v0, p0, ph0, vh_hist, vl_hist, e_hist],
-                                           [ca.vertcat(*var_terms)])
-            else:
-                margin = [s.delta for _ in range(N)]
-                self._var_fn = None
-            self._vh_pred = ca.vertcat(*[vh[i] for i in range(1, N + 1)])
-
-        # constraints, stage-major blocks: velocity bounds (N x na), AV gaps (N x na-1), HV gap (N x 1)
-        g_v, g_av, g_hv = [], [], []
-        for i in range(1, N + 1):
-            g_v.append(v[i].T)
-            if na > 1:
-                g_av.append(ca.horzcat(*[p[i][n - 1] - p[i][n] + s_av[i - 1, n - 1] - s.delta for n in range(1, na)]))
-            g_hv.append(p[i][na - 1] - mu[i] + s_hv[i - 1] - margin[i - 1])
-        blocks = [ca.vertcat(*g_v)]
-        if na > 1:
-            blocks.append(ca.vertcat(*g_av))
-        blocks.append(ca.vertcat(*g_hv))
-        g = ca.vertcat(*[ca.vec(b) for b in blocks])
-        self._g_shapes = [(N, na)] + ([(N, na - 1)] if na > 1 else []) + [(N, 1)]
-        self._x_shapes = [(N, na), (N, max(na - 1, 0)), (N, 1)]
-        x = ca.vertcat(ca.vec(acc), ca.vec(s_av), ca.vec(s_hv))
-        P = ca.vertcat(v0, p0, ph0, vh_hist, vl_hist, v_ref, e_hist, var_plan, chance_p)
-        n_g_v = N * na
-        self.lbg = np.concatenate([np.full(n_g_v, s.v_min), np.zeros(g.shape[0] - n_g_v)])
-        self.ubg = np.concatenate([np.full(n_g_v, s.v_max), np.full(g.shape[0] - n_g_v, np.inf)])
-        n_acc = N * na
-        self.lbx = np.concatenate([np.full(n_acc, s.acc_min), np.zeros(x.shape[0] - n_acc)])
-        self.ubx = np.concatenate([np.full(n_acc, s.acc_max), np.full(x.shape[0] - n_acc, np.inf)])
-        if s.hard_gaps:   # no slack where the accelerations can move the gap: every stage but the first
-            slack_stage = np.arange(x.shape[0] - n_acc) % N
-            self.ubx[n_acc:][slack_stage != 0] = 0.0
-        self._nlp = {"x": x, "p": P, "f": cost, "g": g}
-        self.solver = self._make_solver(s.solver)
-        self._fallback = self._make_solver("ipopt") if s.solver == "sqp" else None
-        self.nx, self.ng = x.shape[0], g.shape[0]
-        extras = [self._vh_pred] if self.kind != "csm" else []
-        self._traj = ca.Function("traj", [x, P], [ca.vertcat(*[p[i][na - 1] for i in range(1, N + 1)]),
-                                                 ca.vertcat(*mu[1:]), ca.vertcat(*margin)] + extras)
+        self.problem = formulate(self.kind, self.s, self.arx, self.spacing, self.gp_mean, self.gp_variance, self.SYM)
+        self.solver = self._make_solver(self.s.solver)
+        self._fallback = self._make_solver("ipopt") if self.s.solver == "sqp" else None
+        self.nx, self.ng = self.problem.nx, self.problem.ng
 
     def _make_solver(self, which):
         s = self.s
@@ -230,7 +103,7 @@ class Controller:
             raise ValueError("settings.solver must be 'ipopt' or 'sqp'")
         if s.jit:
             opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"], "verbose": False}})
-        return ca.nlpsol(f"mpc_{self.kind}_{which}", "ipopt" if which == "ipopt" else "sqpmethod", self._nlp, opts)
+        return ca.nlpsol(f"mpc_{self.kind}_{which}", "ipopt" if which == "ipopt" else "sqpmethod", self.problem.nlp, opts)
 
     def gp_mean(self, a):
         """The GP mean of eq. (21e) as an expression (closed form)."""
@@ -271,18 +144,13 @@ class Controller:
     def _prev(self, value):
         self._prevs[0] = value
 
-    def _params(self, m, var_plan, chance_mv=None):
-        ch = np.zeros(2 * self.s.N) if chance_mv is None else np.concatenate(chance_mv)
-        e = np.zeros(5) if m.e_hist is None else m.e_hist
-        return np.concatenate([m.v_av, m.p_av, [m.p_h], m.vh_hist, m.vl_hist, m.v_ref, e, var_plan, ch])
-
     def plan_variance(self, m, x0):
         """``Sigma^d`` along the plan ``x0`` (``plan`` mode), zeros for the other kinds and modes."""
         s = self.s
         if self.kind == "gp" and s.variance == "plan":
             acc_guess = np.asarray(x0)[: s.N * s.n_av].reshape(s.n_av, s.N).T
             e = np.zeros(5) if m.e_hist is None else m.e_hist
-            return np.asarray(self._var_fn(acc_guess, m.v_av, m.p_av, m.p_h, m.vh_hist, m.vl_hist, e)).ravel()
+            return np.asarray(self.problem.variance(acc_guess, m.v_av, m.p_av, m.p_h, m.vh_hist, m.vl_hist, e)).ravel()
         return np.zeros(s.N)
 
     def chance_of(self, m, measured, var_plan):
@@ -335,9 +203,9 @@ class Controller:
             x0 = np.zeros(self.nx)
             lam_x0, lam_g0 = np.zeros(self.nx), np.zeros(self.ng)
         else:
-            x0 = self._shift(prev["x"], self._x_shapes)
-            lam_x0 = self._shift(prev["lam_x"], self._x_shapes)
-            lam_g0 = self._shift(prev["lam_g"], self._g_shapes)
+            x0 = self._shift(prev["x"], self.problem.x_shapes)
+            lam_x0 = self._shift(prev["lam_x"], self.problem.x_shapes)
+            lam_g0 = self._shift(prev["lam_g"], self.problem.g_shapes)
         var_plan = self.plan_variance(m, x0)
         ch = self.chance_of(m, measured, var_plan)
         self._last_x0, self._last_chance = x0, ch
@@ -349,7 +217,7 @@ class Controller:
         N, na = s.N, s.n_av
         acc = x[: N * na].reshape(na, N).T
         slack = x[N * na:]
-        traj = self._traj(x, self._params(m, var_plan, ch))
+        traj = self.problem.trajectories(x, parameters(m, var_plan, ch))
         info = {
             "status": stats["return_status"], "success": bool(stats["success"]),
             "iterations": int(stats.get("iter_count", -1)), "fallback": fallback,
@@ -363,7 +231,7 @@ class Controller:
         s = self.s
         mus, sds = [], []
         for m, x, var_plan, ch in self._last:
-            mus.append(np.asarray(self._traj(x, self._params(m, var_plan, ch))[1]).ravel())
+            mus.append(np.asarray(self.problem.trajectories(x, parameters(m, var_plan, ch))[1]).ravel())
             if self.kind != "gp":
                 sds.append(np.zeros(s.N))
             elif ch is not None:          # the variance does not depend on the measured deviation
@@ -387,9 +255,9 @@ class Controller:
         return np.asarray(sol["x"]).ravel(), bool(stats["success"])
 
     def _nlp_solve(self, m, x0, lam_x0, lam_g0, var_plan, chance_mv=None):
-        s = self.s
-        args = dict(x0=x0, lam_x0=lam_x0, lam_g0=lam_g0, p=self._params(m, var_plan, chance_mv),
-                    lbx=self.lbx, ubx=self.ubx, lbg=self.lbg, ubg=self.ubg)
+        s, P = self.s, self.problem
+        args = dict(x0=x0, lam_x0=lam_x0, lam_g0=lam_g0, p=parameters(m, var_plan, chance_mv),
+                    lbx=P.lbx, ubx=P.ubx, lbg=P.lbg, ubg=P.ubg)
         try:
             if s.solver == "sqp":
                 # primal warm start only: with the shifted multipliers the SQP was seen to stop at

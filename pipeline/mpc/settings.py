@@ -4,6 +4,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline import paper
+
 KINDS = ("nominal", "gp", "csm")
 SOLVERS = ("qp", "sqp", "ipopt")
 
@@ -13,22 +15,22 @@ class Settings:
     """Controller settings (paper Sec. 4.1 defaults; params.yaml ``mpc``).
 
     ``solver``: ``qp`` (default) solves each step as a condensed QP with DAQP
-    (:mod:`pipeline.mpc.qp`; the GP-MPC's GP mean linearised along the plan and
-    iterated ``qp_max_iter`` times at most, until the plan moves less than
-    ``qp_tol``; ``qp_max_iter = 1`` is a real-time iteration); ``sqp`` and
+    (:mod:`pipeline.mpc.qp`; the GP-MPC's GP mean linearised along the plan, an SQP of
+    ``qp_max_iter`` QPs at most that stops when a QP's solution passes the KKT test of
+    :mod:`pipeline.mpc.sqp.kkt` to ``qp_tol``; ``qp_max_iter = 1`` is a real-time iteration); ``sqp`` and
     ``ipopt`` are the CasADi references (:mod:`pipeline.mpc.nlp`).
     """
 
-    T: float = 0.1
-    N: int = 10
-    Q1: float = 5.0
-    Q2: float = 5.0
-    R: float = 10.0
-    acc_min: float = -5.0
-    acc_max: float = 5.0
-    v_min: float = -35.0
-    v_max: float = 35.0
-    p_def: float = 0.95
+    T: float = paper.T
+    N: int = paper.N
+    Q1: float = paper.Q1
+    Q2: float = paper.Q2
+    R: float = paper.R
+    acc_min: float = paper.ACC_MIN
+    acc_max: float = paper.ACC_MAX
+    v_min: float = paper.V_MIN
+    v_max: float = paper.V_MAX
+    p_def: float = paper.P_DEF
     delta: float = 20.0
     delta_ext: float = 0.0
     n_av: int = 2

@@ -56,10 +56,11 @@ def section_tf(tf, arx, ident, test_runs):
         *([BOUND_NOTE, ""] if flags else []),
         "ARX coefficients (eq. 2-3, Pade(2) + ZOH at T):", "",
         table(["source", "c1", "c2", "c3", "c4", "b1", "b2", "b3", "b4"], coef), "",
-        "Open-loop ARX velocity RMSE on the test runs (m/s); the paper reports 1.88 for its ARX:", "",
+        f"Open-loop ARX velocity RMSE on the test runs (m/s); the paper reports {PAPER_RMSE['arx']} for its ARX:", "",
         table(["test run", "ARX (paper TF)", "ARX (fitted TF)", "constant speed model"], rmse_rows), "",
-        f"Difference to the paper's 1.88: {fmt(ident.get('rmse_arx_paper_test_mean') - PAPER_RMSE['arx'], 3)} m/s. "
-        "On G1 the same eq. (11) ARX reproduces 1.88 to rounding (resampling onto the 0.1 s grid is the only "
+        f"Difference to the paper's {PAPER_RMSE['arx']}: "
+        f"{fmt(ident.get('rmse_arx_paper_test_mean') - PAPER_RMSE['arx'], 3)} m/s. "
+        f"On G1 the same eq. (11) ARX reproduces {PAPER_RMSE['arx']} to rounding (resampling onto the 0.1 s grid is the only "
         "difference); on another dataset the number is that dataset's, not the paper's. The fitted TF minimises "
         "the error on the averaged train traces; scored run by run on held-out drivers it need not beat eq. (11).",
         "", figs])

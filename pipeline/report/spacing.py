@@ -75,7 +75,7 @@ def section_spacing(sp, spm, dt=None, N=None, pade_order=2, plants=None, gp=None
     and ``gp`` (reports/metrics/gp.json) add :func:`gp_on_top`."""
     head = ["## Does the human answer to the gap?", ""]
     skipped = spm.get("velocity_only")
-    note = ([f"Datasets without positions keep the velocity-only model: "
+    note = (["Datasets without positions keep the velocity-only model: "
              + "; ".join(f"`{k}` ({v})" for k, v in sorted(skipped.items())) + ".", ""] if skipped else [])
     if not spm.get("fitted"):
         return "\n".join(head + ["No run has positions, so no spacing response was identified.", ""] + note)

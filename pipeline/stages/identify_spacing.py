@@ -11,7 +11,6 @@ with one warning line per dataset, recorded under ``velocity_only``.
 import json
 import logging
 
-import numpy as np
 import pandas as pd
 
 from pipeline import paper

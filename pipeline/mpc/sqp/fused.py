@@ -7,8 +7,8 @@
 * :func:`plain_step`: the nominal and CSM controllers, one QP per rollout;
 * for the GP-MPC the first linearisation (:func:`gp_first`), a correlated chance constraint's margins
   (:func:`conditioned_bounds`), then :func:`gp_advance`: each rollout's first QP and its SQP iterations
-  (the algorithm of :meth:`pipeline.mpc.qp.QPController._iterate`: :func:`~pipeline.mpc.linearise.sqp_prepare`,
-  a QP, :func:`~pipeline.mpc.linearise.line_search`), rollout by rollout.  A rollout's numbers never
+  (the algorithm of :meth:`pipeline.mpc.qp.QPController._iterate`: :func:`~pipeline.mpc.sqp.iteration.sqp_prepare`,
+  a QP, :func:`~pipeline.mpc.sqp.merit.line_search`), rollout by rollout.  A rollout's numbers never
   depend on the other rollouts', so solving them one after the other gives the lockstep loop's numbers;
 * the step's outputs (:func:`step_tail`).
 
@@ -21,7 +21,9 @@ from numba import njit
 
 from pipeline.mpc.chance import margin_loop
 from pipeline.mpc.daqp_c import CBLAS_COL_MAJOR, CBLAS_TRANS, cblas_dgemv, qp
-from pipeline.mpc.linearise import first_qp, line_search, measured_deviation, rows_times, soft_violation, sqp_prepare
+from pipeline.mpc.sqp.iteration import sqp_prepare
+from pipeline.mpc.sqp.linearise import first_qp, measured_deviation, rows_times
+from pipeline.mpc.sqp.merit import line_search, soft_violation
 from pipeline.mpc.observer import arx_recursion, prepare_vectors
 
 
@@ -54,7 +56,7 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
     """Advance each rollout of ``rollouts`` until it is finished (module doc).
 
     ``gp`` = ``(Zs, w, c, RaX, Ax_hv, T, gw)`` (the GP in lengthscale units and the HV rows, as in
-    :mod:`pipeline.mpc.linearise`); ``prob`` = ``(H, Ax, sense, hv0, soft0, l1, l2)``.  ``A``, ``lo``
+    :mod:`pipeline.mpc.sqp.linearise`); ``prob`` = ``(H, Ax, sense, hv0, soft0, l1, l2)``.  ``A``, ``lo``
     hold the first QP's linearised HV rows and bounds and ``lin_*`` its linearisation point; they are
     rewritten as the SQP goes.
     """
@@ -131,7 +133,7 @@ def step_terms(mv, WmR, nx, nfo, lo0, hi0):
 @njit(cache=True)
 def gp_first(prev, shift, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw, z, dd, std, A, lo, hv0, nx):
     """The GP-MPC's first linearisation, at the previous solutions ``prev`` (B, nx) shifted by ``shift`` (zeros when
-    ``prev`` has no rows): :func:`~pipeline.mpc.linearise.first_qp`'s outputs after the plan's GP inputs ``ax``."""
+    ``prev`` has no rows): :func:`~pipeline.mpc.sqp.linearise.first_qp`'s outputs after the plan's GP inputs ``ax``."""
     B = aM.shape[0]
     plan = np.zeros((B, nx)) if prev.shape[0] == 0 else prev[:, shift]
     ax = rows_times(plan, RaX)
@@ -159,7 +161,7 @@ def conditioned_bounds(lo, base, offs, margin, shift, hvb0):
 @njit(cache=True)
 def step_tail(x, A, lo, soft0, nx, first, ok, margin):
     """A step's outputs after its QPs (and any IPOPT fallbacks): the first controls ``x[:, first]``, the soft rows'
-    violation (:func:`~pipeline.mpc.linearise.soft_violation`), ``~ok`` and the first stage's margin per rollout."""
+    violation (:func:`~pipeline.mpc.sqp.merit.soft_violation`), ``~ok`` and the first stage's margin per rollout."""
     B = x.shape[0]
     slack_sum, slack_max = soft_violation(x, A, lo, soft0, nx)
     acc = np.empty((B, first.shape[0]))

@@ -1252,7 +1252,14 @@ stages:
       - pipeline/report/format.py
       - pipeline/report/gp.py
       - pipeline/report/identification.py
-      - pipeline/report/montecarlo.py
+      - pipeline/report/montecarlo/__init__.py
+      - pipeline/report/montecarlo/calibration.py
+      - pipeline/report/montecarlo/collisions.py
+      - pipeline/report/montecarlo/knowing_gap.py
+      - pipeline/report/montecarlo/plants.py
+      - pipeline/report/montecarlo/scenarios.py
+      - pipeline/report/montecarlo/speed_limit.py
+      - pipeline/report/montecarlo/tradeoff.py
       - pipeline/report/population.py
       - pipeline/report/spacing.py
       - pipeline/stages/__init__.py

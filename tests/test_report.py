@@ -120,7 +120,7 @@ def test_collisions_above_the_own_plants_are_each_given_the_reason_the_data_show
     # gap-predicting one also collides under the human who answers the gap, so its prediction explains nothing
     from types import SimpleNamespace
 
-    from pipeline.report.montecarlo import collisions_above_own, collisions_section
+    from pipeline.report.montecarlo.collisions import collisions_above_own, collisions_section
 
     def rate(v):
         return {"collision_rate": {"value": v, "ci_low": 0.0, "ci_high": v, "count": int(100 * v)}}

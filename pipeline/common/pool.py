@@ -26,8 +26,8 @@ def keep_workers():
     Monte-Carlo worker keeps the plants and controllers it has built
     (:mod:`pipeline.montecarlo.tasks`), on the 100-driver set about 400 tabulated
     GPs; restarted, it imports torch and CasADi again and reloads every table,
-    which made the large Monte Carlo several times slower (py-spy: ten workers
-    started in 90 s, a quarter of the time in imports and ``GriddedGP.load``).
+    which made the large Monte Carlo several times slower (py-spy showed the
+    restarts' imports and ``GriddedGP.load``; docs/benchmarks.md, "Measured once").
     Memory is budgeted by the stages themselves (:mod:`pipeline.gp.sizing`).
     """
     import sys

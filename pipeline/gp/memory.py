@@ -74,7 +74,7 @@ def training_bytes(variant, n, d=2, m=0, batch=0, path="cholesky"):
 
     Examples
     --------
-    >>> round(gib(training_bytes("exact", 14_419)), 1)   # 13.6 GB was seen in the first steps at 14,419 points
+    >>> round(gib(training_bytes("exact", 14_419)), 1)   # above what was seen (docs/benchmarks.md, "Measured once")
     17.4
     """
     data = 8.0 * n * (d + 1) * 4

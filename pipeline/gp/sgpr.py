@@ -7,8 +7,8 @@ For training inputs ``X`` (N rows), inducing points ``Z`` (M), the SE kernel ``k
 
 gpytorch's :class:`~gpytorch.kernels.InducingPointKernel` objective.  gpytorch evaluates it as a
 low-rank-plus-diagonal operator with the root ``R = K_xz U^-1`` (``K_zz = U'U``) and differentiates every
-operation on the N x M arrays: on the 100-driver set (87,000 rows, 50 inducing points) one evaluation
-took about 1 s on one thread, most of it elementwise work on ``K_xz`` and its gradient.  Here every
+operation on the N x M arrays, most of an evaluation's time being elementwise work on ``K_xz`` and its
+gradient (docs/benchmarks.md, "Measured once").  Here every
 N-sized quantity is reduced to two small products first,
 
     W = R'R  (M x M),    c = R'(y - m)  (M),
@@ -19,7 +19,7 @@ those two products have their gradient in closed form (:func:`root_gram`): a han
 blocks of rows that stay in cache, instead of dozens over N x M arrays.  ``W`` is formed as a Gram
 matrix, as gpytorch forms it, so that it stays positive semi-definite when ``K_zz`` is nearly singular
 (``V'(K'K)V`` would take fewer products, but on the 100-driver set its largest error, against the
-product in extended precision, was 450 times that of ``R'R``).  The value is gpytorch's to rounding (the
+product in extended precision, was two to three orders of magnitude above that of ``R'R``).  The value is gpytorch's to rounding (the
 test compares value and gradient on the same model).
 """
 
@@ -56,9 +56,8 @@ class _RootGram(torch.autograd.Function):
     Both passes run over blocks of :data:`BLOCK_ROWS` rows, accumulating the M x M and M-sized sums; the
     backward pass makes each block's ``K`` and ``R`` again (an exponential per entry and one product: cheaper
     than keeping N x M numbers between the passes).  No N x M array is made: a block stays in cache, where
-    the whole ``K``, ``R`` and their gradients (39 MB each on the 100-driver set) went through memory several
-    times an evaluation.  The sums are the unblocked ones to rounding (a fit of 100 Adam steps on 97,200
-    rows ends within 1.3e-6 of the unblocked one).
+    the whole ``K``, ``R`` and their gradients (N x M each) went through memory several times an evaluation.
+    The sums are the unblocked ones to rounding (tests/test_gp_marginal.py compares them).
     """
 
     @staticmethod

@@ -218,9 +218,9 @@ def stratified_subset(run_ids, max_points):
     inverse).  The places differ because runs of one scenario share their time axis:
     rows at the same times of every run (the stretches' middles, as before issue 23)
     put twins of each driver's rows in the other drivers' runs, which a GP fitted to
-    the subset learns to interpolate and then fails between them (measured on the
-    100-driver set: a leave-drivers-out RMSE of 0.69 m/s on the subset's rows against
-    2.3 on all the held-out drivers' rows).
+    the subset learns to interpolate and then fails between them (on the 100-driver
+    set its leave-drivers-out RMSE on the subset's rows was a third of that on all the
+    held-out drivers' rows: docs/benchmarks.md, "Measured once").
 
     Parameters
     ----------

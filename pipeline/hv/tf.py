@@ -5,7 +5,7 @@ zero-order hold, giving the ARX model of eq. (3).  Identification fits the
 parameters through the same map, so the fitted delay means the same thing in
 continuous and discrete time.
 
-``control`` (python-control, which imports scipy.signal and matplotlib's pyplot: about 2 s) is
+``control`` (python-control, which imports scipy.signal and matplotlib's pyplot: seconds) is
 imported by the methods that use it, so that a stage which only reads a fitted model does not pay it.
 """
 

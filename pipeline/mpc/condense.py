@@ -167,7 +167,7 @@ class Problem:
         self.first = np.arange(na) * N                    # indices of acc[0, n] in x
         idx = np.arange(nx).reshape(na, N)                # warm start: each AV's plan one stage on, last stage repeated
         self.shift = np.concatenate([idx[:, 1:], idx[:, -1:]], axis=1).ravel()
-        from scipy.stats import norm   # here, not at import (1.7 s): a stage that only reads settings skips it
+        from scipy.stats import norm   # here, not at import (seconds): a stage that only reads settings skips it
 
         self.z = float(norm.ppf(s.p_def))
         # sum over the stages j < i (i = 1..N) of a per-stage quantity: q @ self.before

@@ -201,7 +201,7 @@ class QPController(ReferencePath, CompiledPath):
         x = np.empty((B, P.nx))
         status = np.empty(B, dtype=np.int64)
         iters = np.empty(B, dtype=np.int64)
-        iters.fill(1)               # (np.ones costs 2 us: 5 times np.empty and fill)
+        iters.fill(1)               # (np.empty and fill: a fraction of np.ones' cost at this size)
         tail = None
         if self.compiled:
             m, ok, bad, tail, offs, lo, A, margin, var_d = self._solve_compiled(m, x, status, iters)

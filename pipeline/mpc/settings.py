@@ -92,6 +92,6 @@ def tightening(p_def, variance, sqrt=np.sqrt):
 
     ``sqrt`` is ``numpy.sqrt`` for numbers and ``casadi.sqrt`` inside the CasADi controller.
     """
-    from scipy.stats import norm   # here: scipy.stats takes 1.7 s to import, and most importers never call this
+    from scipy.stats import norm   # here: scipy.stats takes seconds to import, and most importers never call this
 
     return float(norm.ppf(p_def)) * sqrt(variance)

@@ -74,9 +74,8 @@ def replay_times(loops, repeats):
 def small_op_us(repeats=3, n=20_000):
     """Median wall time (us) of a small numpy operation (a (1, 40) minus a (40,) array), ``n`` in a row: the
     machine's speed for what most of a QP-engine call is (small numpy operations and compiled calls around
-    DAQP), recorded beside the timings.  On a shared machine it moves with them: in one session the GP-MPC's
-    median replay time went from 0.076 to 0.161 ms within a minute while this went from 0.83 to 1.47 us (a
-    pure-Python loop's time stayed put)."""
+    DAQP), recorded beside the timings.  On a shared machine it moves with them, where a pure-Python loop's
+    time does not (docs/benchmarks.md, "Measured once")."""
     a, b = np.ones((1, 40)), np.ones(40)
     times = []
     for _ in range(repeats):

@@ -183,7 +183,7 @@ def step_tail(x, A, lo, soft0, nx, first, ok, margin):
 def resolved(dispatcher, args):
     """The compiled overload of the numba ``dispatcher`` for the types of ``args`` (compiled or loaded from the cache
     when missing), to call directly: a call through the dispatcher first types every argument and tuple member to
-    pick the overload, about 6 us of a :func:`gp_fused` call's 14 us of argument handling (102 of them).  The caller
+    pick the overload, most of a :func:`gp_fused` call's argument handling (102 of them).  The caller
     keeps the arguments' types fixed (:meth:`pipeline.mpc.qp.QPController.reset` resolves it again)."""
     sig = tuple(dispatcher.typeof_pyval(a) for a in args)
     if sig not in dispatcher.overloads:

@@ -194,7 +194,12 @@ stages:
       - pipeline/stages/__init__.py
       - pipeline/stages/car_following.py
       - pipeline/study/__init__.py
-      - pipeline/study/car_following.py
+      - pipeline/study/car_following/__init__.py
+      - pipeline/study/car_following/band.py
+      - pipeline/study/car_following/calibration.py
+      - pipeline/study/car_following/drivers.py
+      - pipeline/study/car_following/plants.py
+      - pipeline/study/car_following/settings.py
       - pipeline/study/groups.py
       - pipeline/study/spacing.py
 

@@ -240,7 +240,7 @@ class _ZeroGP:
 
 
 def test_the_band_of_a_gp_that_corrects_nothing_is_the_models_free_run():
-    from pipeline.study.car_following import Population, gap_band
+    from pipeline.study.car_following.band import Population, gap_band
 
     _, batch = synthetic_batch(3, pairs=2)
     model = HumanModel(HumanTF(K=1.0, Tz=0.5, gamma=1.2, Tw=0.8, Td=0.3), Spacing(k_g=0.2, g0=2.0, h=1.3))

@@ -17,7 +17,8 @@ from pipeline.montecarlo import plants
 from pipeline.montecarlo import tasks as distribute
 from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.mpc.plant import Plant
-from pipeline.study.car_following import CarFollowingSettings, discrete, driver_rows
+from pipeline.study.car_following.plants import discrete, driver_rows
+from pipeline.study.car_following.settings import CarFollowingSettings
 from helpers import make_gp
 
 TF = HumanTF(K=1.0, Tz=2.0, gamma=0.9, Tw=2.5, Td=0.3)
@@ -53,7 +54,7 @@ def test_accelerations_are_the_free_runs_formula():
 
 
 def fake_fits(n, seed=0):
-    """Per-driver spacing fits as :func:`pipeline.study.car_following.driver_fits` returns them."""
+    """Per-driver spacing fits as :func:`pipeline.study.car_following.drivers.driver_fits` returns them."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):

@@ -2,7 +2,7 @@
 
 Every model of :mod:`pipeline.study.car_following` is calibrated pooled on the train runs and free-run on the test
 runs from their recorded states (the protocol of :mod:`pipeline.hv.pairs`); a GP on top of the spacing model
-gives its one-step scores and the free-run band of the gap (:func:`pipeline.study.car_following.gp_on_top`).  When the dataset is a pair folder
+gives its one-step scores and the free-run band of the gap (:func:`pipeline.study.car_following.band.gp_on_top`).  When the dataset is a pair folder
 with published results (``published/`` beside its manifest, as the NGSIM I-80 benchmark has), they are read,
 and the toolkit's IDM, Gipps and OVM simulate the published parameters first: the protocol check.  Runs without
 positions are left out with one warning line.
@@ -21,8 +21,11 @@ from pipeline.data.pairs import is_pairs, read_published
 from pipeline.hv.pairs import PairBatch
 from pipeline.report import figures as plots
 from pipeline.study.spacing import with_positions
-from pipeline.study.car_following import (CarFollowingSettings, calibrate_all, driver_fits, gp_on_top, plant_export,
-                                          protocol_check, score_all, simulate, vector)
+from pipeline.study.car_following.band import gp_on_top
+from pipeline.study.car_following.calibration import calibrate_all, protocol_check, score_all, simulate
+from pipeline.study.car_following.drivers import driver_fits
+from pipeline.study.car_following.plants import plant_export
+from pipeline.study.car_following.settings import CarFollowingSettings, vector
 
 log = logging.getLogger(__name__)
 

@@ -177,6 +177,7 @@ stages:
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
       - pipeline/gp/residuals.py
+      - pipeline/gp/settings.py
       - pipeline/gp/sgpr.py
       - pipeline/gp/train.py
       - pipeline/gp/variants.py
@@ -337,12 +338,15 @@ stages:
         - pipeline/gp/discrepancy.py
         - pipeline/gp/evaluate.py
         - pipeline/gp/export.py
+        - pipeline/gp/grid.py
         - pipeline/gp/grouped.py
         - pipeline/gp/health.py
         - pipeline/gp/marginal.py
         - pipeline/gp/memory.py
         - pipeline/gp/models.py
         - pipeline/gp/portable.py
+        - pipeline/gp/residuals.py
+        - pipeline/gp/settings.py
         - pipeline/gp/sgpr.py
         - pipeline/gp/sizing.py
         - pipeline/gp/train.py
@@ -744,6 +748,7 @@ stages:
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
       - pipeline/gp/residuals.py
+      - pipeline/gp/settings.py
       - pipeline/gp/sgpr.py
       - pipeline/gp/sizing.py
       - pipeline/gp/train.py
@@ -769,6 +774,8 @@ stages:
       - pipeline/study/control.py
       - pipeline/study/gp_training.py
       - pipeline/study/groups.py
+      - pipeline/study/plant_files.py
+      - pipeline/study/plant_jobs.py
       - pipeline/study/spacing.py
 
   population:
@@ -1238,6 +1245,8 @@ stages:
       - pipeline/gp/health.py
       - pipeline/gp/memory.py
       - pipeline/gp/portable.py
+      - pipeline/gp/settings.py
+      - pipeline/gp/variants.py
       - pipeline/hv/__init__.py
       - pipeline/hv/arx.py
       - pipeline/hv/carfollowing.py

@@ -223,24 +223,37 @@ def test_no_test_module_imports_another_or_conftest():
     assert not found, "test modules imported: " + ", ".join(found)
 
 
-# where the params file may be read: the stages and commands (the edge), the CLI, config itself
-EDGE = ("pipeline/stages/", "pipeline/commands/", "pipeline/cli.py", "pipeline/common/config.py")
+# where the params file may be read: the stages and commands (the edge), the CLI, config itself, the bench-repro command
+EDGE = ("pipeline/stages/", "pipeline/commands/", "pipeline/cli.py", "pipeline/common/config.py",
+        "pipeline/devtools/", "pipeline/bench/repro.py")
+#: functions below the edge with an argument named ``params`` that is not the params file: MLflow's run params
+#: (tracking/runs.py) and the signature mlflow's pyfunc models must have
+NOT_THE_PARAMS_FILE = {("pipeline/tracking/runs.py", "log_run"), ("pipeline/tracking/runs.py", "_batch"),
+                       ("pipeline/tracking/runs.py", "_log"), ("pipeline/tracking/pyfunc.py", "predict"),
+                       ("pipeline/gp/train.py", "__init__")}
 
 
 def params_reads(tree):
-    """``[(line, enclosing function)]`` of every ``config.section(...)`` / ``section(...)`` call in ``tree``."""
+    """``[(line, enclosing function, what)]`` of every read of the params file in ``tree``: a
+    ``config.section(...)`` / ``section(...)`` call, a function taking an argument named ``params``, or a
+    subscript ``params[...]``."""
     out = []
 
     def visit(node, func):
         for child in ast.iter_child_nodes(node):
             if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                args = child.args.posonlyargs + child.args.args + child.args.kwonlyargs
+                if any(a.arg == "params" for a in args):
+                    out.append((child.lineno, child.name, "takes params"))
                 visit(child, child.name)
                 continue
             if isinstance(child, ast.Call):
                 f = child.func
                 name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", None)
                 if name == "section":
-                    out.append((child.lineno, func))
+                    out.append((child.lineno, func, "section()"))
+            if isinstance(child, ast.Subscript) and isinstance(child.value, ast.Name) and child.value.id == "params":
+                out.append((child.lineno, func, "params[...]"))
             visit(child, func)
 
     visit(tree, None)
@@ -248,13 +261,20 @@ def params_reads(tree):
 
 
 def test_below_the_stages_only_the_settings_read_the_params_file():
-    """The params file is read at the stage's edge: below it, only a settings class's ``from_params``."""
+    """The params file is read at the stage's edge: below it, only a settings class's ``from_params`` reads it, and
+    no function takes it (``params``) or indexes it."""
     found = []
     for f in PKG.rglob("*.py"):
         rel = f.relative_to(REPO).as_posix()
         if rel.startswith(EDGE):
             continue
-        found += [f"{rel}:{line} ({func})" for line, func in params_reads(ast.parse(f.read_text()))
-                  if func != "from_params"]
+        found += [f"{rel}:{line} ({func}: {what})" for line, func, what in params_reads(ast.parse(f.read_text()))
+                  if func != "from_params" and (rel, func) not in NOT_THE_PARAMS_FILE]
     assert not found, "params read below the stages: " + ", ".join(found)
-    assert params_reads(ast.parse("def f(p):\n    return config.section(p, 'mpc')\n")) == [(2, "f")]
+
+
+def test_the_params_guard_sees_each_kind_of_read():
+    code = ("def f(p):\n    return config.section(p, 'mpc')\n"
+            "def g(params):\n    return 1\n"
+            "def h(x):\n    return params['seed']\n")
+    assert params_reads(ast.parse(code)) == [(2, "f", "section()"), (3, "g", "takes params"), (6, "h", "params[...]")]

@@ -9,6 +9,7 @@ from pipeline import paper
 from pipeline.gp.discrepancy import discrepancy_frame, training_arrays
 from pipeline.gp.export import load_gpytorch, to_portable, torch_predict
 from pipeline.gp.portable import PortableGP
+from pipeline.gp.settings import GPVariant
 from pipeline.gp.train import fit
 from pipeline.hv.tf import HumanTF
 
@@ -33,7 +34,7 @@ def data():
 @pytest.fixture(scope="module")
 def trained(data):
     X, y = data
-    return {v: fit(v, X, y, p, seed=0) for v, p in PARAMS.items()}
+    return {v: fit(GPVariant.of(v, p), X, y, seed=0) for v, p in PARAMS.items()}
 
 
 @pytest.mark.parametrize("variant,tol", [("exact", 0.03), ("sparse", 0.05), ("svgp", 0.10)])
@@ -106,14 +107,14 @@ def test_svgp_device_param(data):
 
     X, y = data
     p = dict(PARAMS["svgp"], epochs=5)
-    a, b = fit("svgp", X, y, p, seed=0), fit("svgp", X, y, dict(p, device="cpu"), seed=0)
+    a, b = fit(GPVariant.of("svgp", p), X, y, seed=0), fit(GPVariant.of("svgp", dict(p, device="cpu")), X, y, seed=0)
     assert a.losses == b.losses
     with pytest.raises(ValueError, match="not a torch device"):
-        device_of({"device": "gpu0"})
+        device_of(GPVariant.of("svgp", {"device": "gpu0"}))
     import torch
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="sees no CUDA GPU"):
-            device_of({"device": "cuda"})
+            device_of(GPVariant.of("svgp", {"device": "cuda"}))
 
 
 @pytest.mark.parametrize("form", ["exact", "sparse"])

@@ -7,10 +7,11 @@ import yaml
 from helpers import REPO
 
 from pipeline.gp.health import bounds, check, resolution
+from pipeline.gp.settings import GPVariant, HealthLimits
 from pipeline.gp.train import fit, hyperparameters
 
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text())
-HEALTH = PARAMS["gp"]["health"]
+HEALTH = HealthLimits.of(PARAMS["gp"]["health"])
 
 
 def trend():
@@ -38,15 +39,15 @@ def test_resolution_and_the_ratios_against_closed_forms():
 def test_a_linear_trend_degenerates_today_and_the_refit_does_not():
     X, y = trend()
     p = PARAMS["gp"]["exact"]
-    today = fit("exact", X, y, p, seed=0)
+    today = fit(GPVariant.of("exact", p), X, y, seed=0)
     hp = hyperparameters(today.model, today.likelihood)
     assert check(hp, X, y, HEALTH).flags == ["outputscale"]
     assert hp["outputscale"] > 20 * np.var(y) and hp["lengthscale"][0] > 20    # walking up the ridge
-    res = fit("exact", X, y, p, seed=0, health=HEALTH)
+    res = fit(GPVariant.of("exact", p, health=HEALTH), X, y, seed=0)
     assert res.health["first"]["flags"] == ["outputscale"] and res.health["refit"]
     assert res.health["degenerate"] is False
     new = hyperparameters(res.model, res.likelihood)
-    assert new["outputscale"] <= HEALTH["max_outputscale_ratio"] * np.var(y)
+    assert new["outputscale"] <= HEALTH.max_outputscale_ratio * np.var(y)
     # held to the bound it still fits the line: one-step predictions at the training inputs within the noise
     res.model.eval()
     with torch.no_grad():
@@ -61,7 +62,7 @@ def test_a_sound_fit_is_returned_bit_for_bit(variant):
     X, _ = trend()
     y = np.sin(X[:, 0]) + 0.3 * np.random.default_rng(1).normal(size=len(X))
     p = PARAMS["gp"][variant]
-    plain, checked = fit(variant, X, y, p, seed=0), fit(variant, X, y, p, seed=0, health=HEALTH)
+    plain, checked = fit(GPVariant.of(variant, p), X, y, seed=0), fit(GPVariant.of(variant, p, health=HEALTH), X, y, seed=0)
     assert checked.health["degenerate"] is False and checked.health["refit"] is False
     a, b = plain.model.state_dict(), checked.model.state_dict()
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
@@ -78,7 +79,7 @@ def test_g1s_sparse_fit_is_not_flagged(g1):
     table = load_runs([{"path": str(g1)}], dt=0.1, max_gap=1.0, quality_params=QUALITY, train=TRAIN, test=TEST)[0]
     frame = discrepancy_frame(table, HumanTF(**paper.EQ11).discretise(paper.T), subsample=PARAMS["gp_data"]["subsample"], offset=PARAMS["gp_data"]["offset"])
     X, y = training_arrays(frame)
-    res = fit("sparse", X, y, PARAMS["gp"]["sparse"], seed=PARAMS["seed"], health=HEALTH)
+    res = fit(GPVariant.of("sparse", PARAMS["gp"]["sparse"], health=HEALTH), X, y, seed=PARAMS["seed"])
     assert res.health["first"]["flags"] == [] and not res.health["refit"], res.health
 
 
@@ -88,7 +89,7 @@ def trained(variant, X, y):
     from pipeline.gp.export import to_portable
 
     p = dict(PARAMS["gp"][variant], num_inducing=15) if variant != "exact" else PARAMS["gp"]["exact"]
-    res = fit(variant, X, y, p, seed=0)
+    res = fit(GPVariant.of(variant, p), X, y, seed=0)
     return res, to_portable(variant, res.model, res.likelihood, X)
 
 
@@ -193,14 +194,14 @@ def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated_and_is
     p = dict(PARAMS["gp"]["exact"], iterations=50, tolerance=0.0)
     monkeypatch.setattr(train, "objective", failing)
     failing.raised = False
-    res = fit("exact", X, y, p, seed=0)
+    res = fit(GPVariant.of("exact", p), X, y, seed=0)
     assert "NanError" in res.stopped and not res.converged
     best_loss, best_params = min(seen, key=lambda s: s[0])
     assert all(torch.equal(a, b) for a, b in zip(res.model.parameters(), best_params))
     failing.raised, seen[:] = False, []
     caplog.clear()
     with caplog.at_level("WARNING", logger="pipeline.gp.train"):
-        checked = fit("exact", X, y, p, seed=0, health=HEALTH, where="plant_models lodo/D9/plant")
+        checked = fit(GPVariant.of("exact", p, health=HEALTH), X, y, seed=0, where="plant_models lodo/D9/plant")
     assert "NanError" in checked.health["first_stopped"] and checked.health["refit"] and checked.stopped is None
     assert [r.getMessage().split(":")[0] for r in caplog.records] == ["plant_models lodo/D9/plant"]
     monkeypatch.setattr(train, "objective", real)

@@ -11,6 +11,7 @@ from helpers import REPO
 from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, ExactObjective
 from pipeline.gp.models import build, kernel_of
 from pipeline.gp.sgpr import SparseMarginalLogLikelihood, root_gram
+from pipeline.gp.settings import GPVariant
 from pipeline.gp.train import fit, hyperparameters, linear_algebra, objective
 
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text())
@@ -105,7 +106,7 @@ def test_the_cg_path_above_max_cholesky_size_is_gpytorchs():
     model, likelihood = build("exact", x_t, y_t)
     model.train()
     likelihood.train()
-    p = dict(PARAMS["gp"]["exact"], max_cholesky_size=50)
+    p = GPVariant.of("exact", dict(PARAMS["gp"]["exact"], max_cholesky_size=50))
     with linear_algebra(p):
         ref = loss_and_grads(gpytorch.mlls.ExactMarginalLogLikelihood(likelihood, model), model, x_t, y_t)
         new = loss_and_grads(objective("exact", model, likelihood, len(y)), model, x_t, y_t)
@@ -118,9 +119,9 @@ def test_training_reaches_gpytorchs_optimum(monkeypatch):
     """L-BFGS on the closed-form gradient ends where it ends on gpytorch's (same data, start and seed)."""
     X, y = problem()
     p = PARAMS["gp"]["exact"]
-    new = hyperparameters(*_model(fit("exact", X, y, p, seed=0)))
+    new = hyperparameters(*_model(fit(GPVariant.of("exact", p), X, y, seed=0)))
     monkeypatch.setattr("pipeline.gp.train.DenseExactMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
-    ref = hyperparameters(*_model(fit("exact", X, y, p, seed=0)))
+    ref = hyperparameters(*_model(fit(GPVariant.of("exact", p), X, y, seed=0)))
     for key in ("outputscale", "noise", "mean_constant"):
         assert new[key] == pytest.approx(ref[key], rel=1e-5)
     assert new["lengthscale"] == pytest.approx(ref["lengthscale"], rel=1e-5)
@@ -176,10 +177,10 @@ def test_sparse_training_follows_gpytorchs():
     roundoff differences grow over the steps to about 1e-8)."""
     X, y = problem(n=600)
     p = dict(PARAMS["gp"]["sparse"], iterations=40, num_inducing=20)
-    new = hyperparameters(*_model(fit("sparse", X, y, p, seed=0)))
+    new = hyperparameters(*_model(fit(GPVariant.of("sparse", p), X, y, seed=0)))
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr("pipeline.gp.train.SparseMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
-        ref = hyperparameters(*_model(fit("sparse", X, y, p, seed=0)))
+        ref = hyperparameters(*_model(fit(GPVariant.of("sparse", p), X, y, seed=0)))
     for key in ("outputscale", "noise", "mean_constant"):
         assert new[key] == pytest.approx(ref[key], rel=1e-6)
     assert new["lengthscale"] == pytest.approx(ref["lengthscale"], rel=1e-6)

@@ -15,12 +15,14 @@ from helpers import REPO
 
 from pipeline.gp import sizing
 from pipeline.gp.export import to_portable
+from pipeline.gp.settings import GPVariant
 from pipeline.gp.train import fit, hyperparameters
 
 MEASURE = textwrap.dedent("""
     import json, sys
     import numpy as np
     from pipeline.common.peak import peak_rss_bytes
+    from pipeline.gp.settings import GPVariant
     from pipeline.gp.train import fit
     n, path = int(sys.argv[1]), sys.argv[2]
     rng = np.random.default_rng(0)
@@ -29,7 +31,7 @@ MEASURE = textwrap.dedent("""
     p = {"optimizer": "adam", "lr": 0.05, "iterations": 3 if path == "cholesky" else 1, "tolerance": 0.0, "init": {},
          "max_cholesky_size": n if path == "cholesky" else 0}
     before = peak_rss_bytes()   # VmHWM: ru_maxrss would carry pytest's own peak across exec
-    fit("exact", X, y, p, seed=0)
+    fit(GPVariant.of("exact", p), X, y, seed=0)
     after = peak_rss_bytes()
     print(json.dumps({"before": before, "after": after}))
 """)
@@ -93,7 +95,7 @@ def test_conjugate_gradients_give_dense_choleskys_fit():
          "num_trace_samples": 30, "lanczos_iterations": 50}
     runs = {}
     for path, limit in (("dense", 100_000), ("cg", 0)):
-        res = fit("exact", X, y, {**p, "max_cholesky_size": limit}, seed=0)
+        res = fit(GPVariant.of("exact", {**p, "max_cholesky_size": limit}), X, y, seed=0)
         mean = to_portable("exact", res.model, res.likelihood, X).predict(Xt)[0]
         runs[path] = (hyperparameters(res.model, res.likelihood), mean)
     (hd, md), (hc, mc) = runs["dense"], runs["cg"]
@@ -105,7 +107,7 @@ def test_conjugate_gradients_give_dense_choleskys_fit():
     # fixed probes: the same seed, the same model.  One L-BFGS step (up to 20 evaluations) on a third of the rows
     # shows it: probes drawn afresh would move the first evaluation already
     short = {**p, "max_cholesky_size": 0, "iterations": 1}
-    first, again = (fit("exact", X[:500], y[:500], short, seed=0) for _ in range(2))
+    first, again = (fit(GPVariant.of("exact", short), X[:500], y[:500], seed=0) for _ in range(2))
     assert len(first.losses) > 1
     assert hyperparameters(again.model, again.likelihood) == hyperparameters(first.model, first.likelihood)
 

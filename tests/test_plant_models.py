@@ -6,8 +6,16 @@ import pytest
 
 from pipeline.common import config
 from pipeline.common.pool import map_unordered
-from pipeline.stages.plant_models import Job, train_job
+from pipeline.gp.settings import GPVariant
+from pipeline.study.gp_training import discrepancies, train_job
+from pipeline.study.plant_jobs import Job, Training, Warm
 from helpers import five_drivers
+
+
+def job(name, runs, source, variant, all_splits, params, warm=None):
+    """A plant_models task as the stage builds it from ``params``."""
+    return Job(name, runs, source, GPVariant.from_params(params, variant), all_splits, Training.from_params(params),
+               warm=warm)
 
 
 @pytest.mark.slow
@@ -17,9 +25,9 @@ def test_plant_and_controller_tasks_on_workers_equal_the_serial_ones():
     params["gp"]["sparse"] = dict(params["gp"]["sparse"], iterations=40, num_inducing=20)
     params["montecarlo"]["plant_gp"] = dict(params["montecarlo"]["plant_gp"], spacing=0.5)
     runs = five_drivers().assign(split="train")
-    jobs = [Job("lodo/D0/plant", runs[runs.driver == "D0"], "paper", "exact", True, params),
-            Job("lodo/D1/plant", runs[runs.driver == "D1"], "paper", "exact", True, params),
-            Job("lodo/D0/controller", runs[runs.driver != "D0"], "paper", "sparse", True, params)]
+    jobs = [job("lodo/D0/plant", runs[runs.driver == "D0"], "paper", "exact", True, params),
+            job("lodo/D1/plant", runs[runs.driver == "D1"], "paper", "exact", True, params),
+            job("lodo/D0/controller", runs[runs.driver != "D0"], "paper", "sparse", True, params)]
     serial = dict(map_unordered(train_job, jobs, 1))
     parallel = dict(map_unordered(train_job, jobs, 2))
     for n, name in enumerate(j.name for j in jobs):
@@ -65,7 +73,7 @@ def test_the_own_plant_reuses_train_gps_gp_which_is_the_one_plant_models_would_t
         torch.set_num_threads(threads)
     reused = load_gp("exact")
     runs = pd.read_parquet(config.RUNS)
-    fresh = train_job(Job("own", runs, params["hv_model"]["arx_source"], "exact", False, params))["gp"]
+    fresh = train_job(job("own", runs, params["hv_model"]["arx_source"], "exact", False, params))["gp"]
     for key in ("Z", "w", "lengthscale", "L", "A"):
         x, y = getattr(reused, key), getattr(fresh, key)
         assert (x is None) == (y is None), key
@@ -82,17 +90,16 @@ def test_a_warm_started_plant_ends_at_the_cold_fits_optimum_in_fewer_evaluations
     # marginal likelihood within 1e-6, relative; the hyperparameters within 0.5 %) in fewer evaluations
     from pipeline.gp.discrepancy import training_arrays
     from pipeline.gp.marginal import ExactObjective
-    from pipeline.stages.plant_models import Warm, discrepancies
 
     params = config.load_params()
     params["montecarlo"]["plant_gp"] = dict(params["montecarlo"]["plant_gp"], form="exact")
     runs = five_drivers().assign(split="train")
-    pooled = train_job(Job("fitted_tf", runs, "paper", "exact", False, params))
+    pooled = train_job(job("fitted_tf", runs, "paper", "exact", False, params))
     mine = runs[runs.driver == "D0"]
-    cold = train_job(Job("lodo/D0/plant", mine, "paper", "exact", True, params))
-    warm = train_job(Job("lodo/D0/plant", mine, "paper", "exact", True, params,
+    cold = train_job(job("lodo/D0/plant", mine, "paper", "exact", True, params))
+    warm = train_job(job("lodo/D0/plant", mine, "paper", "exact", True, params,
                          warm=Warm.of("fitted_tf", pooled["gp"], params["gp"]["exact"]["iterations"], 1e-5)))
-    X, y = training_arrays(discrepancies(mine, "paper", params, True))
+    X, y = training_arrays(discrepancies(mine, "paper", Training.from_params(params), True))
     objective = ExactObjective(X, y)
 
     def nlml(gp):
@@ -109,15 +116,13 @@ def test_a_warm_started_plant_ends_at_the_cold_fits_optimum_in_fewer_evaluations
 def test_a_kfold_controller_takes_every_step_the_loss_rule_would_have_cut_short():
     # a k-fold controller's warm start (every_step) runs all its Adam steps; the same start without it stops on the
     # loss's change (gp.sparse.tolerance, made coarse here so that it fires), as the folds did on the 100-driver set
-    from pipeline.stages.plant_models import Warm
-
     params = config.load_params()
     params["gp"]["sparse"] = dict(params["gp"]["sparse"], iterations=40, num_inducing=20, tolerance=1e-3)
     runs = five_drivers().assign(split="train")
-    pooled = train_job(Job("own_gap/controller", runs, "paper", "sparse", False, params))["gp"]
+    pooled = train_job(job("own_gap/controller", runs, "paper", "sparse", False, params))["gp"]
     fold = runs[runs.driver != "D0"]
-    cut = train_job(Job("lodo/D0/controller", fold, "paper", "sparse", True, params, warm=Warm.of("pooled", pooled, 30)))
-    full = train_job(Job("lodo/D0/controller", fold, "paper", "sparse", True, params,
+    cut = train_job(job("lodo/D0/controller", fold, "paper", "sparse", True, params, warm=Warm.of("pooled", pooled, 30)))
+    full = train_job(job("lodo/D0/controller", fold, "paper", "sparse", True, params,
                          warm=Warm.of("pooled", pooled, 30, every_step=True)))
     assert cut["evaluations"] < 30
     assert full["evaluations"] == 30

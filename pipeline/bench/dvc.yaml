@@ -34,11 +34,14 @@ stages:
       - pipeline/gp/discrepancy.py
       - pipeline/gp/evaluate.py
       - pipeline/gp/export.py
+      - pipeline/gp/grid.py
       - pipeline/gp/health.py
       - pipeline/gp/marginal.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
       - pipeline/gp/portable.py
+      - pipeline/gp/residuals.py
+      - pipeline/gp/settings.py
       - pipeline/gp/sgpr.py
       - pipeline/gp/sizing.py
       - pipeline/gp/train.py

@@ -13,7 +13,7 @@ sets (``limits``, params ``gp.health``):
     a lengthscale (any, under ARD) below ``min_lengthscale_ratio`` times the inputs' resolution:
     the median distance between consecutive rows of the discrepancy table's training rows
     (consecutive samples of a run, the finest scale the data resolves; measured on all of them,
-    ``limits["resolution"]``, also when the GP trains on a subset, whose rows lie further apart).
+    ``limits.resolution``, also when the GP trains on a subset, whose rows lie further apart).
     Shorter, neighbouring samples are uncorrelated and the GP memorises them.
 ``noise``
     the noise variance below ``min_noise_ratio`` times ``var(y)``: the GP would claim to explain
@@ -26,6 +26,8 @@ sets (``limits``, params ``gp.health``):
 Examples
 --------
 >>> import numpy as np
+
+from pipeline.gp.settings import HealthLimits
 >>> X = np.c_[np.linspace(0, 10, 50), np.linspace(0, 10, 50)]
 >>> y = np.sin(X[:, 0])
 >>> check({"outputscale": 500.0, "lengthscale": [2.0], "noise": 0.1}, X, y).flags
@@ -36,8 +38,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: the defaults of params ``gp.health``
-LIMITS = {"max_outputscale_ratio": 10.0, "min_lengthscale_ratio": 1.0, "min_noise_ratio": 0.01}
+from pipeline.gp.settings import HealthLimits
+
+#: the defaults of params ``gp.health`` (:class:`pipeline.gp.settings.HealthLimits`)
+LIMITS = {k: getattr(HealthLimits(), k) for k in ("max_outputscale_ratio", "min_lengthscale_ratio", "min_noise_ratio")}
 
 
 def resolution(X):
@@ -79,14 +83,14 @@ def verdict(record):
     return f"refitted ({', '.join(record['first']['flags'])}): {final}" if record["refit"] else final
 
 
-def limits_of(p):
-    """``gp.health`` params with the defaults of :data:`LIMITS` filled in."""
-    return {**LIMITS, **{k: float(v) for k, v in (p or {}).items() if k in LIMITS}}
+def limits_of(limits):
+    """The limits of a :class:`pipeline.gp.settings.HealthLimits` (:data:`LIMITS` for ``None``), as floats."""
+    return dict(LIMITS) if limits is None else {k: float(getattr(limits, k)) for k in LIMITS}
 
 
 def _resolution(X, limits):
-    """``limits["resolution"]`` when the caller measured it on all the training rows, else :func:`resolution` of X."""
-    given = (limits or {}).get("resolution")
+    """``limits.resolution`` when the caller measured it on all the training rows, else :func:`resolution` of X."""
+    given = None if limits is None else limits.resolution
     return float(given) if given is not None else resolution(X)
 
 
@@ -102,7 +106,7 @@ def check(hp, X, y, limits=None):
         The training inputs, in run order.
     y : ndarray (n,)
         The training targets.
-    limits : dict, optional
+    limits : HealthLimits, optional
         ``gp.health`` (:data:`LIMITS` by default), with ``resolution`` when the inputs' resolution was
         measured on more rows than ``X`` (a subset).
 

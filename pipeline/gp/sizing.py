@@ -18,7 +18,7 @@ exact GP can train on a deterministic subset (:func:`stratified_subset`).
 """
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -87,7 +87,7 @@ def _duration(seconds):
 
 
 
-def _time_step(variant, X, y, p, seed, n, path=None):
+def _time_step(v, X, y, seed, n, path=None):
     """Wall seconds of one optimiser step of ``variant`` on ``n`` rows spread over ``X`` (SVGP: one mini-batch).
 
     The step is training's own (:func:`pipeline.gp.train.step` with the variant's objective and
@@ -101,22 +101,23 @@ def _time_step(variant, X, y, p, seed, n, path=None):
     from pipeline.gp import train
     from pipeline.gp.models import build
 
+    variant = v.name
     idx = np.linspace(0, len(X) - 1, n).astype(int)
     x_t = torch.tensor(X[idx], dtype=torch.float64)
     y_t = torch.tensor(y[idx], dtype=torch.float64)
     inducing = None
     if variant != "exact":
-        inducing = torch.as_tensor(train.kmeans_inducing(X[idx], p["num_inducing"], seed), dtype=torch.float64)
-    model, likelihood = build(variant, x_t, y_t, ard=p.get("ard", False), inducing=inducing)
-    train.initialise(model, likelihood, y, p.get("init", {}))   # the conditioning training starts from
+        inducing = torch.as_tensor(train.kmeans_inducing(X[idx], v.num_inducing, seed), dtype=torch.float64)
+    model, likelihood = build(variant, x_t, y_t, ard=v.ard, inducing=inducing)
+    train.initialise(model, likelihood, y, v.init)   # the conditioning training starts from
     model.train()
     likelihood.train()
     mll = train.objective(variant, model, likelihood, len(X))
-    lbfgs = variant != "svgp" and p.get("optimizer", "adam") == "lbfgs"
-    opt = train.optimiser(variant, model, likelihood, p)
+    lbfgs = variant != "svgp" and v.optimizer == "lbfgs"
+    opt = train.optimiser(variant, model, likelihood, v)
     timed = train.evaluate if lbfgs else train.step   # L-BFGS: one of the evaluations its step makes
     if variant == "exact":
-        settings = train.linear_algebra({**p, "max_cholesky_size": 0} if path == "cg" else p)
+        settings = train.linear_algebra(replace(v, max_cholesky_size=0) if path == "cg" else v)
     else:
         settings = gpytorch.settings.max_cholesky_size(train.CHOLESKY_LIMIT)
     times = []
@@ -139,16 +140,15 @@ def _fit_growth(sizes, seconds, powers):
     return lambda n: float(sum(c * float(n) ** k for c, k in zip(coef, powers)))
 
 
-def estimate(variant, X, y, p, seed=0, n_available=None, probe=(500, 1000, 2000), timed=True):
-    """Memory and time of training ``variant`` on ``(X, y)`` with params ``p``, from timed probes.
+def estimate(v, X, y, seed=0, n_available=None, probe=(500, 1000, 2000), timed=True):
+    """Memory and time of training the variant ``v`` on ``(X, y)``, from timed probes.
 
     Parameters
     ----------
-    variant : {"exact", "sparse", "svgp"}
+    v : GPVariant
+        The variant and its settings (``max_cholesky_size`` for exact, ``num_inducing``, ``batch_size``, ...).
     X, y : ndarray
         The points it will train on.
-    p : dict
-        The variant's params (``max_cholesky_size`` for exact, ``num_inducing``, ``batch_size``, ...).
     n_available : int, optional
         Points the data has, when ``X`` is a subset of them.
     probe : tuple of int
@@ -160,28 +160,29 @@ def estimate(variant, X, y, p, seed=0, n_available=None, probe=(500, 1000, 2000)
     -------
     Estimate
     """
+    variant = v.name
     n, d = X.shape
     n_available = n if n_available is None else n_available
     if variant == "exact":
-        path = exact_path(n, p.get("max_cholesky_size", 100_000))
+        path = exact_path(n, v.max_cholesky_size)
         peak = training_bytes("exact", n, d, path=path)
-        m, steps, per = 0, p["iterations"], LBFGS_EVALUATIONS if p.get("optimizer") == "lbfgs" else 1
+        m, steps, per = 0, v.iterations, LBFGS_EVALUATIONS if v.optimizer == "lbfgs" else 1
     elif variant == "sparse":
-        path, m = "SGPR", min(p["num_inducing"], n)
-        peak, steps, per = training_bytes("sparse", n, d, m=m), p["iterations"], 1
+        path, m = "SGPR", min(v.num_inducing, n)
+        peak, steps, per = training_bytes("sparse", n, d, m=m), v.iterations, 1
     elif variant == "svgp":
-        path, m = f"mini-batches of {min(p['batch_size'], n)}", min(p["num_inducing"], n)
-        peak, steps, per = training_bytes("svgp", n, d, m=m, batch=p["batch_size"]), svgp_epochs(n, p), 1
+        path, m = f"mini-batches of {min(v.batch_size, n)}", min(v.num_inducing, n)
+        peak, steps, per = training_bytes("svgp", n, d, m=m, batch=v.batch_size), svgp_epochs(n, v), 1
     else:
         raise ValueError(f"unknown GP variant {variant!r}")
     if not timed:
         return Estimate(variant, n, n_available, m, path, peak, float("nan"), steps, per)
     if variant == "svgp":
-        b = min(p["batch_size"], n)
-        seconds = _time_step(variant, X, y, p, seed, b) * int(np.ceil(n / b))
+        b = min(v.batch_size, n)
+        seconds = _time_step(v, X, y, seed, b) * int(np.ceil(n / b))
     else:
         sizes = sorted({min(k, n) for k in probe})
-        times = [_time_step(variant, X, y, p, seed, k, path) for k in sizes]
+        times = [_time_step(v, X, y, seed, k, path) for k in sizes]
         powers = {"cholesky": (0, 2, 3), "cg": (0, 1, 2)}.get(path, (0, 1))[:len(sizes)]
         seconds = _fit_growth(sizes, times, powers)(n)
     return Estimate(variant, n, n_available, m, path, peak, seconds, steps, per)
@@ -271,10 +272,10 @@ def knobs(variant, budget, path="cholesky"):
     return "lower gp.svgp.batch_size or gp.svgp.num_inducing, or raise resources.memory_gb"
 
 
-def plan(variant, X, y, run_ids, p, budget, seed=0, timed=True):
+def plan(v, X, y, run_ids, budget, seed=0, timed=True):
     """How ``variant`` trains here: the rows it uses and what that costs, or :class:`TooLarge` before any cost.
 
-    The exact variant keeps :func:`stratified_subset` of ``p["max_points"]`` rows
+    The exact variant keeps :func:`stratified_subset` of ``v.max_points`` rows
     (every row when it is ``None``); sparse and svgp keep all.  The memory check
     runs first and takes no time, so a configuration that cannot fit is refused
     at once; only then are the evaluations timed.
@@ -285,8 +286,9 @@ def plan(variant, X, y, run_ids, p, budget, seed=0, timed=True):
         Rows of ``X`` to train on.
     estimate : Estimate
     """
-    index = stratified_subset(run_ids, p.get("max_points")) if variant == "exact" else np.arange(len(y))
+    variant = v.name
+    index = stratified_subset(run_ids, v.max_points) if variant == "exact" else np.arange(len(y))
     Xs, ys = X[index], y[index]
-    est = estimate(variant, Xs, ys, p, seed, n_available=len(y), timed=False)
+    est = estimate(v, Xs, ys, seed, n_available=len(y), timed=False)
     check(est, budget, knobs(variant, budget, est.path))
-    return index, estimate(variant, Xs, ys, p, seed, n_available=len(y)) if timed else est
+    return index, estimate(v, Xs, ys, seed, n_available=len(y)) if timed else est

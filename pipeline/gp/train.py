@@ -3,7 +3,7 @@
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gpytorch
 import numpy as np
@@ -26,7 +26,7 @@ CHOLESKY_LIMIT = 100_000
 log = logging.getLogger(__name__)
 
 
-def linear_algebra(p):
+def linear_algebra(v):
     """gpytorch settings of an exact GP's training: dense Cholesky up to ``max_cholesky_size`` points, CG above.
 
     Above it the solves are conjugate gradients (``cg_tolerance``) and the log
@@ -47,11 +47,11 @@ def linear_algebra(p):
     stack = contextlib.ExitStack()
     stack.enter_context(warnings.catch_warnings())
     warnings.filterwarnings("ignore", message="The deterministic probes feature is now deprecated")
-    stack.enter_context(gpytorch.settings.max_cholesky_size(int(p.get("max_cholesky_size", CHOLESKY_LIMIT))))
-    stack.enter_context(gpytorch.settings.cg_tolerance(float(p.get("cg_tolerance", 0.001))))
-    stack.enter_context(gpytorch.settings.max_preconditioner_size(int(p.get("max_preconditioner_size", 0))))
-    stack.enter_context(gpytorch.settings.num_trace_samples(int(p.get("num_trace_samples", 30))))
-    stack.enter_context(gpytorch.settings.max_lanczos_quadrature_iterations(int(p.get("lanczos_iterations", 50))))
+    stack.enter_context(gpytorch.settings.max_cholesky_size(int(v.max_cholesky_size)))
+    stack.enter_context(gpytorch.settings.cg_tolerance(float(v.cg_tolerance)))
+    stack.enter_context(gpytorch.settings.max_preconditioner_size(int(v.max_preconditioner_size)))
+    stack.enter_context(gpytorch.settings.num_trace_samples(int(v.num_trace_samples)))
+    stack.enter_context(gpytorch.settings.max_lanczos_quadrature_iterations(int(v.lanczos_iterations)))
     stack.enter_context(gpytorch.settings.deterministic_probes(True))
     return stack
 
@@ -101,7 +101,7 @@ def objective(variant, model, likelihood, n_data):
     return SparseMarginalLogLikelihood(likelihood, model)   # gpytorch's SGPR bound, from two M x M products
 
 
-def optimiser(variant, model, likelihood, p):
+def optimiser(variant, model, likelihood, v):
     """The torch optimiser of a variant's training (``optimizer``: ``adam`` or ``lbfgs``; svgp: Adam).
 
     L-BFGS ends a step when the largest gradient entry (of the per-point loss, in the raw parameters) falls to
@@ -109,14 +109,14 @@ def optimiser(variant, model, likelihood, p):
     training stops on the unchanged loss (:func:`_optimise_full`).
     """
     if variant == "svgp":
-        return torch.optim.Adam(list(model.parameters()) + list(likelihood.parameters()), lr=p["lr"])
+        return torch.optim.Adam(list(model.parameters()) + list(likelihood.parameters()), lr=v.lr)
     params = list(model.parameters())
-    if p["optimizer"] == "lbfgs":
-        return torch.optim.LBFGS(params, lr=p.get("lr", 1.0), max_iter=20, line_search_fn="strong_wolfe",
-                                 tolerance_grad=float(p.get("gradient_tolerance") or 1e-7))
-    if p["optimizer"] == "adam":
-        return torch.optim.Adam(params, lr=p["lr"])
-    raise ValueError(f"unknown optimizer {p['optimizer']!r}; use adam or lbfgs")
+    if v.optimizer == "lbfgs":
+        return torch.optim.LBFGS(params, lr=1.0 if v.lr is None else v.lr, max_iter=20, line_search_fn="strong_wolfe",
+                                 tolerance_grad=float(v.gradient_tolerance or 1e-7))
+    if v.optimizer == "adam":
+        return torch.optim.Adam(params, lr=v.lr)
+    raise ValueError(f"unknown optimizer {v.optimizer!r}; use adam or lbfgs")
 
 
 def evaluate(opt, mll, model, x, y):
@@ -164,17 +164,17 @@ class _Best:
                 q.copy_(v)
 
 
-def _optimise_full(variant, model, likelihood, x, y, p, bar):
+def _optimise_full(variant, model, likelihood, x, y, v, bar):
     """Optimise until the loss changes by less than ``tolerance`` or ``iterations`` steps; ``(losses,
     converged, stopped)``.  A step that meets a point where the likelihood is NaN or its factor fails (the
     line search of L-BFGS can propose one far out) ends training at the best point evaluated so far, with
     the reason in ``stopped``; otherwise the run is untouched (``stopped`` None)."""
     mll = objective(variant, model, likelihood, len(y))
-    opt = optimiser(variant, model, likelihood, p)
+    opt = optimiser(variant, model, likelihood, v)
     best = _Best([q for g in opt.param_groups for q in g["params"]])
     losses, converged, stopped = [], False, None
     evaluations = []  # every loss evaluation (L-BFGS evaluates several per step)
-    for k in range(p["iterations"]):
+    for k in range(v.iterations):
         try:
             step(opt, mll, model, x, y, evaluations, best)
             trouble = None if math.isfinite(evaluations[-1]) else "a NaN loss"
@@ -190,19 +190,19 @@ def _optimise_full(variant, model, likelihood, x, y, p, bar):
         losses.append(evaluations[-1])
         bar.set_postfix(loss=f"{losses[-1]:.4f}")
         bar.update(1)
-        if len(losses) > 1 and abs(losses[-2] - losses[-1]) < p["tolerance"] * max(1.0, abs(losses[-1])):
+        if len(losses) > 1 and abs(losses[-2] - losses[-1]) < v.tolerance * max(1.0, abs(losses[-1])):
             converged = True
             break
     return evaluations, converged, stopped
 
 
-def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
+def _optimise_svgp(model, likelihood, x, y, v, seed, bar):
     mll = objective("svgp", model, likelihood, len(y))
-    opt = optimiser("svgp", model, likelihood, p)
+    opt = optimiser("svgp", model, likelihood, v)
     gen = torch.Generator().manual_seed(seed)
-    batch = min(p["batch_size"], len(y))
+    batch = min(v.batch_size, len(y))
     losses = []
-    for _ in range(svgp_epochs(len(y), p)):
+    for _ in range(svgp_epochs(len(y), v)):
         perm = torch.randperm(len(y), generator=gen)
         total = 0.0
         for start in range(0, len(y), batch):
@@ -215,9 +215,9 @@ def _optimise_svgp(model, likelihood, x, y, p, seed, bar):
     return losses, True
 
 
-def device_of(p):
-    """The torch device of a variant's params (``device``, default ``cpu``); an unusable one is a ValueError."""
-    name = str(p.get("device", "cpu"))
+def device_of(v):
+    """The torch device of a variant (:attr:`GPVariant.device`); an unusable one is a ValueError."""
+    name = str(v.device)
     try:
         dev = torch.device(name)
     except RuntimeError:
@@ -246,32 +246,28 @@ def within(init, y, b):
             "noise": max(v["noise"], 2.0 * b["noise"])}
 
 
-def fit(variant, X, y, p, seed, progress=None, health=None, where=None):
-    """Train one GP variant on ``(X, y)``; with ``health``, check the fit and refit a degenerate one.
+def fit(v, X, y, seed, progress=None, where=None):
+    """Train one GP variant on ``(X, y)``; with health limits, check the fit and refit a degenerate one.
 
-    With ``health`` (params ``gp.health``) the trained hyperparameters are checked
+    With ``v.health`` (params ``gp.health``) the trained hyperparameters are checked
     (:func:`pipeline.gp.health.check`); a degenerate fit, or one whose optimiser stopped at a point where
     the likelihood could not be evaluated (``TrainResult.stopped``), is trained again from the start with its
-    hyperparameters held to :func:`pipeline.gp.health.bounds` (when ``health["refit"]``, the default),
+    hyperparameters held to :func:`pipeline.gp.health.bounds` (when ``v.health.refit``, the default),
     and the second fit is checked in turn.  ``TrainResult.health`` records both: ``first`` (the
     unconstrained fit's flags), ``refit`` (whether it was refitted), ``final`` and ``degenerate``
     (the returned model's verdict).  A sound first fit is returned as it is, bit for bit.
 
     Parameters
     ----------
-    variant : {"exact", "sparse", "svgp"}
+    v : GPVariant
+        The variant and its settings (:mod:`pipeline.gp.settings`): kernel, initial values, optimiser,
+        inducing points, mini-batches, the torch ``device`` training runs on (the returned model is on the
+        CPU) and the health limits (``None``: not checked).
     X : ndarray, shape (n, 2)
     y : ndarray, shape (n,)
-    p : dict
-        The variant's params (``ard``, ``init``, optimiser settings,
-        ``num_inducing`` for sparse and svgp, ``epochs``/``batch_size`` for svgp).
     seed : int
-        ``device`` (default ``cpu``) is the torch device training runs on,
-        e.g. ``cuda`` for svgp on a GPU; the returned model is on the CPU.
     progress : callable, optional
         ``progress(total=..., desc=...)`` returning a tqdm-like bar.
-    health : dict, optional
-        Params ``gp.health`` (:mod:`pipeline.gp.health`: its limits and ``refit``); ``None``: not checked.
     where : str, optional
         What trains it (``train_gp@exact``, ``plant_models lodo/D0/plant``): names the model in the warning
         of a fit that stopped at a NaN.
@@ -285,7 +281,8 @@ def fit(variant, X, y, p, seed, progress=None, health=None, where=None):
             log.warning("%s: the %s %s fit (%d points) stopped at %s", where or "GP training", which, variant,
                         len(y), res.stopped)
 
-    res = _fit_once(variant, X, y, p, seed, progress)
+    variant, health = v.name, v.health
+    res = _fit_once(v, X, y, seed, progress)
     warn(res, "first")
     if health is None:
         return res
@@ -295,9 +292,9 @@ def fit(variant, X, y, p, seed, progress=None, health=None, where=None):
     record = {"first": first.to_dict(), "refit": False, "final": first.to_dict(), "degenerate": first.degenerate}
     if res.stopped:
         record["first_stopped"] = res.stopped
-    if (first.degenerate or res.stopped) and health.get("refit", True):   # a stopped fit is no optimum either
+    if (first.degenerate or res.stopped) and health.refit:   # a stopped fit is no optimum either
         b = bounds(X, y, health)
-        again = _fit_once(variant, X, y, dict(p, init=within(p.get("init", {}), y, b)), seed, progress, b)
+        again = _fit_once(replace(v, init=within(v.init, y, b)), X, y, seed, progress, b)
         warn(again, "bounded")
         final = check(hyperparameters(again.model, again.likelihood), X, y, health)
         record.update(refit=True, final=final.to_dict(), degenerate=final.degenerate, bounds=b,
@@ -310,39 +307,40 @@ def fit(variant, X, y, p, seed, progress=None, health=None, where=None):
     return res
 
 
-def _fit_once(variant, X, y, p, seed, progress=None, constraints=None):
+def _fit_once(v, X, y, seed, progress=None, constraints=None):
     """:func:`fit`'s training, once; ``constraints``: the bounds of :func:`constrain`."""
+    variant = v.name
     torch.manual_seed(seed)
-    dev = device_of(p)
+    dev = device_of(v)
     x_t = torch.tensor(X, dtype=torch.float64, device=dev)
     y_t = torch.tensor(y, dtype=torch.float64, device=dev)
     inducing = None
     if variant in ("sparse", "svgp"):
-        inducing = torch.as_tensor(kmeans_inducing(X, p["num_inducing"], seed), dtype=torch.float64, device=dev)
-    model, likelihood = build(variant, x_t, y_t, ard=p.get("ard", False), inducing=inducing)
+        inducing = torch.as_tensor(kmeans_inducing(X, v.num_inducing, seed), dtype=torch.float64, device=dev)
+    model, likelihood = build(variant, x_t, y_t, ard=v.ard, inducing=inducing)
     model, likelihood = model.to(dev), likelihood.to(dev)
     if constraints is not None:
         constrain(model, likelihood, constraints)
-    initialise(model, likelihood, y, p.get("init", {}))
+    initialise(model, likelihood, y, v.init)
     model.train()
     likelihood.train()
-    total = svgp_epochs(len(y), p) if variant == "svgp" else p["iterations"]
+    total = svgp_epochs(len(y), v) if variant == "svgp" else v.iterations
     bar = progress(total=total, desc=f"train {variant}", unit="it") if progress else _NullBar()
     t0 = time.perf_counter()
     stopped = None
     if variant == "svgp":
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
-            losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, p, seed, bar)
+            losses, converged = _optimise_svgp(model, likelihood, x_t, y_t, v, seed, bar)
     elif variant == "exact":
         # the objective's LAPACK calls (pipeline/gp/marginal.py) on as many threads as torch's: the fit's last bits
         # depend on the thread count, as torch's own factorisations do, and on nothing else
         from threadpoolctl import threadpool_limits
 
-        with linear_algebra(p), threadpool_limits(limits=torch.get_num_threads(), user_api="blas"):
-            losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
+        with linear_algebra(v), threadpool_limits(limits=torch.get_num_threads(), user_api="blas"):
+            losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, v, bar)
     else:
         with gpytorch.settings.max_cholesky_size(CHOLESKY_LIMIT):
-            losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, p, bar)
+            losses, converged, stopped = _optimise_full(variant, model, likelihood, x_t, y_t, v, bar)
     seconds = time.perf_counter() - t0
     bar.close()
     if dev.type != "cpu":

@@ -4,7 +4,7 @@
 VARIANTS = ("exact", "sparse", "svgp")
 
 
-def svgp_epochs(n, p):
+def svgp_epochs(n, v):
     """Epochs the svgp variant runs on ``n`` rows: ``epochs``, fewer when that would exceed ``max_steps``.
 
     ``max_steps`` (optional; ``None`` = no cap) bounds the mini-batch steps in total, so
@@ -12,11 +12,13 @@ def svgp_epochs(n, p):
 
     Examples
     --------
-    >>> svgp_epochs(2155, {"epochs": 60, "batch_size": 256, "max_steps": 6000})
+    >>> from pipeline.gp.settings import GPVariant
+    >>> v = GPVariant.of("svgp", {"epochs": 60, "batch_size": 256, "max_steps": 6000})
+    >>> svgp_epochs(2155, v)
     60
-    >>> svgp_epochs(97200, {"epochs": 60, "batch_size": 256, "max_steps": 6000})
+    >>> svgp_epochs(97200, v)
     15
     """
-    batches = -(-n // min(p["batch_size"], n))
-    cap = p.get("max_steps")
-    return p["epochs"] if cap is None else max(1, min(p["epochs"], int(cap) // batches))
+    batches = -(-n // min(v.batch_size, n))
+    cap = v.max_steps
+    return v.epochs if cap is None else max(1, min(v.epochs, int(cap) // batches))

@@ -19,6 +19,7 @@ medians of ``repeats``, alternated.  ``reports/metrics/bench_gp.json``.
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
@@ -29,6 +30,7 @@ from pipeline.common.peak import peak_rss_bytes
 from pipeline.gp import sizing
 from pipeline.gp.evaluate import score_run, summarise
 from pipeline.gp.export import to_portable
+from pipeline.gp.settings import GPVariant
 from pipeline.gp.train import fit, hyperparameters
 from pipeline.study.artifacts import load_arx
 from pipeline.study.gp_training import planned
@@ -110,8 +112,8 @@ def evaluation_floor(frame, sizes, repeats, init):
 
 def train_one(job):
     """Train in this (fresh) process; the portable GP's pieces, hyperparameters, time and peak memory."""
-    X, y, p, seed = job
-    res = fit("exact", X, y, p, seed=seed)
+    X, y, v, seed = job
+    res = fit(v, X, y, seed=seed)
     gp = to_portable("exact", res.model, res.likelihood, X)
     return {"gp": gp, "hyperparameters": hyperparameters(res.model, res.likelihood), "train_seconds": res.seconds,
             "evaluations": res.iterations, "converged": res.converged,
@@ -128,21 +130,20 @@ def holdout(frame, table, gp, arx):
 
 
 def main(params):
-    p = config.section(params, "gp", "exact")
+    v = replace(GPVariant.from_params(params, "exact"), health=None)   # timed as trained, without the health check
     seed = params["seed"]
     frame = pd.read_parquet(config.DISCREPANCY)
     table = pd.read_parquet(config.RUNS)
     arx = load_arx(config.section(params, "hv_model", "arx_source"))
     limit = config.section(params, "bench_gp", "max_points")
-    cap = min(limit, p["max_points"]) if p.get("max_points") and limit else (limit or p.get("max_points"))
+    cap = min(limit, v.max_points) if v.max_points and limit else (limit or v.max_points)
     knob = "bench_gp.max_points" if limit and cap == limit else "gp.exact.max_points"
-    X, y, _, _ = planned("exact", frame, {**p, "max_points": cap}, config.section(params, "resources", "memory_gb"),
-                         seed, "bench_gp", timed=False, knob=knob)
-    budget = sizing.budget_bytes(config.section(params, "resources", "memory_gb"))
+    X, y, _, _ = planned(replace(v, max_points=cap), frame, seed, "bench_gp", timed=False, knob=knob)
+    budget = sizing.budget_bytes(v.memory_gb)
     out = {"n_train": int(len(y)), "paths": {}}
     for path in PATHS:
-        q = {**p, "max_cholesky_size": len(y) if path == "cholesky" else 0}
-        est = sizing.estimate("exact", X, y, q, seed=seed)
+        q = replace(v, max_cholesky_size=len(y) if path == "cholesky" else 0)
+        est = sizing.estimate(q, X, y, seed=seed)
         sizing.check(est, budget, sizing.knobs("exact", budget, path))
         t0 = time.perf_counter()
         with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
@@ -162,6 +163,6 @@ def main(params):
         "time_ratio": cg["train_seconds"] / dense["train_seconds"],
         "memory_ratio": cg["peak_rss_mb"] / dense["peak_rss_mb"]}
     ev = config.section(params, "bench_gp", "evaluation")
-    out["evaluation"] = evaluation_floor(frame, ev["sizes"], int(ev["repeats"]), p.get("init", {}))
+    out["evaluation"] = evaluation_floor(frame, ev["sizes"], int(ev["repeats"]), v.init)
     write_json(config.BENCH_GP_METRICS, out)
     return out

@@ -26,7 +26,8 @@ from pipeline.gp.discrepancy import INPUTS, TARGET, training_arrays
 from pipeline.gp.evaluate import one_step, score_run, summarise
 from pipeline.gp.variants import VARIANTS
 from pipeline.common.progress import progress
-from pipeline.study.gp_training import health_limits, planned
+from pipeline.gp.settings import GPVariant
+from pipeline.study.gp_training import planned, with_resolution
 
 log = logging.getLogger(__name__)
 
@@ -150,11 +151,11 @@ def main(params, variant):
     started = time.time()
     if variant not in VARIANTS:
         raise PipelineError(f"unknown GP variant {variant!r}; use one of {', '.join(VARIANTS)}")
-    p = config.section(params, "gp", variant)
+    v = GPVariant.from_params(params, variant)
+    p = v.section          # as written in params.yaml: stored in model.json and logged to MLflow
     seed = params["seed"]
     frame = pd.read_parquet(config.DISCREPANCY)
-    X, y, index, est = planned(variant, frame, p, config.section(params, "resources", "memory_gb"), seed,
-                               f"train_gp@{variant}")
+    X, y, index, est = planned(v, frame, seed, f"train_gp@{variant}")
     table = pd.read_parquet(config.RUNS)
     from pipeline.report import figures as plots
     from pipeline.study.artifacts import load_arx
@@ -162,15 +163,14 @@ def main(params, variant):
     from pipeline.gp.train import device_of, fit, hyperparameters
 
     try:
-        device_of(p)
+        device_of(v)
     except ValueError as e:
         raise PipelineError(f"params.yaml: gp.{variant}.device: {e}") from None
     arx = load_arx(config.section(params, "hv_model", "arx_source"))
     from pipeline.gp.health import verdict
 
     X_all, y_all = training_arrays(frame)       # every training row (X, y: the variant's, a subset for exact)
-    limits = health_limits(config.section(params, "gp", "health"), X_all)
-    res = fit(variant, X, y, p, seed=seed, progress=progress, health=limits, where=f"train_gp@{variant}")
+    res = fit(with_resolution(v, X_all), X, y, seed=seed, progress=progress, where=f"train_gp@{variant}")
     gp = to_portable(variant, res.model, res.likelihood, X)
     per_run, curves = evaluate(frame, table, gp, arx)
     test_inputs = frame[frame.split == "test"][["vh_prev", "vl_prev"]].to_numpy()

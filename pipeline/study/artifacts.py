@@ -91,3 +91,12 @@ def plant_gp_form(form):
         raise PipelineError(f"params.yaml: montecarlo.plant_gp.form = {form.get('form')!r}; "
                             f"use one of {', '.join(PLANT_GP_FORMS)}")
     return form
+
+
+def spacing_drivers():
+    """The drivers with a spacing model in ``models/spacing.json``, or ``None`` when none was identified."""
+    if not config.SPACING_JSON.exists():
+        return None
+    data = json.loads(config.SPACING_JSON.read_text())
+    return set(data["drivers"]) if data.get("fitted") else None
+

@@ -134,7 +134,7 @@ def discrepancy_gp(train, free_speed, s):
     from pipeline.gp.train import fit as train_gp
 
     X, d, _ = discrepancy_rows(train, free_speed, s.gp_subsample)
-    res = train_gp("sparse", X, d, s.gp, s.seed, health=s.gp_health, where="car_following")
+    res = train_gp(s.gp, X, d, s.seed, where="car_following")
     gp = to_portable("sparse", res.model, res.likelihood, X)
     Xa, da, pa = discrepancy_rows(train, free_speed)
     mean, var = gp.predict(Xa, include_noise=True)

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pipeline.gp.settings import GPVariant
 from pipeline.hv import carfollowing as cf
 from pipeline.hv.pairs import (
     AGGREGATES,
@@ -33,9 +34,8 @@ class CarFollowingSettings:
     maxiter: int
     popsize: int
     protocol_tolerance: float
-    gp: dict
+    gp: GPVariant
     gp_subsample: int
-    gp_health: dict
     band_samples: int
     band_level: float
     plant_tail: float
@@ -73,9 +73,8 @@ class CarFollowingSettings:
                    tf_bounds={k: tuple(map(float, v)) for k, v in config.section(params, "identify", "bounds").items()},
                    maxiter=int(s["optimiser"]["maxiter"]), popsize=int(s["optimiser"]["popsize"]),
                    protocol_tolerance=float(s["protocol_tolerance"]),
-                   gp=dict(config.section(params, "gp", "sparse")),
+                   gp=GPVariant.from_params(params, "sparse"),
                    gp_subsample=int(config.section(params, "gp_data", "subsample")),
-                   gp_health=dict(config.section(params, "gp", "health")),
                    band_samples=int(s["band"]["samples"]), band_level=float(s["band"]["level"]),
                    plant_tail=float(s["plants"]["tail"]), plant_tail_speed=float(s["plants"]["tail_speed"]),
                    driver_level=float(s["driver_intervals"]), workers=int(s["workers"]),

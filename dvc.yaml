@@ -175,6 +175,7 @@ stages:
       - pipeline/gp/health.py
       - pipeline/gp/marginal.py
       - pipeline/gp/models.py
+      - pipeline/gp/optimise.py
       - pipeline/gp/portable.py
       - pipeline/gp/residuals.py
       - pipeline/gp/settings.py
@@ -344,6 +345,7 @@ stages:
         - pipeline/gp/marginal.py
         - pipeline/gp/memory.py
         - pipeline/gp/models.py
+        - pipeline/gp/optimise.py
         - pipeline/gp/portable.py
         - pipeline/gp/residuals.py
         - pipeline/gp/settings.py
@@ -746,6 +748,7 @@ stages:
       - pipeline/gp/marginal.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
+      - pipeline/gp/optimise.py
       - pipeline/gp/portable.py
       - pipeline/gp/residuals.py
       - pipeline/gp/settings.py

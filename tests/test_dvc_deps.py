@@ -227,10 +227,10 @@ def test_no_test_module_imports_another_or_conftest():
 EDGE = ("pipeline/stages/", "pipeline/commands/", "pipeline/cli.py", "pipeline/common/config.py",
         "pipeline/devtools/", "pipeline/bench/repro.py")
 #: functions below the edge with an argument named ``params`` that is not the params file: MLflow's run params
-#: (tracking/runs.py) and the signature mlflow's pyfunc models must have
+#: (tracking/runs.py), the signature mlflow's pyfunc models must have, and torch's parameters (gp/optimise.py)
 NOT_THE_PARAMS_FILE = {("pipeline/tracking/runs.py", "log_run"), ("pipeline/tracking/runs.py", "_batch"),
                        ("pipeline/tracking/runs.py", "_log"), ("pipeline/tracking/pyfunc.py", "predict"),
-                       ("pipeline/gp/train.py", "__init__")}
+                       ("pipeline/gp/optimise.py", "__init__")}
 
 
 def params_reads(tree):

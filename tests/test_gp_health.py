@@ -172,7 +172,7 @@ def test_a_line_search_that_meets_a_nan_keeps_the_best_point_it_evaluated_and_is
     # (recomputed independently below), and with the health check that stopped fit is refitted within bounds
     from linear_operator.utils.errors import NanError
 
-    from pipeline.gp import train
+    from pipeline.gp import optimise as train   # the objective the training loop builds
 
     X, _ = trend()
     y = np.sin(X[:, 0]) + 0.3 * np.random.default_rng(1).normal(size=len(X))

@@ -12,7 +12,8 @@ from pipeline.gp.marginal import DenseExactMarginalLogLikelihood, ExactObjective
 from pipeline.gp.models import build, kernel_of
 from pipeline.gp.sgpr import SparseMarginalLogLikelihood, root_gram
 from pipeline.gp.settings import GPVariant
-from pipeline.gp.train import fit, hyperparameters, linear_algebra, objective
+from pipeline.gp.optimise import linear_algebra, objective
+from pipeline.gp.train import fit, hyperparameters
 
 PARAMS = yaml.safe_load((REPO / "params.yaml").read_text())
 
@@ -120,7 +121,7 @@ def test_training_reaches_gpytorchs_optimum(monkeypatch):
     X, y = problem()
     p = PARAMS["gp"]["exact"]
     new = hyperparameters(*_model(fit(GPVariant.of("exact", p), X, y, seed=0)))
-    monkeypatch.setattr("pipeline.gp.train.DenseExactMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
+    monkeypatch.setattr("pipeline.gp.optimise.DenseExactMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
     ref = hyperparameters(*_model(fit(GPVariant.of("exact", p), X, y, seed=0)))
     for key in ("outputscale", "noise", "mean_constant"):
         assert new[key] == pytest.approx(ref[key], rel=1e-5)

@@ -39,6 +39,7 @@ stages:
       - pipeline/gp/marginal.py
       - pipeline/gp/memory.py
       - pipeline/gp/models.py
+      - pipeline/gp/optimise.py
       - pipeline/gp/portable.py
       - pipeline/gp/residuals.py
       - pipeline/gp/settings.py

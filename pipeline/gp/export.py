@@ -11,7 +11,7 @@ import torch
 
 from pipeline.gp.models import kernel_of
 from pipeline.gp.portable import PortableGP
-from pipeline.gp.train import CHOLESKY_LIMIT
+from pipeline.gp.optimise import CHOLESKY_LIMIT
 
 
 def _common(model, likelihood, d):

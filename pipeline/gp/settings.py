@@ -62,7 +62,7 @@ class GPVariant:
     max_points : int or None
         The exact GP's stratified subset (``None``: every row).
     max_cholesky_size, cg_tolerance, max_preconditioner_size, num_trace_samples, lanczos_iterations
-        The exact GP's linear algebra (:func:`pipeline.gp.train.linear_algebra`).
+        The exact GP's linear algebra (:func:`pipeline.gp.optimise.linear_algebra`).
     health : HealthLimits or None
         ``gp.health``: a fit is checked for degeneracy and refitted (:func:`pipeline.gp.train.fit`);
         ``None``: not checked.

@@ -90,15 +90,15 @@ def _duration(seconds):
 def _time_step(v, X, y, seed, n, path=None):
     """Wall seconds of one optimiser step of ``variant`` on ``n`` rows spread over ``X`` (SVGP: one mini-batch).
 
-    The step is training's own (:func:`pipeline.gp.train.step` with the variant's objective and
-    optimiser); for L-BFGS one of its evaluations (:func:`pipeline.gp.train.evaluate`; a step makes
+    The step is training's own (:func:`pipeline.gp.optimise.step` with the variant's objective and
+    optimiser); for L-BFGS one of its evaluations (:func:`pipeline.gp.optimise.evaluate`; a step makes
     several, counted by ``LBFGS_EVALUATIONS``).  ``path`` ``cg`` times the conjugate-gradient path even at a size where
     the variant's ``max_cholesky_size`` would choose dense Cholesky.
     """
     import gpytorch
     import torch
 
-    from pipeline.gp import train
+    from pipeline.gp import optimise, train
     from pipeline.gp.models import build
 
     variant = v.name
@@ -112,14 +112,14 @@ def _time_step(v, X, y, seed, n, path=None):
     train.initialise(model, likelihood, y, v.init)   # the conditioning training starts from
     model.train()
     likelihood.train()
-    mll = train.objective(variant, model, likelihood, len(X))
+    mll = optimise.objective(variant, model, likelihood, len(X))
     lbfgs = variant != "svgp" and v.optimizer == "lbfgs"
-    opt = train.optimiser(variant, model, likelihood, v)
-    timed = train.evaluate if lbfgs else train.step   # L-BFGS: one of the evaluations its step makes
+    opt = optimise.optimiser(variant, model, likelihood, v)
+    timed = optimise.evaluate if lbfgs else optimise.step   # L-BFGS: one of the evaluations its step makes
     if variant == "exact":
-        settings = train.linear_algebra(replace(v, max_cholesky_size=0) if path == "cg" else v)
+        settings = optimise.linear_algebra(replace(v, max_cholesky_size=0) if path == "cg" else v)
     else:
-        settings = gpytorch.settings.max_cholesky_size(train.CHOLESKY_LIMIT)
+        settings = gpytorch.settings.max_cholesky_size(optimise.CHOLESKY_LIMIT)
     times = []
     with settings:
         for _ in range(5):   # the first step pays one-off set-up; the least of the others resists a busy machine

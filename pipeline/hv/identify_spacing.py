@@ -185,7 +185,12 @@ def fit_spacing(traces, dt, bounds, initial, gap_weight, form="lag", n_starts=4,
 
 
 def interval(samples, level=0.95):
-    """Percentile interval ``{name: [low, high]}`` of bootstrap samples."""
+    """Percentile interval ``{name: [low, high]}`` of bootstrap samples.
+
+    References
+    ----------
+    B. Efron, R. J. Tibshirani, *An Introduction to the Bootstrap*, Chapman & Hall, 1993, ch. 13.
+    """
     a = (1.0 - level) / 2.0
     return {n: [float(np.quantile([s[n] for s in samples], a)), float(np.quantile([s[n] for s in samples], 1 - a))]
             for n in NAMES}

@@ -60,7 +60,14 @@ class HumanTF:
         return control.tf([self.K * self.Tz, self.K], [self.Tw**2, 2.0 * self.gamma * self.Tw, 1.0])
 
     def pade_delay(self, order=2):
-        """Pade approximant of :math:`e^{-T_d s}` as a transfer function."""
+        """Pade approximant of :math:`e^{-T_d s}` as a transfer function (:func:`control.pade`).
+
+        References
+        ----------
+        G. A. Baker, P. Graves-Morris, *Pade Approximants*, 2nd ed., Cambridge University Press, 1996;
+        G. F. Franklin, J. D. Powell, A. Emami-Naeini, *Feedback Control of Dynamic Systems* (the Pade
+        approximation of a time delay).
+        """
         import control
 
         num, den = control.pade(self.Td, order)

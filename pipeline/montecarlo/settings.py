@@ -7,7 +7,7 @@ form, the memory budget) and carries the closed loop's settings
 :mod:`pipeline.montecarlo.outputs` take it instead of the params file.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
@@ -34,6 +34,72 @@ def speed_limit(raw):
         raise PipelineError(f"params.yaml: montecarlo.hv_speed_limit = {raw!r}; needs a speed in m/s > 0, "
                             "or null for none")
     return value
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Plants and controllers a comparison runs (``montecarlo.compare.prediction_start`` / ``speed_limit``)."""
+
+    plants: tuple
+    controllers: tuple
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """``montecarlo.sweep``: the p_def values, the rollouts per point, and where to sweep what
+    (``runs``: ``(scenario, plant, controllers)``)."""
+
+    p_def: tuple
+    rollouts: int
+    runs: tuple
+
+    @classmethod
+    def of(cls, sw):
+        try:
+            runs = tuple((r["scenario"], r["plant"], tuple(r["controllers"])) for r in sw["runs"])
+        except (KeyError, TypeError):
+            raise PipelineError("params.yaml: montecarlo.sweep.runs must be a list of {scenario, plant, controllers}") \
+                from None
+        return cls(p_def=tuple(sw["p_def"]), rollouts=sw["rollouts"], runs=runs)
+
+
+@dataclass(frozen=True)
+class Compare:
+    """``montecarlo.compare``: the like-for-like costs (``like_for_like``: profile, scenario, plant), the published
+    tightening's plant, the prediction start's and the speed limit's selections, and the other speed limit."""
+
+    rollouts: int
+    like_for_like: dict
+    tightening_plant: str
+    prediction_start: Selection
+    speed_limit: Selection
+    other_limit: object
+
+    @classmethod
+    def of(cls, c):
+        ps, sl = c["prediction_start"], c["speed_limit"]
+        return cls(rollouts=c["rollouts"], like_for_like=dict(c["like_for_like"]), tightening_plant=c["tightening"]["plant"],
+                   prediction_start=Selection(tuple(ps["plants"]), tuple(ps["controllers"])),
+                   speed_limit=Selection(tuple(sl["plants"]), tuple(sl["controllers"])), other_limit=sl["limit"])
+
+
+@dataclass(frozen=True)
+class Bench:
+    """``montecarlo.bench``: one configuration (scenario, plant, controller) timed with each of ``workers``
+    ``repeats`` times, and ``scale``'s larger configuration (a dict of the same keys and ``rollouts``)."""
+
+    rollouts: int
+    repeats: int
+    workers: tuple
+    scenario: str
+    plant: str
+    controller: str
+    scale: dict
+
+    @classmethod
+    def of(cls, b):
+        return cls(rollouts=b["rollouts"], repeats=b["repeats"], workers=tuple(b["workers"]), scenario=b["scenario"],
+                   plant=b["plant"], controller=b["controller"], scale=dict(b["scale"]))
 
 
 @dataclass(frozen=True)
@@ -66,6 +132,10 @@ class MonteCarlo:
     seed : int
     memory_gb : float or str
         ``resources.memory_gb`` (:meth:`budget`).
+    sweep, compare, bench : Sweep, Compare, Bench or None
+        ``montecarlo.sweep``, ``compare`` and ``bench`` (``None`` where the section has none).
+    section : dict
+        The section as read, for the records that store it (MLflow's run parameters).
     """
 
     closed_loop: ClosedLoop
@@ -86,6 +156,10 @@ class MonteCarlo:
     bootstrap_resamples: int
     seed: int
     memory_gb: object
+    sweep: Sweep = None
+    compare: Compare = None
+    bench: Bench = None
+    section: dict = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
     def from_params(cls, params):
@@ -109,7 +183,10 @@ class MonteCarlo:
                    calibration=bool(mc.get("calibration", False)), hv_speed_limit=speed_limit(need("hv_speed_limit")),
                    plant_gp=dict(plant_gp_form(need("plant_gp"))), confidence=float(need("confidence")),
                    bootstrap_resamples=int(need("bootstrap_resamples")), seed=int(config.section(params, "seed")),
-                   memory_gb=config.section(params, "resources", "memory_gb"))
+                   memory_gb=config.section(params, "resources", "memory_gb"),
+                   sweep=Sweep.of(mc["sweep"]) if "sweep" in mc else None,
+                   compare=Compare.of(mc["compare"]) if "compare" in mc else None,
+                   bench=Bench.of(mc["bench"]) if "bench" in mc else None, section=dict(mc))
 
     def plant(self, name):
         """The ``montecarlo.plants`` entry ``name``, checked."""

@@ -7,6 +7,14 @@ undercovers.  Other statistics of the rollouts (means, medians, the 5th
 percentile of the minimum gap) use the percentile bootstrap over rollouts
 (:func:`scipy.stats.bootstrap`, seeded), which treats each rollout as one
 independent draw, so per-step quantities are resampled by whole rollouts.
+
+References
+----------
+C. J. Clopper, E. S. Pearson, "The use of confidence or fiducial limits illustrated in the case of the
+binomial", Biometrika 26(4) (1934) 404-413.
+
+B. Efron, R. J. Tibshirani, *An Introduction to the Bootstrap*, Chapman & Hall, 1993, ch. 13 (the percentile
+interval).
 """
 
 import numpy as np

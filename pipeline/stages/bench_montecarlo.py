@@ -33,32 +33,31 @@ def _timed(steps, tasks, workers, backend, desc):
 
 
 def main(params):
-    mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
-    steps = settings.closed_loop.steps
-    b = mc["bench"]
-    out = {"scenario": b["scenario"], "plant": b["plant"], "controller": b["controller"], "rollouts": b["rollouts"],
-           "repeats": b["repeats"], "chunk": mc["chunk"], "cpu_count": os.cpu_count(),
-           "python": platform.python_version(), "backend": mc["backend"], "workers": {}, "controllers": {}}
-    tasks = make_tasks(settings, b["scenario"], b["plant"], b["controller"], b["rollouts"])
+    steps, backend = settings.closed_loop.steps, settings.backend
+    b = settings.bench
+    out = {"scenario": b.scenario, "plant": b.plant, "controller": b.controller, "rollouts": b.rollouts,
+           "repeats": b.repeats, "chunk": settings.chunk, "cpu_count": os.cpu_count(),
+           "python": platform.python_version(), "backend": backend, "workers": {}, "controllers": {}}
+    tasks = make_tasks(settings, b.scenario, b.plant, b.controller, b.rollouts)
     min_gaps = []
-    for w in b["workers"]:
-        _timed(steps, tasks, w, mc["backend"], f"bench warm-up {w} worker(s)")
+    for w in b.workers:
+        _timed(steps, tasks, w, backend, f"bench warm-up {w} worker(s)")
         rates = []
-        for _ in range(b["repeats"]):
-            frame, seconds, _ = _timed(steps, tasks, w, mc["backend"], f"bench {w} worker(s)")
+        for _ in range(b.repeats):
+            frame, seconds, _ = _timed(steps, tasks, w, backend, f"bench {w} worker(s)")
             rates.append(len(frame) / seconds)
             min_gaps.append(frame.min_gap.to_numpy())
         out["workers"][str(w)] = {"rollouts_per_second_median": float(np.median(rates)), "all": rates}
     out["identical_results"] = all(np.array_equal(g, min_gaps[0]) for g in min_gaps)
-    ws = [str(w) for w in b["workers"]]
+    ws = [str(w) for w in b.workers]
     if len(ws) > 1:
         out["speedup"] = out["workers"][ws[-1]]["rollouts_per_second_median"] / out["workers"][ws[0]]["rollouts_per_second_median"]
-    for controller in mc["controllers"]:
-        ctasks = make_tasks(settings, b["scenario"], b["plant"], controller, b["rollouts"])
-        _timed(steps, ctasks[:1], 1, mc["backend"], f"bench warm-up {controller}")
-        rates = [len(f) / s for f, s, _ in (_timed(steps, ctasks, 1, mc["backend"], f"bench {controller}")
-                                            for _ in range(b["repeats"]))]
+    for controller in settings.controllers:
+        ctasks = make_tasks(settings, b.scenario, b.plant, controller, b.rollouts)
+        _timed(steps, ctasks[:1], 1, backend, f"bench warm-up {controller}")
+        rates = [len(f) / s for f, s, _ in (_timed(steps, ctasks, 1, backend, f"bench {controller}")
+                                            for _ in range(b.repeats))]
         out["controllers"][controller] = {"rollouts_per_second_median_1_worker": float(np.median(rates)), "all": rates}
     write_json(config.BENCH_MONTECARLO, out)
     print("bench-montecarlo: " + ", ".join(f"{w} worker(s) {v['rollouts_per_second_median']:.1f} rollouts/s"

@@ -19,18 +19,17 @@ from pipeline.montecarlo.tasks import make_tasks
 
 def main(params, rollouts=None):
     """One configuration of many rollouts, streamed: wall time and peak memory (``bench.scale``)."""
-    mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
-    sc = mc["bench"]["scale"]
+    sc = settings.bench.scale
     n = int(rollouts or sc["rollouts"])
     tasks = make_tasks(settings, sc["scenario"], sc["plant"], sc["controller"], n)
     with tempfile.TemporaryDirectory() as tmp:
         rows = Path(tmp) / "rows.parquet"
-        c = run_collect(tasks, rows, settings.closed_loop.steps, mc["workers"], mc["backend"], desc=f"{n} rollouts")
+        c = run_collect(tasks, rows, settings.closed_loop.steps, settings.workers, settings.backend, desc=f"{n} rollouts")
         parquet_bytes = rows.stat().st_size
     frame, seconds, memory = c.frame, c.seconds, c.memory
     out = {"scenario": sc["scenario"], "plant": sc["plant"], "controller": sc["controller"], "rollouts": int(len(frame)),
-           "workers": mc["workers"], "chunk": mc["chunk"], "wall_seconds": seconds,
+           "workers": settings.workers, "chunk": settings.chunk, "wall_seconds": seconds,
            "rollouts_per_second": len(frame) / seconds, "peak_rss_main_mb": memory["main_maxrss_kb"] / 1024,
            "peak_rss_workers_mb": [k / 1024 for k in memory["worker_maxrss_kb"]], "rows_parquet_bytes": parquet_bytes,
            "min_gap_p5": float(np.percentile(frame.min_gap, 5)), "collision_rate": float(frame.collision.mean())}

@@ -50,10 +50,10 @@ log = logging.getLogger(__name__)
 
 def main(params):
     started = time.time()
-    mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
+    mc = settings.section   # as written, for the records (MLflow's run parameters, the metrics' raw values)
     cl = settings.closed_loop
-    tasks = [t for scenario in mc["scenarios"] for plant in settings.plants for controller in mc["controllers"]
+    tasks = [t for scenario in settings.scenarios for plant in settings.plants for controller in settings.controllers
              for t in make_tasks(settings, scenario, plant, controller, settings.rollouts,
                                  calibrate=settings.calibration)]
     for plant, datasets in settings.skipped_plants.items():
@@ -65,21 +65,21 @@ def main(params):
                         "are marked in the metrics and the report", plant, len(h["degenerate"]),
                         ", ".join(h["degenerate"][:3]) + (" ..." if len(h["degenerate"]) > 3 else ""))
     rows_path = config.MONTECARLO / "rollouts.parquet"
-    p_def = cl.base["p_def"]
+    p_def = cl.base.p_def
     with Staged() as out:
         c = run_collect(tasks, out.path(rows_path), cl.steps, settings.workers, settings.backend,
                         scheduler=settings.scheduler, budget=settings.budget())
         frame, pct, n = c.frame, c.percentiles, len(c.frame)
-        v_max = cl.base["v_max"]
+        v_max = cl.base.v_max
         metrics = {"results": summaries(frame, settings), "gap_prediction": paired(frame, settings),
                    "rollouts_total": n, "wall_seconds": c.seconds,
-                   "rollouts_per_second": n / c.seconds, "workers": mc["workers"], "backend": mc["backend"],
-                   "chunk": mc["chunk"], "memory": c.memory, "plant_gp": plant_gp_accuracy(settings.plant_gp),
+                   "rollouts_per_second": n / c.seconds, "workers": settings.workers, "backend": settings.backend,
+                   "chunk": settings.chunk, "memory": c.memory, "plant_gp": plant_gp_accuracy(settings.plant_gp),
                    "correlation": {p: plant_correlation(d) for p, d in settings.plants.items()},
                    "plant_health": health, "plants_left_out": settings.skipped_plants,
                    "hv_speed_limit": mc["hv_speed_limit"], "v_max": v_max,
-                   "delta": cl.base["delta"], "p_def": p_def,
-                   "solver": cl.base["solver"], "controllers": list(mc["controllers"]),
+                   "delta": cl.base.delta, "p_def": p_def,
+                   "solver": cl.base.solver, "controllers": list(settings.controllers),
                    "calibration": {"band": float(norm.ppf(p_def)), "per": calibration_table(c.calibration)},
                    "ci_method": "proportions: Clopper-Pearson; others: percentile bootstrap over rollouts"}
         fig_dir = config.FIGURES / "montecarlo"
@@ -89,17 +89,17 @@ def main(params):
         with open(out.path(config.MONTECARLO / "gap_percentiles.npz"), "wb") as f:
             np.savez_compressed(f, percentiles=np.array(PERCENTILES),
                                 **{"/".join(map(str, k)): v for k, v in sorted(pct.items())})
-        for scenario in mc["scenarios"]:
+        for scenario in settings.scenarios:
             sub = frame[frame.scenario == scenario]
             path = fig_dir / f"min_gap_{scenario}.png"
-            plots.save(plots.min_gap_histograms(sub, settings.plants, mc["controllers"], delta,
+            plots.save(plots.min_gap_histograms(sub, settings.plants, settings.controllers, delta,
                                                 title=f"{scenario}: minimum HV-AV gap after the first "
                                                       f"{cl.exclude_start} s"),
                        out.path(path))
             figures.append(path)
             for plant in settings.plants:
                 fans = {name: (pct[(scenario, plant, name, p_def)], metrics["results"][scenario][plant][name]["rollouts"])
-                        for name in mc["controllers"]}
+                        for name in settings.controllers}
                 path = fig_dir / f"gap_fan_{scenario}_{plant}.png"
                 plots.save(plots.gap_fan(t, fans, delta, title=f"{scenario}, plant {plant}: HV-AV gap"), out.path(path))
                 figures.append(path)
@@ -117,7 +117,7 @@ def main(params):
                      artifacts=[config.MONTECARLO_METRICS, *figures], tags={"stage": "montecarlo"},
                      source=SOURCE, entry_point="montecarlo", start_time=started,
                      children=children(metrics["results"], "montecarlo",
-                                       {"rollouts_per_configuration": mc["rollouts"]}),
+                                       {"rollouts_per_configuration": settings.rollouts}),
                      view=mc_view("configurations", "Monte Carlo: scenario x plant x controller, grouped by plant",
                                   "tags.stage = 'montecarlo' and tags.configuration = 'true'", "plant"))
     return metrics

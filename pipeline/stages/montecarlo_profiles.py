@@ -24,23 +24,22 @@ def main(params):
     listed controllers and plants with another HV speed limit (``limit``, null: none) beside
     ``montecarlo.hv_speed_limit`` (today's run): what bounding the simulated human changes.
     """
-    mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
-    cmp_ = mc["compare"]
+    cmp_, scenarios = settings.compare, settings.scenarios
     base = json.loads(config.MONTECARLO_METRICS.read_text())
-    n = cmp_["rollouts"]
-    lf, tg, ps = cmp_["like_for_like"], cmp_["tightening"], cmp_["prediction_start"]
+    n = cmp_.rollouts
+    lf, tg, ps = cmp_.like_for_like, cmp_.tightening_plant, cmp_.prediction_start
     tasks = [t for c in ("nominal", "gp") for t in make_tasks(settings, lf["scenario"], lf["plant"], c, n,
                                                               profile=lf["profile"], label=f"{c}@{lf['profile']}")]
-    tasks += [t for scenario in mc["scenarios"]
-              for t in make_tasks(settings, scenario, tg["plant"], "gp", n, label="gp@std", tightening="std")]
-    tasks += [t for scenario in mc["scenarios"] for plant in ps["plants"] for c in ps["controllers"]
+    tasks += [t for scenario in scenarios
+              for t in make_tasks(settings, scenario, tg, "gp", n, label="gp@std", tightening="std")]
+    tasks += [t for scenario in scenarios for plant in ps.plants for c in ps.controllers
               for t in make_tasks(settings, scenario, plant, c, n, label=f"{c}@measured", calibrate=True,
                                   prediction_start="measured")]
-    sl = cmp_["speed_limit"]
-    other = "unbounded" if sl["limit"] is None else f"limit={sl['limit']:g}"
-    tasks += [t for scenario in mc["scenarios"] for plant in sl["plants"] for c in sl["controllers"]
-              for t in make_tasks(settings, scenario, plant, c, n, label=f"{c}@{other}", hv_speed_limit=sl["limit"])]
+    sl, limit = cmp_.speed_limit, cmp_.other_limit
+    other = "unbounded" if limit is None else f"limit={limit:g}"
+    tasks += [t for scenario in scenarios for plant in sl.plants for c in sl.controllers
+              for t in make_tasks(settings, scenario, plant, c, n, label=f"{c}@{other}", hv_speed_limit=limit)]
     with Staged() as out:
         c = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), settings.closed_loop.steps, settings.workers,
                         settings.backend, desc="profiles", scheduler=settings.scheduler)
@@ -57,20 +56,20 @@ def main(params):
         start = {s: {p: {k: {"arx": base["results"][s][p][k], "measured": res[s][p][f"{k}@measured"],
                              "calibration_arx": base["calibration"]["per"].get(s, {}).get(p, {}).get(k),
                              "calibration_measured": cal.get(s, {}).get(p, {}).get(f"{k}@measured")}
-                         for k in ps["controllers"]} for p in ps["plants"]} for s in mc["scenarios"]}
+                         for k in ps.controllers} for p in ps.plants} for s in scenarios}
         metrics = {"rollouts": n, "wall_seconds": c.seconds, "memory": c.memory,
                    "like_for_like": {"scenario": lf["scenario"], "plant": lf["plant"], "profile": lf["profile"],
                                      "today": today, "shared_cost": shared,
                                      "gp_vs_nominal_today": verdict(today), "gp_vs_nominal_shared_cost": verdict(shared)},
-                   "tightening": {"plant": tg["plant"], "p_def": settings.closed_loop.base["p_def"],
-                                  "scenarios": {s: {"variance": base["results"][s][tg["plant"]]["gp"],
-                                                    "std": res[s][tg["plant"]]["gp@std"]} for s in mc["scenarios"]}},
-                   "prediction_start": {"plants": ps["plants"], "controllers": ps["controllers"], "results": start},
-                   "speed_limit": {"plants": sl["plants"], "controllers": sl["controllers"],
-                                   "limit": mc["hv_speed_limit"], "other": sl["limit"],
+                   "tightening": {"plant": tg, "p_def": settings.closed_loop.base.p_def,
+                                  "scenarios": {s: {"variance": base["results"][s][tg]["gp"],
+                                                    "std": res[s][tg]["gp@std"]} for s in scenarios}},
+                   "prediction_start": {"plants": list(ps.plants), "controllers": list(ps.controllers), "results": start},
+                   "speed_limit": {"plants": list(sl.plants), "controllers": list(sl.controllers),
+                                   "limit": settings.section["hv_speed_limit"], "other": limit,
                                    "results": {s: {p: {k: {"limit": base["results"][s][p][k],
                                                            "other": res[s][p][f"{k}@{other}"]}
-                                                       for k in sl["controllers"]} for p in sl["plants"]}
-                                               for s in mc["scenarios"]}}}
+                                                       for k in sl.controllers} for p in sl.plants}
+                                               for s in scenarios}}}
         out.json(config.MONTECARLO_PROFILES_METRICS, metrics)
     return metrics

@@ -27,21 +27,22 @@ SOURCE = "pipeline/stages/montecarlo_sweep.py"
 
 def main(params):
     started = time.time()
-    mc = config.section(params, "montecarlo")
     settings = MonteCarlo.from_params(params)
-    sw = mc["sweep"]
-    swept = sweep_runs(sw)
+    sw = settings.sweep
+    if sw is None:
+        raise PipelineError("params.yaml: montecarlo has no sweep section")
+    swept = sw.runs
     main_metrics = json.loads(config.MONTECARLO_METRICS.read_text())["results"]
     others = {}
     for scenario, plant, _ in swept:
         try:
             others[scenario, plant] = {c: main_metrics[scenario][plant][c] for c in ("nominal", "csm")
-                                       if c in mc["controllers"]}
+                                       if c in settings.controllers}
         except KeyError:
             raise PipelineError(f"{config.MONTECARLO_METRICS}: no {scenario}/{plant} results; montecarlo.sweep.runs "
                                 "must name scenarios and plants of montecarlo.scenarios / montecarlo.plants") from None
-    tasks = [t for scenario, plant, names in swept for name in names for p_def in sw["p_def"]
-             for t in make_tasks(settings, scenario, plant, name, sw["rollouts"], p_def)]
+    tasks = [t for scenario, plant, names in swept for name in names for p_def in sw.p_def
+             for t in make_tasks(settings, scenario, plant, name, sw.rollouts, p_def)]
     fig_dir = config.FIGURES / "montecarlo_sweep"
     paths = {(scenario, plant): fig_dir / f"tradeoff_{scenario}_{plant}.png" for scenario, plant, _ in swept}
     with Staged() as out:
@@ -56,13 +57,13 @@ def main(params):
             runs.append({"scenario": scenario, "plant": plant, "curves": curves, "others": others[scenario, plant]})
             plots.save(plots.tradeoff(curves, others[scenario, plant], title=f"{scenario}, plant {plant}: p_def sweep"),
                        out.path(paths[scenario, plant]))
-        metrics = {"rollouts": sw["rollouts"], "p_def": list(sw["p_def"]), "runs": runs, "wall_seconds": c.seconds,
+        metrics = {"rollouts": sw.rollouts, "p_def": list(sw.p_def), "runs": runs, "wall_seconds": c.seconds,
                    "rollouts_per_second": len(c.frame) / c.seconds, "memory": c.memory}
         out.json(config.MONTECARLO_SWEEP_METRICS, metrics)
     kids = [child for r in runs for name, by_p in r["curves"].items() for p_def, m in by_p.items()
             for child in children({r["scenario"]: {r["plant"]: {f"{name}@p_def={p_def}": m}}}, "montecarlo_sweep")]
     mlruns.log_run(experiment=EXPERIMENT, run_name="montecarlo-sweep",
-                     params={"sweep": sw, "dataset": config.section(params, "data", "dataset")},
+                     params={"sweep": settings.section["sweep"], "dataset": config.section(params, "data", "dataset")},
                      metrics={"rollouts_total": len(c.frame), "rollouts_per_second": metrics["rollouts_per_second"],
                               "wall_seconds": c.seconds},
                      artifacts=[config.MONTECARLO_SWEEP_METRICS, *paths.values()], tags={"stage": "montecarlo_sweep"},
@@ -71,11 +72,3 @@ def main(params):
                                   "tags.stage = 'montecarlo_sweep' and tags.configuration = 'true'", "plant"))
     return metrics
 
-
-def sweep_runs(sw):
-    """``[(scenario, plant, [controllers])]`` of ``montecarlo.sweep.runs``: where to sweep and what."""
-    try:
-        return [(r["scenario"], r["plant"], list(r["controllers"])) for r in sw["runs"]]
-    except (KeyError, TypeError):
-        raise PipelineError("params.yaml: montecarlo.sweep.runs must be a list of {scenario, plant, controllers}") \
-            from None

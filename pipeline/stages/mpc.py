@@ -53,18 +53,16 @@ def trajectory_frame(rec, noise):
 def main(params, scenario, controller):
     cl = ClosedLoop.from_params(params)
     rec, m, pgp = simulate(cl, scenario, controller)
-    p = config.section(params, "mpc")
     m.update({"scenario": scenario, "controller": controller, "segments": cl.segments(scenario),
               "plant_gp": resolve_gp(cl.plant_gp, "mpc.plant_gp"),
               "controller_gp": resolve_gp(cl.controller_gp) if controller == "gp" else None,
-              "variance": p["variance"] if controller == "gp" else None, "solver": p["solver"]["name"],
-              "profile": p.get("profile", "printed"),
-              "hv_model": config.section(params, "hv_model", "arx_source")})
+              "variance": cl.base.variance if controller == "gp" else None, "solver": cl.base.solver,
+              "profile": cl.profile, "hv_model": cl.arx_source})
     traj = trajectory_frame(rec, pgp.noise)
     name = f"{scenario}_{controller}"
     with Staged() as out:
         out.json(config.MPC_RUNS / f"{name}.json", m)
         traj.to_csv(out.path(config.MPC_RUNS / f"{name}.csv"), index=False, float_format="%.6g")
-        plots.save(plots.platoon(traj, title=f"{scenario}: {controller} MPC", delta=p["delta"]),
+        plots.save(plots.platoon(traj, title=f"{scenario}: {controller} MPC", delta=cl.base.delta),
                    out.path(config.FIGURES / "mpc" / f"{name}.png"))
     return m

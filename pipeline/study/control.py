@@ -11,7 +11,7 @@ reference and start.  The Monte-Carlo settings built on it are
 """
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
@@ -28,8 +28,8 @@ class ClosedLoop:
 
     Attributes
     ----------
-    base : Mapping
-        :class:`Settings` keyword arguments of the section (paper Sec. 4.1), before a profile or a variant.
+    base : Settings
+        The section's controller settings (paper Sec. 4.1), before a profile or a variant.
     profile : str
         ``mpc.profile``: the conventions used where a caller names none.
     profiles, variants, scenarios : Mapping
@@ -44,7 +44,7 @@ class ClosedLoop:
         ``hv_model.arx_source``: which ARX (eq. 3) the controllers and the plant use.
     """
 
-    base: object
+    base: Settings
     profile: str
     profiles: object
     variants: object
@@ -68,6 +68,10 @@ class ClosedLoop:
                     variance=need("variance"), solver=solver["name"], max_iter=solver["max_iter"],
                     sqp_max_iter=solver["sqp_max_iter"], qpsol=solver["qpsol"], tol=solver["tol"],
                     qp_max_iter=solver["qp_max_iter"], qp_tol=solver["qp_tol"])
+        try:
+            base = Settings(**base)
+        except (TypeError, ValueError) as exc:
+            raise PipelineError(f"params.yaml: mpc: {exc}") from None
         # copies: the settings never share the caller's dicts
         return cls(base=base, profile=p.get("profile", "printed"), profiles=dict(p.get("profiles") or {}),
                    variants=dict(p.get("variants") or {}), scenarios=dict(need("scenarios")),
@@ -79,12 +83,12 @@ class ClosedLoop:
     @property
     def T(self):
         """The sample time (s)."""
-        return self.base["T"]
+        return self.base.T
 
     @property
     def n_av(self):
         """The number of AVs ahead of the HV (``mpc.n_av``)."""
-        return self.base["n_av"]
+        return self.base.n_av
 
     @property
     def steps(self):
@@ -113,7 +117,7 @@ class ClosedLoop:
     def settings(self, kind=None, profile=None, **overrides):
         """:class:`Settings` of controller ``kind``: the section, then the profile's ``controllers.all`` and
         ``controllers.<kind>`` entries, then ``overrides``."""
-        kw = dict(self.base)
+        kw = {}
         name, prof = self.profile_of(profile)
         ctrl = prof.get("controllers", {}) or {}
         kw.update(ctrl.get("all", {}) or {})
@@ -121,7 +125,7 @@ class ClosedLoop:
             kw.update(ctrl.get(kind, {}) or {})
         kw.update(overrides)
         try:
-            return Settings(**kw)
+            return replace(self.base, **kw)
         except (TypeError, ValueError) as exc:
             raise PipelineError(f"params.yaml: mpc (profile {name}): {exc}") from None
 

@@ -180,7 +180,7 @@ def test_sparse_training_follows_gpytorchs():
     p = dict(PARAMS["gp"]["sparse"], iterations=40, num_inducing=20)
     new = hyperparameters(*_model(fit(GPVariant.of("sparse", p), X, y, seed=0)))
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("pipeline.gp.train.SparseMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
+        mp.setattr("pipeline.gp.optimise.SparseMarginalLogLikelihood", gpytorch.mlls.ExactMarginalLogLikelihood)
         ref = hyperparameters(*_model(fit(GPVariant.of("sparse", p), X, y, seed=0)))
     for key in ("outputscale", "noise", "mean_constant"):
         assert new[key] == pytest.approx(ref[key], rel=1e-6)

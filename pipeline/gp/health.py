@@ -26,8 +26,6 @@ sets (``limits``, params ``gp.health``):
 Examples
 --------
 >>> import numpy as np
-
-from pipeline.gp.settings import HealthLimits
 >>> X = np.c_[np.linspace(0, 10, 50), np.linspace(0, 10, 50)]
 >>> y = np.sin(X[:, 0])
 >>> check({"outputscale": 500.0, "lengthscale": [2.0], "noise": 0.1}, X, y).flags

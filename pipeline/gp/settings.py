@@ -11,6 +11,9 @@ from dataclasses import dataclass, field, fields, replace
 from pipeline.common.errors import PipelineError
 from pipeline.gp.variants import VARIANTS
 
+#: fields of :class:`GPVariant` that a ``gp.<variant>`` section does not set
+NOT_IN_A_SECTION = ("name", "health", "memory_gb", "section")
+
 
 @dataclass(frozen=True)
 class HealthLimits:
@@ -111,7 +114,10 @@ class GPVariant:
         """From a variant's section (a dict as in params.yaml; unknown keys refused), with ``health`` a
         ``gp.health`` section or :class:`HealthLimits` (``None``: fits not checked)."""
         section = dict(section or {})
-        own = {k: v for k, v in section.items() if k not in ("health", "memory_gb", "section", "name")}
+        own = {k: v for k, v in section.items() if k not in NOT_IN_A_SECTION}
+        if len(own) < len(section):   # the record's own fields, not keys of gp.<variant>
+            raise PipelineError(f"params.yaml: gp.{variant}: unknown key(s) "
+                                f"{', '.join(sorted(set(section) - set(own)))}")
         out = _build(cls, {**own, "name": variant}, f"gp.{variant}")
         if health is not None and not isinstance(health, HealthLimits):
             health = HealthLimits.of(health)

@@ -60,7 +60,10 @@ class Sweep:
         except (KeyError, TypeError):
             raise PipelineError("params.yaml: montecarlo.sweep.runs must be a list of {scenario, plant, controllers}") \
                 from None
-        return cls(p_def=tuple(sw["p_def"]), rollouts=sw["rollouts"], runs=runs)
+        try:
+            return cls(p_def=tuple(sw["p_def"]), rollouts=sw["rollouts"], runs=runs)
+        except (KeyError, TypeError) as e:
+            raise PipelineError(f"params.yaml: montecarlo.sweep: missing or malformed {e}") from None
 
 
 @dataclass(frozen=True)
@@ -77,10 +80,14 @@ class Compare:
 
     @classmethod
     def of(cls, c):
-        ps, sl = c["prediction_start"], c["speed_limit"]
-        return cls(rollouts=c["rollouts"], like_for_like=dict(c["like_for_like"]), tightening_plant=c["tightening"]["plant"],
-                   prediction_start=Selection(tuple(ps["plants"]), tuple(ps["controllers"])),
-                   speed_limit=Selection(tuple(sl["plants"]), tuple(sl["controllers"])), other_limit=sl["limit"])
+        try:
+            ps, sl = c["prediction_start"], c["speed_limit"]
+            return cls(rollouts=c["rollouts"], like_for_like=dict(c["like_for_like"]),
+                       tightening_plant=c["tightening"]["plant"],
+                       prediction_start=Selection(tuple(ps["plants"]), tuple(ps["controllers"])),
+                       speed_limit=Selection(tuple(sl["plants"]), tuple(sl["controllers"])), other_limit=sl["limit"])
+        except (KeyError, TypeError) as e:
+            raise PipelineError(f"params.yaml: montecarlo.compare: missing or malformed {e}") from None
 
 
 @dataclass(frozen=True)
@@ -98,8 +105,11 @@ class Bench:
 
     @classmethod
     def of(cls, b):
-        return cls(rollouts=b["rollouts"], repeats=b["repeats"], workers=tuple(b["workers"]), scenario=b["scenario"],
-                   plant=b["plant"], controller=b["controller"], scale=dict(b["scale"]))
+        try:
+            return cls(rollouts=b["rollouts"], repeats=b["repeats"], workers=tuple(b["workers"]), scenario=b["scenario"],
+                       plant=b["plant"], controller=b["controller"], scale=dict(b["scale"]))
+        except (KeyError, TypeError) as e:
+            raise PipelineError(f"params.yaml: montecarlo.bench: missing or malformed {e}") from None
 
 
 @dataclass(frozen=True)
@@ -132,10 +142,10 @@ class MonteCarlo:
     seed : int
     memory_gb : float or str
         ``resources.memory_gb`` (:meth:`budget`).
-    sweep, compare, bench : Sweep, Compare, Bench or None
-        ``montecarlo.sweep``, ``compare`` and ``bench`` (``None`` where the section has none).
     section : dict
-        The section as read, for the records that store it (MLflow's run parameters).
+        The section as read, for the records that store it (MLflow's run parameters); :attr:`sweep`,
+        :attr:`compare` and :attr:`bench` read their parts of it when a stage asks for them, so a stage reads
+        only the keys its dvc.yaml entry declares.
     """
 
     closed_loop: ClosedLoop
@@ -156,10 +166,27 @@ class MonteCarlo:
     bootstrap_resamples: int
     seed: int
     memory_gb: object
-    sweep: Sweep = None
-    compare: Compare = None
-    bench: Bench = None
     section: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def _part(self, key):
+        if key not in self.section:
+            raise PipelineError(f"params.yaml: montecarlo has no {key} section")
+        return self.section[key]
+
+    @property
+    def sweep(self):
+        """``montecarlo.sweep`` (:class:`Sweep`)."""
+        return Sweep.of(self._part("sweep"))
+
+    @property
+    def compare(self):
+        """``montecarlo.compare`` (:class:`Compare`)."""
+        return Compare.of(self._part("compare"))
+
+    @property
+    def bench(self):
+        """``montecarlo.bench`` (:class:`Bench`)."""
+        return Bench.of(self._part("bench"))
 
     @classmethod
     def from_params(cls, params):
@@ -183,10 +210,7 @@ class MonteCarlo:
                    calibration=bool(mc.get("calibration", False)), hv_speed_limit=speed_limit(need("hv_speed_limit")),
                    plant_gp=dict(plant_gp_form(need("plant_gp"))), confidence=float(need("confidence")),
                    bootstrap_resamples=int(need("bootstrap_resamples")), seed=int(config.section(params, "seed")),
-                   memory_gb=config.section(params, "resources", "memory_gb"),
-                   sweep=Sweep.of(mc["sweep"]) if "sweep" in mc else None,
-                   compare=Compare.of(mc["compare"]) if "compare" in mc else None,
-                   bench=Bench.of(mc["bench"]) if "bench" in mc else None, section=dict(mc))
+                   memory_gb=config.section(params, "resources", "memory_gb"), section=dict(mc))
 
     def plant(self, name):
         """The ``montecarlo.plants`` entry ``name``, checked."""

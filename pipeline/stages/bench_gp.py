@@ -130,7 +130,9 @@ def holdout(frame, table, gp, arx):
 
 
 def main(params):
-    v = replace(GPVariant.from_params(params, "exact"), health=None)   # timed as trained, without the health check
+    # timed as trained, without the health check (gp.health is not read)
+    v = GPVariant.of("exact", config.section(params, "gp", "exact"),
+                     memory_gb=config.section(params, "resources", "memory_gb"))
     seed = params["seed"]
     frame = pd.read_parquet(config.DISCREPANCY)
     table = pd.read_parquet(config.RUNS)

@@ -29,8 +29,6 @@ def main(params):
     started = time.time()
     settings = MonteCarlo.from_params(params)
     sw = settings.sweep
-    if sw is None:
-        raise PipelineError("params.yaml: montecarlo has no sweep section")
     swept = sw.runs
     main_metrics = json.loads(config.MONTECARLO_METRICS.read_text())["results"]
     others = {}

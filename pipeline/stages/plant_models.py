@@ -20,6 +20,7 @@ from pipeline.common.peak import settle, trim
 from pipeline.common.pool import map_unordered
 from pipeline.common.progress import progress
 from pipeline.gp.residuals import ar1, standardised_residuals
+from pipeline.gp.settings import GPVariant
 from pipeline.montecarlo.settings import population_drivers
 from pipeline.study.artifacts import PLANTS, arx_entry, load_gp, spacing_drivers
 from pipeline.study.gp_training import check_parallel, discrepancies, planned, train_job
@@ -50,7 +51,7 @@ def main(params):
                      every_step=True) if plan.kfold else None
     # the own plant's GP is models/gp/<plant_gp>, trained once by train_gp: its residual fit (the longest of the
     # two on many drivers) and its table run on the pool beside the models trained here
-    own_gp = s.variants[s.plant_gp]
+    own_gp = GPVariant(name=s.plant_gp)   # models/gp/<plant_gp> as train_gp made it: loaded, not trained here
     own = [Job("own", None, s.arx_source, own_gp, False, training=training, task="own_residuals")]
     if training.form["form"] == "grid":
         own.append(Job("own", None, s.arx_source, own_gp, False, training=training, task="own_grid"))

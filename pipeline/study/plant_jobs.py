@@ -153,7 +153,7 @@ class PlantModels:
                    controller_gp=resolve_gp(config.section(params, "mpc", "controller_gp"), "mpc.controller_gp"),
                    arx_source=config.section(params, "hv_model", "arx_source"),
                    memory_gb=config.section(params, "resources", "memory_gb"),
-                   variants={v: GPVariant.from_params(params, v) for v in {*names.values(), plant_gp}},
+                   variants={v: GPVariant.from_params(params, v) for v in set(names.values())},
                    training=Training.from_params(params))
 
 

@@ -39,6 +39,7 @@ def test_csv_in_ft_per_s_reaches_identification(repo, tmp_path):
     assert bob.v_leader.max() == pytest.approx(15.0, abs=1e-6)  # ft/s converted to m/s
 
 
+@pytest.mark.slow
 def test_30hz_example_is_resampled(repo):
     proc = cli(repo, "add-dataset", "examples/driver_30hz.csv", "--driver", "SD", "--scenario", "2", "--split", "test",
                "--units", "km/h", "--columns", "time=t_s,v_leader=lead_kmh,v_follower=own_kmh")

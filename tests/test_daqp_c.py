@@ -82,7 +82,8 @@ def both_paths(kind, extra, rollouts, duration, wrap=lambda plant: plant):
     return recs
 
 
-@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("csm", {}), ("gp", {}), ("gp", GP_AR1), ("gp", FALLBACKS)],
+@pytest.mark.parametrize("kind, extra", [("nominal", {}), ("csm", {}), ("gp", {}), ("gp", GP_AR1),
+                                         pytest.param("gp", FALLBACKS, marks=pytest.mark.slow)],
                          ids=["nominal", "csm", "gp", "gp_ar1", "gp_fallbacks"])
 def test_compiled_closed_loops_equal_the_daqp_model_path(kind, extra):
     """A lockstep batch of closed loops (the Monte Carlo's case) with the compiled QPs equals the daqp.Model path

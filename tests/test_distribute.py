@@ -194,6 +194,7 @@ def _grow_and_report(n):
     return os.getpid()
 
 
+@pytest.mark.slow
 def test_a_worker_that_keeps_its_cache_is_not_restarted():
     # loky restarts a worker that grew by 300 MB after its first task (a leak guard) and, with it, drops
     # the worker's cache (a worker's second task grows it by 320 MB: without keep_workers a third worker

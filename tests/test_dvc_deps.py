@@ -11,6 +11,7 @@ with it.  A dependency listed as a directory covers every file below it.
 """
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -64,7 +65,17 @@ def imported_modules(path, dynamic=False):
     return out
 
 
+@functools.lru_cache(maxsize=None)
+def closure_of(module_names):
+    return frozenset(_closure(module_names))
+
+
 def closure(module_names):
+    """Files in pipeline/ reachable by imports from ``module_names`` (cached: the files do not change in a run)."""
+    return set(closure_of(tuple(module_names)))
+
+
+def _closure(module_names):
     """Files in pipeline/ reachable by imports from ``module_names`` (with the packages' ``__init__.py``)."""
     todo, seen = list(module_names), set()
     while todo:
@@ -139,7 +150,17 @@ def test_generated_deps_equal_the_ast_closure():
         assert closure(stage_module(cmd)) == sorted(required(cmd)), stage
 
 
+@functools.lru_cache(maxsize=None)
+def _graph():
+    return _module_graph()
+
+
 def module_graph():
+    """The import graph of pipeline/ (computed once per run; a copy)."""
+    return {k: set(v) for k, v in _graph().items()}
+
+
+def _module_graph():
     """``{module: {imported pipeline modules}}`` over every file of pipeline/ (function-level imports and
     ``import_module("...")`` literals included)."""
     graph = {}

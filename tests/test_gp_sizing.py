@@ -37,8 +37,9 @@ MEASURE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("path,n", [("cholesky", 1500), pytest.param("cholesky", 3500, marks=pytest.mark.slow),
-                                     pytest.param("cg", 4000, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("path,n", [pytest.param("cholesky", 1500, marks=pytest.mark.slow),
+                                    pytest.param("cholesky", 3500, marks=pytest.mark.slow),
+                                    pytest.param("cg", 4000, marks=pytest.mark.slow)])
 def test_memory_estimate_matches_the_allocation_of_a_real_evaluation(path, n):
     out = subprocess.run([sys.executable, "-c", MEASURE, str(n), path], capture_output=True, text=True, check=True,
                          cwd=REPO)

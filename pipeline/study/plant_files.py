@@ -1,10 +1,15 @@
-"""How ``plant_models`` writes one trained model: its ARX (or spacing model), its GP, its health, and what the
-summary keeps of it (docs/montecarlo.md, "What plant_models writes")."""
+"""How ``plant_models`` writes its models: each trained model's ARX (or spacing model), GP and health as it
+arrives (:func:`write_model`), then the own plant, the summary, the residual models and the metrics
+(:func:`write_summary`; docs/montecarlo.md, "What plant_models writes")."""
 
 import logging
 
+import pandas as pd
+
+from pipeline.common import config
 from pipeline.gp.health import verdict
-from pipeline.study.artifacts import PLANTS, arx_entry
+from pipeline.gp.residuals import ar1, standardised_residuals
+from pipeline.study.artifacts import PLANTS, arx_entry, load_gp
 from pipeline.study.gp_training import hv_model
 from pipeline.study.plant_jobs import WARM_SOURCES, Warm, fold_controller
 
@@ -54,3 +59,69 @@ def write_model(out, job, result, arx_data, held):
     if name.endswith("/controller") or name in WARM_SOURCES.values():
         record["start"] = Warm.start_of(gp)   # the hyperparameters the fits that follow it start from
     return record
+
+
+def write_summary(out, plan, done, mine, s, runs, arx_data):
+    """``models/plants``' own plant, summary, residual models and noise, and the stage's metrics, from the models
+    written (``done``: :func:`write_model`'s records by name) and the own plant's tasks (``mine``); the summary.
+
+    The summary lists the models in the plan's order, whatever finished first; a fold's controller is listed
+    under each of its drivers (``same_as``), and a fold no spacing model saw faces ``own_gap/controller``.
+    """
+    jobs, held, training = plan.jobs, plan.held, s.training
+    drivers = sorted(runs.driver.unique())
+    summary = {"drivers": drivers, "models": {}, "grids": {}}
+    metrics = {}
+    residuals = {"lodo": {}}
+    for job in jobs:   # the summary in the jobs' order, whatever finished first
+        name, record = job.name, done[job.name]
+        summary["models"][name] = record["summary"]
+        if "holdout" in record:   # the spacing model + GP, one step ahead on the test runs (eq. 9b)
+            metrics.setdefault("spacing_one_step", {})[name] = {"gp": job.variant, **record["holdout"]}
+        if "grid" in record:
+            summary["grids"][name] = record["grid"]
+        if name == "own_gap/controller":    # the gap-predicting controller's residual model
+            residuals.setdefault("gap", {"lodo": {}})["pooled"] = record["ar1"]
+        elif fold_controller(name):   # the fold's controller learnt its residual model from its drivers
+            family, d = fold_controller(name)        # lodo or lodo_gap, and the fold's first driver
+            into = residuals["lodo"] if family == "lodo" else residuals.setdefault("gap", {"lodo": {}})["lodo"]
+            for other in held[d][1:]:   # the fold's other drivers get the same controller
+                summary["models"][f"{family}/{other}/controller"] = {**record["summary"], "same_as": name}
+                into[other] = record["ar1"]
+            into[d] = record["ar1"]
+    source, plant_gp = s.arx_source, s.plant_gp
+    entry = arx_entry(arx_data, source)
+    out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
+                                          "gp_dir": str(config.GP_MODELS / plant_gp)})
+    if training.form["form"] == "grid":
+        grid, err = mine["own_grid"]["grid"]
+        grid.save(out.path(PLANTS / "own" / "grid.npz"))
+        summary["grids"]["own"] = err.to_dict()
+    summary["grids"] = dict(sorted(summary["grids"].items()))
+    disc = pd.read_parquet(config.DISCREPANCY)
+    rho = mine["own_residuals"]["ar1"]["rho"]
+    summary["correlation"] = {"estimated": rho, "of": f"models/gp/{plant_gp}",
+                              "method": "lag-1 autocorrelation of standardised one-step residuals, train runs"}
+    # the controllers' residual model: their own GP on the data it was trained on, pooled and per driver
+    ctrl_gp_name = s.controller_gp
+    z = standardised_residuals(disc, load_gp(ctrl_gp_name))
+    driver_of = dict(runs.groupby("run_id").driver.first())
+    residuals.update({"of": f"models/gp/{ctrl_gp_name}", "pooled": ar1(list(z.values())),
+                      "drivers": {d: ar1([v for r, v in z.items() if driver_of[r] == d])
+                                  for d in drivers if any(driver_of[r] == d for r in z)},
+                      "method": "AR(1) fit of the standardised one-step residuals (pipeline/gp/residuals.py)"})
+    gap_pooled_folds = plan.gap_pooled_folds
+    for d in sorted(gap_pooled_folds):   # folds that face the pooled gap-predicting controller: no model of their own
+        summary["models"][f"lodo_gap/{d}/controller"] = {
+            "same_as": "own_gap/controller",
+            "why": f"no run of {d} has positions: no spacing model saw the driver, so the pooled one is its fold's"}
+        residuals["gap"]["lodo"][d] = {**residuals["gap"]["pooled"], "same_as": "own_gap/controller"}
+    pooled = {"lodo_gap": sorted(gap_pooled_folds)} if gap_pooled_folds else {}
+    if pooled:
+        summary["pooled_folds"] = pooled
+    out.json(PLANTS / "residuals.json", residuals)
+    out.json(PLANTS / "noise.json", summary["correlation"])
+    out.json(PLANTS / "summary.json", summary)
+    out.json(config.PLANT_METRICS, {**metrics, "models": summary["models"], "correlation": summary["correlation"],
+                                    **({"pooled_folds": pooled} if pooled else {})})
+    return summary

@@ -65,18 +65,13 @@ def imported_modules(path, dynamic=False):
     return out
 
 
-@functools.lru_cache(maxsize=None)
-def closure_of(module_names):
-    return frozenset(_closure(module_names))
-
-
 def closure(module_names):
-    """Files in pipeline/ reachable by imports from ``module_names`` (cached: the files do not change in a run)."""
-    return set(closure_of(tuple(module_names)))
-
-
-def _closure(module_names):
     """Files in pipeline/ reachable by imports from ``module_names`` (with the packages' ``__init__.py``)."""
+    return set(_closure(tuple(module_names)))
+
+
+@functools.lru_cache(maxsize=None)   # the files do not change within a run
+def _closure(module_names):
     todo, seen = list(module_names), set()
     while todo:
         name = todo.pop()
@@ -87,7 +82,7 @@ def _closure(module_names):
             if f is not None and f not in seen:
                 seen.add(f)
                 todo.extend(imported_modules(f))
-    return {f.relative_to(REPO).as_posix() for f in seen}
+    return frozenset(f.relative_to(REPO).as_posix() for f in seen)
 
 
 def stage_module(cmd):
@@ -150,16 +145,12 @@ def test_generated_deps_equal_the_ast_closure():
         assert closure(stage_module(cmd)) == sorted(required(cmd)), stage
 
 
-@functools.lru_cache(maxsize=None)
-def _graph():
-    return _module_graph()
-
-
 def module_graph():
     """The import graph of pipeline/ (computed once per run; a copy)."""
-    return {k: set(v) for k, v in _graph().items()}
+    return {k: set(v) for k, v in _module_graph().items()}
 
 
+@functools.lru_cache(maxsize=None)
 def _module_graph():
     """``{module: {imported pipeline modules}}`` over every file of pipeline/ (function-level imports and
     ``import_module("...")`` literals included)."""

@@ -11,9 +11,6 @@ from dataclasses import dataclass, field, fields, replace
 from pipeline.common.errors import PipelineError
 from pipeline.gp.variants import VARIANTS
 
-#: fields of :class:`GPVariant` that a ``gp.<variant>`` section does not set
-NOT_IN_A_SECTION = ("name", "health", "memory_gb", "section")
-
 
 @dataclass(frozen=True)
 class HealthLimits:
@@ -114,14 +111,10 @@ class GPVariant:
         """From a variant's section (a dict as in params.yaml; unknown keys refused), with ``health`` a
         ``gp.health`` section or :class:`HealthLimits` (``None``: fits not checked)."""
         section = dict(section or {})
-        own = {k: v for k, v in section.items() if k not in NOT_IN_A_SECTION}
-        if len(own) < len(section):   # the record's own fields, not keys of gp.<variant>
-            raise PipelineError(f"params.yaml: gp.{variant}: unknown key(s) "
-                                f"{', '.join(sorted(set(section) - set(own)))}")
-        out = _build(cls, {**own, "name": variant}, f"gp.{variant}")
         if health is not None and not isinstance(health, HealthLimits):
             health = HealthLimits.of(health)
-        return replace(out, health=health, memory_gb=memory_gb, section=section, init=dict(own.get("init") or {}))
+        return _build(cls, {**section, "init": dict(section.get("init") or {})}, f"gp.{variant}", name=variant,
+                      health=health, memory_gb=memory_gb, section=section)
 
     def warm_started(self, start, steps, gradient_tolerance=None, every_step=False):
         """The same variant started at the hyperparameters ``start`` (outputscale, noise, lengthscale (list)),
@@ -137,9 +130,10 @@ class GPVariant:
         return out
 
 
-def _build(cls, values, where):
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - known)
+def _build(cls, values, where, /, **fixed):
+    """``cls`` from a params section's ``values`` and the fields its caller sets (``fixed``, which the section may
+    not set); a key that is not a settable field is a one-line error naming ``where``."""
+    unknown = sorted(set(values) - ({f.name for f in fields(cls)} - set(fixed)))
     if unknown:
         raise PipelineError(f"params.yaml: {where}: unknown key(s) {', '.join(unknown)}")
-    return cls(**values)
+    return cls(**values, **fixed)

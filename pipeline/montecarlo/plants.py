@@ -26,8 +26,8 @@ from pipeline.common import config
 from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
 from pipeline.hv.spacing import DiscreteHuman
-from pipeline.montecarlo.settings import population_drivers, speed_limit
-from pipeline.study.artifacts import PLANTS, resolve_gp
+from pipeline.montecarlo.settings import speed_limit
+from pipeline.study.artifacts import PLANTS, population_drivers, resolve_gp
 
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population", "car_following",
                "car_following_idm")

@@ -16,12 +16,6 @@ from pipeline.study.artifacts import plant_gp_form
 from pipeline.study.control import ClosedLoop
 
 
-def population_drivers(plant):
-    """Whose fitted models a ``population`` plant's drivers are (its ``drivers`` entry, default ``lodo_gap``:
-    each driver's gap-answering fit; ``lodo``: the velocity-only one)."""
-    return plant.get("drivers", "lodo_gap")
-
-
 def speed_limit(raw):
     """A plant HV speed limit in m/s from its params value (``None``: no limit, ``inf``), checked."""
     if raw is None:

@@ -183,6 +183,19 @@ def train_job(job):
         trim()
 
 
+def sized(jobs, training, workers, memory_gb):
+    """Every job's :class:`pipeline.gp.sizing.Estimate` (by name), made and refused before the first is trained,
+    from its training rows alone (they do not depend on the model, so no free run is simulated here; each task
+    builds its model's table once); the largest on one log line."""
+    sizes = {j.name: planned(j.gp, discrepancies(j.runs, None, training, j.all_splits), training.seed,
+                             f"plant_models {j.name}", timed=False, level=None)[3] for j in jobs}
+    check_parallel(sizes, workers, memory_gb)
+    largest = max(sizes, key=lambda k: sizes[k].peak_bytes)
+    log.info("plant_models: %d GPs on %d worker(s); the largest, %s: %s", len(sizes), workers, largest,
+             sizes[largest].line())
+    return sizes
+
+
 def check_parallel(sizes, workers, memory_gb):
     """Refuse (before training) when the ``workers`` largest models together exceed ``resources.memory_gb``."""
     peaks = sorted((e.peak_bytes for e in sizes.values()), reverse=True)[:max(int(workers), 1)]

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 import pandas as pd
 
 from pipeline.gp.settings import GPVariant
-from pipeline.study.artifacts import plant_gp_form, resolve_gp
+from pipeline.study.artifacts import plant_gp_form, population_drivers, resolve_gp
 from pipeline.study.groups import unseen_folds
 from pipeline.study.spacing import with_positions
 
@@ -155,6 +155,20 @@ class PlantModels:
                    memory_gb=config.section(params, "resources", "memory_gb"),
                    variants={v: GPVariant.from_params(params, v) for v in set(names.values())},
                    training=Training.from_params(params))
+
+    @property
+    def used(self):
+        """The model families the Monte-Carlo plants use (``own_gap`` and ``lodo_gap`` are trained only then), with
+        the ones a ``population`` plant draws its drivers from."""
+        used = {p.get("model") for p in self.plants.values()}
+        return used | {population_drivers(p) for p in self.plants.values() if p.get("model") == "population"}
+
+    def own_jobs(self):
+        """The own plant's tasks: its GP (``models/gp/<plant_gp>``, trained by ``train_gp``: loaded, not trained
+        here) gets its residual fit and, for a ``grid`` plant GP, its table, on the pool beside the training."""
+        gp = GPVariant(name=self.plant_gp)
+        tasks = ["own_residuals"] + (["own_grid"] if self.training.form["form"] == "grid" else [])
+        return [Job("own", None, self.arx_source, gp, False, training=self.training, task=t) for t in tasks]
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,8 @@
 """The Monte-Carlo plants in words: which human each one is, its GP, its health, the folds' controllers."""
 
 from pipeline.montecarlo.plants import CAR_FOLLOWING_KINDS
-from pipeline.montecarlo.settings import population_drivers
 from pipeline.report.format import fmt
+from pipeline.study.artifacts import population_drivers
 
 
 def pooled_folds_text(pooled):

@@ -489,6 +489,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -601,6 +602,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/mpc_profiles.py
@@ -684,6 +686,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -923,6 +926,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -1049,6 +1053,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/report/__init__.py
       - pipeline/report/figures.py
@@ -1171,6 +1176,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/montecarlo_profiles.py

@@ -311,6 +311,7 @@ def test_sqp_line_search_halves_a_step_until_the_penalty_objective_does_not_incr
     xq = -3 (objective 4.5 > 0.5) is halved once, to -1 (0.5, not an increase); in the same batch a step from
     0.7 to 0.1 is taken whole, bit for bit."""
     from pipeline.mpc.sqp.merit import line_search
+    from pipeline.mpc.sqp.records import GPRows, QPData
 
     nx, N, soft0, hv0 = 3, 2, 0, 1     # one soft AV row (row 0), N = 2 HV rows (rows 1, 2)
     H, Ax = np.eye(nx), np.zeros((hv0 + N, nx))
@@ -321,8 +322,8 @@ def test_sqp_line_search_halves_a_step_until_the_penalty_objective_does_not_incr
     x = np.array([[1.0, 0.0, 0.0], [0.7, 0.0, 0.0]])
     xq = np.array([[-3.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
     phi_at, full = np.full(2, np.nan), np.ones(2, dtype=bool)
-    line_search(np.arange(2), x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, 0.0, RaX, Ax_hv, 0.1,
-                np.ones(N), soft0, hv0, 1.0, 1.0, 12)
+    line_search(np.arange(2), x, xq, phi_at, full, f, lo, base, aM, GPRows(Zs, w, 0.0, RaX, Ax_hv, 0.1, np.ones(N)),
+                QPData(H, Ax, np.zeros(hv0 + N, dtype=np.int32), hv0, soft0, 1.0, 1.0, 0.0), 12)
     np.testing.assert_array_equal(x[:, 0], [-1.0, 0.1])
     np.testing.assert_array_equal(phi_at, [0.5, 0.5 * 0.1**2])
     np.testing.assert_array_equal(full, [False, True])

@@ -123,6 +123,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_mpc.py
@@ -234,6 +235,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_montecarlo.py
@@ -345,6 +347,7 @@ stages:
       - pipeline/mpc/sqp/kkt.py
       - pipeline/mpc/sqp/linearise.py
       - pipeline/mpc/sqp/merit.py
+      - pipeline/mpc/sqp/records.py
       - pipeline/paper.py
       - pipeline/stages/__init__.py
       - pipeline/stages/bench_scale.py

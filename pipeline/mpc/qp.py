@@ -59,6 +59,7 @@ from pipeline.mpc.qp_compiled import CompiledPath
 from pipeline.mpc.qp_reference import DAQP_SETTINGS, ReferencePath
 from pipeline.mpc.sqp.fused import step_tail, step_terms
 from pipeline.mpc.sqp.linearise import linearise, rows_times
+from pipeline.mpc.sqp.records import Buffers, GPBuffers, GPRows, QPData, Rollouts
 
 
 class QPController(ReferencePath, CompiledPath):
@@ -117,6 +118,11 @@ class QPController(ReferencePath, CompiledPath):
             self._Tbefore = settings.T * P.before
             self._tol_r = settings.qp_tol * P.h_min               # stationarity residual ~ h_min x distance
             self._margins = chance.Margins(settings, P.z) if settings.correlated else None
+            # the GP along the plan and the QP, as the SQP's pieces take them (pipeline.mpc.sqp.records)
+            self._gp_rows = GPRows(self._Zs, self._w, float(gp.mean_constant), P.RaX, self._Ax_hv, float(settings.T),
+                                   self._gw)
+            self._qp_data = QPData(P.H, P.Ax, P.sense, int(P.hv.start), int(P.soft.start), float(settings.slack_l1),
+                                   float(settings.slack_l2), 0.1 * P.h_min)
         self._reference = None
         # DAQP called from compiled code (pipeline.mpc.daqp_c) where it can be, else through daqp.Model
         self.compiled = daqp_c.available()[0] if compiled is None else bool(compiled) and daqp_c.available()[0]
@@ -138,14 +144,14 @@ class QPController(ReferencePath, CompiledPath):
                                          self.s.slack_l1)
             B, nb, N = self.batch, P.nfo - P.nx, self.s.N
             # the compiled step's buffers: f, offs, aM, lo, hi; the GP-MPC's rows, var_d, margin, base, shift, z_now
-            self._bufs = (np.empty((B, P.nx)), np.empty((B, nb)), np.empty((B, P.WmR.shape[1] - P.nfo)),
-                          np.empty((B, nb)), np.empty((B, nb)))
+            self._bufs = Buffers(np.empty((B, P.nx)), np.empty((B, nb)), np.empty((B, P.WmR.shape[1] - P.nfo)),
+                                 np.empty((B, nb)), np.empty((B, nb)))
             if self.kind == "gp":
-                self._gbufs = (np.repeat(P.Ax[None], B, axis=0), np.empty((B, N)), np.empty((B, N)),
-                               np.empty((B, N)), np.zeros((B, N)), np.zeros(B))
-                self._sqp = (np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
-                             np.zeros((B, N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool), np.full(B, np.nan),
-                             np.arange(B))
+                self._gbufs = GPBuffers(np.repeat(P.Ax[None], B, axis=0), np.empty((B, N)), np.empty((B, N)),
+                                        np.empty((B, N)), np.zeros((B, N)), np.zeros(B))
+                self._sqp = Rollouts(np.zeros(B, dtype=np.int64), np.zeros(B, dtype=bool), np.zeros(B, dtype=bool),
+                                     np.zeros((B, N)), np.zeros(B, dtype=bool), np.ones(B, dtype=bool),
+                                     np.full(B, np.nan), np.arange(B))
         self._models = [None] * self.batch
         self._h_changed = [False] * self.batch
         self._A_buf = None          # (B, ng, nx): the GP-MPC's constraint rows, HV rows rewritten every QP
@@ -154,7 +160,7 @@ class QPController(ReferencePath, CompiledPath):
         self.effective = None       # the last step's measurements as the prediction uses them
         self.chance = None          # the last step's (margin, shift, z_now) of a correlated chance constraint
         self._start.reset(self.batch)
-        self._pre = None            # the compiled step's prediction-start arguments (its history, its observer)
+        self._step = None           # the compiled step's constants for this batch (CompiledPath._step_record)
         self._fused = None          # the compiled step's overload for this batch's argument types (sqp.resolved)
 
     @property
@@ -256,7 +262,7 @@ class QPController(ReferencePath, CompiledPath):
         sd = np.zeros_like(mu)
         if self.kind == "gp":
             ax, aM = rows_times(x, P.RaX), rows_times(mv, P.RaM)
-            g = linearise(ax, aM, self._Zs, self._w, self.gp.mean_constant, P.RaX, self._Ax_hv, s.T, self._gw)[0]
+            g = linearise(ax, aM, self._gp_rows)[0]
             mu = mu + g @ self._Tbefore
             if self.chance is not None:
                 mu = mu + self.chance[1]

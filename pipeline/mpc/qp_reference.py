@@ -15,6 +15,7 @@ from pipeline.mpc.sqp.fused import conditioned_bounds, gp_first
 from pipeline.mpc.sqp.iteration import sqp_prepare
 from pipeline.mpc.sqp.linearise import measured_deviation
 from pipeline.mpc.sqp.merit import line_search
+from pipeline.mpc.sqp.records import Linearisation
 
 DAQP_SETTINGS = {"primal_tol": 1e-10, "dual_tol": 1e-12, "iter_limit": 1000}
 LINE_SEARCH = 12   # halvings of an SQP step at most
@@ -31,10 +32,9 @@ class ReferencePath:
             self._A_buf = np.repeat(P.Ax[None], B, axis=0)
         A, aM = self._A_buf, self._aM
         prev = self._prev if self._prev is not None else self._no_plan
-        ax, grad, hess, var_d, margin, base = gp_first(prev, P.shift, P.RaX, aM, offs, self._Zs, self._w,
-                                                       self.gp.mean_constant, self._A, self._prior, self._Ax_hv, s.T,
-                                                       self._gw, P.z, s.delta + s.delta_ext, s.tightening == "std", A,
-                                                       lo, P.hv.start, P.nx)
+        ax, grad, hess, var_d, margin, base = gp_first(prev, P.shift, aM, offs, self._gp_rows, self._A, self._prior,
+                                                       P.z, s.delta + s.delta_ext, s.tightening == "std", A, lo,
+                                                       P.hv.start, P.nx)
         self.chance = None
         if s.correlated:     # the chance constraint of pipeline.mpc.chance replaces eq. (21f)'s independent sum
             z_now = self._measured_residual(m) if s.residual_measured else None
@@ -47,7 +47,7 @@ class ReferencePath:
         ok = status > 0
         if s.qp_max_iter > 1:
             mu = np.maximum(-np.array(lams)[:, hvb], 0.0)
-            lin = {"ax": ax, "grad": grad, "hess": hess, "curved": np.zeros(B, dtype=bool)}
+            lin = Linearisation(ax, grad, hess, np.zeros(B, dtype=bool))
             ok = self._iterate(x, A, f, lo, hi, base, aM, status, iters, mu, ok, lin)
         return ok, margin, var_d
 
@@ -91,10 +91,8 @@ class ReferencePath:
         phi_at = np.full(len(x), np.nan)         # the exact-penalty objective at x, once a line search computed it
         todo = np.flatnonzero(ok)
         while todo.size:
-            done, go, kind, W, C = sqp_prepare(todo, x, aM, self._Zs, self._w, self.gp.mean_constant, P.RaX,
-                                               self._Ax_hv, s.T, self._gw, A, P.hv.start, lo, base, mu, lin["ax"],
-                                               lin["grad"], lin["hess"], lin["curved"], full, iters, s.qp_max_iter,
-                                               s.qp_tol, self._tol_r, P.H, P.nx, 0.1 * P.h_min)
+            done, go, kind, W, C = sqp_prepare(todo, x, aM, self._gp_rows, self._qp_data, A, lo, base, mu, lin, full,
+                                               iters, s.qp_max_iter, s.qp_tol, self._tol_r, P.nx)
             done_all[todo[done]] = True
             rs = np.flatnonzero(go)
             if rs.size == 0:
@@ -110,8 +108,7 @@ class ReferencePath:
                 if status[b] <= 0:
                     ok[b] = False
                 mu[b] = np.maximum(-lam[hvb], 0.0)
-            line_search(tg, x, xq, phi_at, full, f, lo, base, aM, P.H, P.Ax, self._Zs, self._w, self.gp.mean_constant,
-                        P.RaX, self._Ax_hv, s.T, self._gw, P.soft.start, P.hv.start, s.slack_l1, s.slack_l2, LINE_SEARCH)
+            line_search(tg, x, xq, phi_at, full, f, lo, base, aM, self._gp_rows, self._qp_data, LINE_SEARCH)
             todo = tg[ok[tg]]
         return ok & done_all
 

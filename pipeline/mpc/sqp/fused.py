@@ -12,8 +12,8 @@
   depend on the other rollouts', so solving them one after the other gives the lockstep loop's numbers;
 * the step's outputs (:func:`step_tail`).
 
-Rollout state, arrays indexed by rollout: ``stage`` 0 (first QP to solve), 1 (iterating), 3 (finished);
-``ok`` every QP succeeded; ``done`` the step is solved.
+Each rollout's state is a :data:`~pipeline.mpc.sqp.records.Rollouts`; the step's constants, built once per
+batch, are one record (:data:`~pipeline.mpc.sqp.records.PlainStep`, :data:`~pipeline.mpc.sqp.records.GPStep`).
 """
 
 import numpy as np
@@ -24,6 +24,7 @@ from pipeline.mpc.daqp_c import CBLAS_COL_MAJOR, CBLAS_TRANS, cblas_dgemv, qp
 from pipeline.mpc.sqp.iteration import sqp_prepare
 from pipeline.mpc.sqp.linearise import first_qp, measured_deviation, rows_times
 from pipeline.mpc.sqp.merit import line_search, soft_violation
+from pipeline.mpc.sqp.records import Linearisation
 from pipeline.mpc.observer import arx_recursion, prepare_vectors
 
 
@@ -51,17 +52,19 @@ def _multipliers(lam, hvb0, mu):
 
 
 @njit(cache=True)
-def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo, base, aM, lin_ax, lin_grad,
-               lin_hess, curved, full, phi_at, gp, prob, max_iter, tol, tol_r, halvings):
-    """Advance each rollout of ``rollouts`` until it is finished (module doc).
+def gp_advance(ws, step, state, bufs, A, base, lin, x, status, iters):
+    """Advance each rollout of ``state.rollouts`` until it is finished (module doc).
 
-    ``gp`` = ``(Zs, w, c, RaX, Ax_hv, T, gw)`` (the GP in lengthscale units and the HV rows, as in
-    :mod:`pipeline.mpc.sqp.linearise`); ``prob`` = ``(H, Ax, sense, hv0, soft0, l1, l2)``.  ``A``, ``lo``
-    hold the first QP's linearised HV rows and bounds and ``lin_*`` its linearisation point; they are
-    rewritten as the SQP goes.
+    ``step`` the step's :data:`~pipeline.mpc.sqp.records.GPStep`, ``state`` a
+    :data:`~pipeline.mpc.sqp.records.Rollouts`, ``bufs`` the step's :data:`~pipeline.mpc.sqp.records.Buffers`,
+    ``lin`` a :data:`~pipeline.mpc.sqp.records.Linearisation`.  ``A``, ``bufs.lo`` hold the first QP's linearised HV
+    rows and bounds and ``lin`` its linearisation point; they are rewritten as the SQP goes.
     """
-    Zs, w, c, RaX, Ax_hv, T, gw = gp
-    H, Ax, sense, hv0, soft0, l1, l2, floor = prob
+    gp, prob, max_iter, tol, tol_r, halvings = step.gp, step.prob, step.max_iter, step.tol, step.tol_r, step.halvings
+    f, hi, lo, aM = bufs.f, bufs.hi, bufs.lo, bufs.aM
+    stage, ok, done, mu, full, phi_at, rollouts = (state.stage, state.ok, state.done, state.mu, state.full,
+                                                   state.phi_at, state.rollouts)
+    H, sense, hv0 = prob.H, prob.sense, prob.hv0
     nx = x.shape[1]
     hvb0 = nx + hv0
     lams, xs = ws[9], ws[8]
@@ -72,7 +75,7 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
     for b in rollouts:
         one[0] = b
         if stage[b] == 0:
-            full[b], phi_at[b], curved[b], done[b] = True, np.nan, False, False
+            full[b], phi_at[b], lin.curved[b], done[b] = True, np.nan, False, False
             status[b] = qp(ws, b, f[b], A[b], True, hi[b], lo[b], H, False, H, sense)
             x[b, :] = xs[b]
             ok[b] = status[b] > 0
@@ -82,9 +85,8 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
                 continue
             stage[b] = 1
         while stage[b] == 1:
-            solved, go, kind, W, C = sqp_prepare(one, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu,
-                                                 lin_ax, lin_grad, lin_hess, curved, full, iters, max_iter, tol,
-                                                 tol_r, H, nx, floor)
+            solved, go, kind, W, C = sqp_prepare(one, x, aM, gp, prob, A, lo, base, mu, lin, full, iters, max_iter,
+                                                 tol, tol_r, nx)
             if solved[0]:
                 done[b] = True
             if not go[0]:
@@ -103,8 +105,7 @@ def gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo
             if flag <= 0:
                 ok[b] = False
             _multipliers(lams[b], hvb0, mu[b])
-            line_search(one, x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1,
-                        l2, halvings)
+            line_search(one, x, xq, phi_at, full, f, lo, base, aM, gp, prob, halvings)
             stage[b] = 1 if ok[b] else 3
 
 
@@ -131,14 +132,14 @@ def step_terms(mv, WmR, nx, nfo, lo0, hi0):
 
 
 @njit(cache=True)
-def gp_first(prev, shift, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw, z, dd, std, A, lo, hv0, nx):
+def gp_first(prev, shift, aM, offs, gp, A2, prior, z, dd, std, A, lo, hv0, nx):
     """The GP-MPC's first linearisation, at the previous solutions ``prev`` (B, nx) shifted by ``shift`` (zeros when
-    ``prev`` has no rows): :func:`~pipeline.mpc.sqp.linearise.first_qp`'s outputs after the plan's GP inputs ``ax``."""
+    ``prev`` has no rows): :func:`~pipeline.mpc.sqp.linearise.first_qp`'s outputs after the plan's GP inputs ``ax``
+    (``gp`` a :data:`~pipeline.mpc.sqp.records.GPRows`)."""
     B = aM.shape[0]
     plan = np.zeros((B, nx)) if prev.shape[0] == 0 else prev[:, shift]
-    ax = rows_times(plan, RaX)
-    grad, hess, var, margin, base = first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, gw, z, dd, std, A, lo,
-                                             hv0, nx)
+    ax = rows_times(plan, gp.RaX)
+    grad, hess, var, margin, base = first_qp(ax, aM, offs, gp, A2, prior, z, dd, std, A, lo, hv0, nx)
     return ax, grad, hess, var, margin, base
 
 
@@ -192,11 +193,12 @@ def resolved(dispatcher, args):
 
 
 @njit(cache=True)
-def _front(mv, vec, measured, pre, terms, bufs):
+def _front(mv, vec, measured, start, terms, bufs):
     """The prediction's start (``PredictionStart.prepare``'s numbers, :func:`pipeline.mpc.observer.prepare_vectors`)
-    into ``vec`` and ``measured`` (the spacing history and observer states updated in place), then :func:`step_terms`
-    into ``bufs``' five arrays."""
-    n_av, e, states, c, bb, s, g0, h, spacing, observer = pre
+    into ``vec`` and ``measured`` (the spacing history and observer states of ``start``, a
+    :data:`~pipeline.mpc.sqp.records.Start`, updated in place), then :func:`step_terms` (``terms`` a
+    :data:`~pipeline.mpc.sqp.records.Terms`) into ``bufs`` (:data:`~pipeline.mpc.sqp.records.Buffers`)."""
+    n_av, e, states, c, bb, s, g0, h, spacing, observer = start
     if spacing or observer:
         out, meas, e_new, new_states = prepare_vectors(mv, n_av, e, states, c, bb, s, g0, h, spacing, observer)
         vec[:, :] = out
@@ -207,15 +209,18 @@ def _front(mv, vec, measured, pre, terms, bufs):
             e[:, :] = e_new
     WmR, nx, nfo, lo0, hi0 = terms
     f, offs, aM, lo, hi = step_terms(vec, WmR, nx, nfo, lo0, hi0)
-    bufs[0][:, :] = f
-    bufs[1][:, :] = offs
-    bufs[2][:, :] = aM
-    bufs[3][:, :] = lo
-    bufs[4][:, :] = hi
+    bufs.f[:, :] = f
+    bufs.offs[:, :] = offs
+    bufs.aM[:, :] = aM
+    bufs.lo[:, :] = lo
+    bufs.hi[:, :] = hi
 
 
 @njit(cache=True)
 def _tail_into(x, A, lo, soft0, nx, first, ok, margin, outs):
+    """:func:`step_tail` into ``outs``, the step's outputs ``(acc, slack_sum, slack_max, fallback, margin_1)``: a plain
+    tuple, not a record, because it is made afresh every step (what ``solve`` returns), and a named tuple takes
+    several times a tuple's time to make (docs/benchmarks.md, "Measured once")."""
     acc, slack_sum, slack_max, fallback, margin_1 = step_tail(x, A, lo, soft0, nx, first, ok, margin)
     outs[0][:, :] = acc
     outs[1][:] = slack_sum
@@ -225,78 +230,75 @@ def _tail_into(x, A, lo, soft0, nx, first, ok, margin, outs):
 
 
 @njit(cache=True)
-def plain_fused(ws, mv, vec, measured, pre, terms, bufs, H, Ax, A3, sense, soft0, first, margin, x, status, ok, outs):
-    """A nominal or CSM step: the prediction's start, :func:`step_terms`, :func:`plain_step`, :func:`step_tail`; the
-    number of rollouts whose QP failed."""
-    _front(mv, vec, measured, pre, terms, bufs)
-    f, lo, hi = bufs[0], bufs[3], bufs[4]
-    plain_step(ws, f, hi, lo, H, Ax, sense, x, status)
+def plain_fused(ws, step, mv, vec, measured, bufs, x, status, ok, outs):
+    """A nominal or CSM step (``step`` a :data:`~pipeline.mpc.sqp.records.PlainStep`): the prediction's start,
+    :func:`step_terms`, :func:`plain_step`, :func:`step_tail` into ``outs``
+    (:func:`_tail_into`); the number of rollouts whose QP failed."""
+    _front(mv, vec, measured, step.start, step.terms, bufs)
+    plain_step(ws, bufs.f, bufs.hi, bufs.lo, step.H, step.Ax, step.sense, x, status)
     bad = 0
     for b in range(x.shape[0]):
         ok[b] = status[b] > 0
         bad += not ok[b]
-    _tail_into(x, A3, lo, soft0, x.shape[1], first, ok, margin, outs)
+    _tail_into(x, step.A3, bufs.lo, step.soft0, x.shape[1], step.controls, ok, step.margin, outs)
     return bad
 
 
 @njit(cache=True)
-def gp_fused(ws, state, mv, vec, measured, pre, terms, bufs, gbufs, prev, fst, gp, prob, corr, first, x, status,
-             iters, okv, outs, max_iter, tol, tol_r, halvings):
+def gp_fused(ws, step, mv, vec, measured, bufs, gbufs, state, prev, x, status, iters, okv, outs):
     """A GP-MPC step (``QPController._solve_gp`` and ``_advance`` in one call): the prediction's start,
     :func:`step_terms`, :func:`gp_first`, for a correlated chance constraint the measured deviation, the
     margins (:func:`pipeline.mpc.chance.margin_loop`) and :func:`conditioned_bounds`, then :func:`gp_advance`
     and :func:`step_tail`; the number of rollouts not solved.
 
-    ``gbufs`` = ``(A, var_d, margin, base, shift, z_now)`` receive the step's rows and chance-constraint
-    terms; ``corr`` = ``(correlated, measured_z, arx_start, ls, noise, C, rho_j, first, tail, rho_N,
-    one_minus_rho, vh0, e0, spacing)`` (``measured_z`` is also the margins' ``conditional``; their ``z_p`` and
-    ``dd`` are ``fst``'s).
+    ``step`` is the step's constants (a :data:`~pipeline.mpc.sqp.records.GPStep`: the correlation's
+    ``measured_z`` is also the margins' ``conditional``, their ``z_p`` and ``dd`` are ``step.first``'s);
+    ``gbufs`` (:data:`~pipeline.mpc.sqp.records.GPBuffers`) receive the step's rows and chance-constraint terms,
+    ``state`` (:data:`~pipeline.mpc.sqp.records.Rollouts`) each rollout's place in the SQP, ``outs`` the step's
+    outputs (:func:`_tail_into`).
     """
-    _front(mv, vec, measured, pre, terms, bufs)
-    f, offs, aM, lo, hi = bufs
-    A, var_b, margin_b, base_b, shift_b, z_b = gbufs
-    Zs, w, c, RaX, Ax_hv, T, gw = gp
-    H, Ax, sense, hv0, soft0, l1, l2, floor = prob
-    shift_idx, A2, prior, zq, dd0, std = fst
+    start, gp, prob, fst, corr = step.start, step.gp, step.prob, step.first, step.corr
+    _front(mv, vec, measured, start, step.terms, bufs)
+    offs, aM, lo = bufs.offs, bufs.aM, bufs.lo
+    A = gbufs.A
+    hv0 = prob.hv0
     nx = x.shape[1]
-    ax, grad, hess, var_d, margin, base = gp_first(prev, shift_idx, RaX, aM, offs, Zs, w, c, A2, prior, Ax_hv, T, gw,
-                                                   zq, dd0, std, A, lo, hv0, nx)
-    (correlated, measured_z, arx_start, ls, noise, C, rho_j, first_stage, tail, rho_N, one_minus_rho, vh0, e0,
-     spacing) = corr
+    ax, grad, hess, var_d, margin, base = gp_first(prev, fst.shift, aM, offs, gp, fst.A2, fst.prior, fst.z, fst.dd,
+                                                   fst.std, A, lo, hv0, nx)
+    vh0, e0 = corr.vh0, corr.e0
     B = x.shape[0]
-    if correlated:
+    if corr.correlated:
         z = np.zeros(B)
-        if measured_z:
+        if corr.measured_z:
             model = np.empty(B)
             for b in range(B):
-                if arx_start:
+                if corr.arx_start:
                     model[b] = vec[b, vh0]
                 else:
                     vh = (vec[b, vh0 + 1], vec[b, vh0 + 2], vec[b, vh0 + 3], vec[b, vh0 + 4])
                     vl = (vec[b, vh0 + 5], vec[b, vh0 + 6], vec[b, vh0 + 7], vec[b, vh0 + 8])
-                    if spacing:
+                    if corr.spacing:
                         ep = (vec[b, e0 + 1], vec[b, e0 + 2], vec[b, e0 + 3], vec[b, e0 + 4])
-                        model[b] = arx_recursion(pre[3], pre[4], vh, vl, pre[5], ep)
+                        model[b] = arx_recursion(start.c, start.b, vh, vl, start.s, ep)
                     else:
-                        model[b] = arx_recursion(pre[3], pre[4], vh, vl)
+                        model[b] = arx_recursion(start.c, start.b, vh, vl)
             z = measured_deviation(np.ascontiguousarray(measured[:, 0]), model,
-                                   np.ascontiguousarray(vec[:, vh0 + 1]), np.ascontiguousarray(vec[:, vh0 + 5]), ls,
-                                   Zs, w, c, A2, prior, noise)
-            z_b[:] = z
-        margin, shift = margin_loop(var_d, noise, T, C, rho_j, first_stage, measured_z, z, dd0, zq, tail, rho_N,
-                                    one_minus_rho)
+                                   np.ascontiguousarray(vec[:, vh0 + 1]), np.ascontiguousarray(vec[:, vh0 + 5]),
+                                   corr.ls, gp.Zs, gp.w, gp.c, fst.A2, fst.prior, corr.noise)
+            gbufs.z_now[:] = z
+        margin, shift = margin_loop(var_d, corr.noise, gp.T, corr.C, corr.rho_j, corr.first, corr.measured_z, z,
+                                    fst.dd, fst.z, corr.tail, corr.rho_N, corr.one_minus_rho)
         base = conditioned_bounds(lo, base, offs, margin, shift, nx + hv0)
-        shift_b[:, :] = shift
-    var_b[:, :] = var_d
-    margin_b[:, :] = margin
-    base_b[:, :] = base
-    stage, ok, done, mu, curved, full, phi_at, rollouts = state
-    stage[:] = 0
-    gp_advance(ws, rollouts, stage, x, status, iters, ok, done, mu, f, A, hi, lo, base, aM, ax, grad, hess, curved,
-               full, phi_at, gp, prob, max_iter, tol, tol_r, halvings)
+        gbufs.shift[:, :] = shift
+    gbufs.var_d[:, :] = var_d
+    gbufs.margin[:, :] = margin
+    gbufs.base[:, :] = base
+    state.stage[:] = 0
+    gp_advance(ws, step, state, bufs, A, base, Linearisation(ax, grad, hess, state.curved), x, status, iters)
     bad = 0
+    ok, done = state.ok, state.done
     for b in range(B):
-        okv[b] = (ok[b] and done[b]) if max_iter > 1 else ok[b]
+        okv[b] = (ok[b] and done[b]) if step.max_iter > 1 else ok[b]
         bad += not okv[b]
-    _tail_into(x, A, lo, soft0, nx, first, okv, margin, outs)
+    _tail_into(x, A, lo, prob.soft0, nx, step.controls, okv, margin, outs)
     return bad

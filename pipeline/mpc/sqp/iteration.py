@@ -11,19 +11,21 @@ from numba import njit
 
 from pipeline.mpc.sqp.convexify import convex_curvature, convexified, curvature, positive_definite
 from pipeline.mpc.sqp.kkt import check
+from pipeline.mpc.sqp.records import Linearisation
 
 
 @njit(cache=True)
-def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_grad, lin_hess, curved, full,
-                iters, max_iter, tol, tol_r, H, nx, floor):
+def sqp_prepare(todo, x, aM, gp, prob, A, lo, base, mu, lin, full, iters, max_iter, tol, tol_r, nx):
     """One SQP iteration up to its QPs, for the rollouts ``todo`` (:meth:`pipeline.mpc.qp.QPController._iterate`).
 
     For each rollout ``b`` of ``todo``: :func:`check` at its QP's solution ``x[b]`` (with ``full[b]``: the last
     step was the QP's own solution); when that does not solve the step and ``iters[b] < max_iter``, the mean is
     linearised there again: the HV rows of ``A[b]`` and their bounds in ``lo[b]`` are rewritten, the linearisation
-    point goes into ``lin_*[b]`` and ``curved[b]``, and the Lagrangian's Hessian ``W = H + C`` (:func:`curvature`
-    weighted by ``mu[b]``) is tested for positive definiteness; where it is not, ``W`` is its
-    :func:`convexified` stand-in (``floor``: its least eigenvalue).  Each rollout's arithmetic is the one of
+    point goes into row ``b`` of ``lin`` (a :data:`~pipeline.mpc.sqp.records.Linearisation`), and the Lagrangian's
+    Hessian ``W = H + C`` (:func:`curvature` weighted by ``mu[b]``; ``H`` the QP's, of ``prob``, a
+    :data:`~pipeline.mpc.sqp.records.QPData`) is tested for positive definiteness; where it is not, ``W`` is its
+    :func:`convexified` stand-in (``prob.floor``: its least eigenvalue).  ``gp``: a
+    :data:`~pipeline.mpc.sqp.records.GPRows`.  Each rollout's arithmetic is the one of
     :func:`check` and :func:`curvature` on that rollout alone.
 
     Returns
@@ -36,8 +38,10 @@ def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, 
     W, C : (n, nx, nx)
         The QP's Hessian and, for kinds 1 and 2, ``W - H`` (the curvature the QP's linear term corrects for).
     """
+    RaX, T, N = gp.RaX, gp.T, gp.Ax_hv.shape[0]
+    H, hv0, floor = prob.H, prob.hv0, prob.floor
+    lin_ax, lin_grad, lin_hess, curved = lin
     n = todo.shape[0]
-    N = Ax_hv.shape[0]
     done = np.zeros(n, dtype=np.bool_)
     go = np.zeros(n, dtype=np.bool_)
     kind = np.zeros(n, dtype=np.int64)
@@ -45,9 +49,9 @@ def sqp_prepare(todo, x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, 
     Cw = np.zeros((n, nx, nx))
     for r in range(n):
         b = todo[r]
-        ok, ax, g, grad, hess, rows, cb = check(x[b:b + 1], aM[b:b + 1], Zs, w, c, RaX, Ax_hv, T, gw, A[b:b + 1], hv0,
-                                                lo[b:b + 1], base[b:b + 1], mu[b:b + 1], lin_ax[b:b + 1],
-                                                lin_grad[b:b + 1], lin_hess[b:b + 1], curved[b:b + 1], tol, tol_r, nx)
+        one = Linearisation(lin_ax[b:b + 1], lin_grad[b:b + 1], lin_hess[b:b + 1], curved[b:b + 1])
+        ok, ax, g, grad, hess, rows, cb = check(x[b:b + 1], aM[b:b + 1], gp, A[b:b + 1], hv0, lo[b:b + 1],
+                                                base[b:b + 1], mu[b:b + 1], one, tol, tol_r, nx)
         done[r] = ok[0] and full[b]
         if done[r] or iters[b] >= max_iter:
             continue

@@ -18,13 +18,16 @@ from pipeline.mpc.sqp.linearise import linearise, rows_times
 
 
 @njit(cache=True)
-def solved(x, g, grad, ax, rows_used, lo_used, base, Ax_hv, mu, lin_ax, lin_grad, lin_hess, curved, RaX, T, tol, tol_r):
+def solved(x, g, grad, ax, rows_used, lo_used, base, mu, lin, gp, tol, tol_r):
     """Which QP solutions ``x`` (B, nx) solve the nonlinear step (the test of :meth:`QPController._iterate`).
 
     ``g``, ``grad`` at the solutions; ``rows_used``, ``lo_used`` the HV rows the QP enforced, linearised at
-    ``lin_ax`` with gradient ``lin_grad`` (and Hessian ``lin_hess`` where ``curved``: the QP's Hessian had
-    the curvature); ``mu`` (B, N) the QP's HV multipliers.
+    ``lin`` (a :data:`~pipeline.mpc.sqp.records.Linearisation`: its Hessian counts where ``curved``, the QP's
+    Hessian had the curvature); ``mu`` (B, N) the QP's HV multipliers; ``gp`` a
+    :data:`~pipeline.mpc.sqp.records.GPRows`.
     """
+    lin_ax, lin_grad, lin_hess, curved = lin
+    RaX, Ax_hv, T = gp.RaX, gp.Ax_hv, gp.T
     B, N = g.shape
     nx = x.shape[1]
     out = np.zeros(B, dtype=np.bool_)
@@ -66,14 +69,13 @@ def solved(x, g, grad, ax, rows_used, lo_used, base, Ax_hv, mu, lin_ax, lin_grad
 
 
 @njit(cache=True)
-def check(x, aM, Zs, w, c, RaX, Ax_hv, T, gw, A, hv0, lo, base, mu, lin_ax, lin_grad, lin_hess, curved, tol, tol_r, nx):
+def check(x, aM, gp, A, hv0, lo, base, mu, lin, tol, tol_r, nx):
     """:func:`linearise` at the QP solutions ``x`` and :func:`solved` there, in one call (the SQP's test after each QP).
 
     ``A`` (B, ng, nx) and ``lo`` (B, nx + ng) are the QP's rows and DAQP's lower bounds, the HV rows from ``hv0``.
     Returns ``(done, ax, g, grad, hess, rows, cb)``."""
-    N = Ax_hv.shape[0]
-    ax = rows_times(x, RaX)
-    g, grad, hess, rows, cb = linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw)
-    done = solved(x, g, grad, ax, A[:, hv0:hv0 + N], lo[:, nx + hv0:nx + hv0 + N], base, Ax_hv, mu, lin_ax, lin_grad,
-                  lin_hess, curved, RaX, T, tol, tol_r)
+    N = gp.Ax_hv.shape[0]
+    ax = rows_times(x, gp.RaX)
+    g, grad, hess, rows, cb = linearise(ax, aM, gp)
+    done = solved(x, g, grad, ax, A[:, hv0:hv0 + N], lo[:, nx + hv0:nx + hv0 + N], base, mu, lin, gp, tol, tol_r)
     return done, ax, g, grad, hess, rows, cb

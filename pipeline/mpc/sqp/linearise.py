@@ -21,8 +21,10 @@ from pipeline.gp.kernels import se_gp, se_point
 
 
 @njit(cache=True)
-def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, K):
-    """GP at every stage of every rollout and the linearised HV rows (see module doc); fills the outputs."""
+def _stages(ax, aM, gp, g, grad, hess, rows, cb, K):
+    """GP at every stage of every rollout and the linearised HV rows (see module doc; ``gp`` a
+    :data:`~pipeline.mpc.sqp.records.GPRows`); fills the outputs."""
+    Zs, w, c, RaX, Ax_hv, T, gw = gp
     B, N2 = ax.shape
     N, nx = N2 // 2, RaX.shape[0]
     out = np.empty(6)
@@ -47,20 +49,21 @@ def _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, K):
 
 
 @njit(cache=True)
-def linearise(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw):
+def linearise(ax, aM, gp):
     """GP mean ``g`` (B, N), gradient (B, 2N), Hessian (B, N, 2, 2) at every stage, and the linearised
-    HV rows ``rows`` (B, N, nx) with their bound terms ``cb`` (B, N)."""
+    HV rows ``rows`` (B, N, nx) with their bound terms ``cb`` (B, N); ``gp`` a :data:`~pipeline.mpc.sqp.records.GPRows`."""
     B, N2 = ax.shape
-    N, nx = N2 // 2, RaX.shape[0]
+    N, nx = N2 // 2, gp.RaX.shape[0]
     g, grad, hess = np.empty((B, N)), np.empty((B, N2)), np.empty((B, N, 2, 2))
     rows, cb = np.empty((B, N, nx)), np.empty((B, N))
-    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, np.empty((B * N, Zs.shape[0])))
+    _stages(ax, aM, gp, g, grad, hess, rows, cb, np.empty((B * N, gp.Zs.shape[0])))
     return g, grad, hess, rows, cb
 
 
 @njit(cache=True)
-def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, gw, z, dd, std, A, lo, hv0, nx):
-    """The first QP of a GP-MPC step, linearised at the shifted plan (inputs ``ax``, ``aM``).
+def first_qp(ax, aM, offs, gp, A2, prior, z, dd, std, A, lo, hv0, nx):
+    """The first QP of a GP-MPC step, linearised at the shifted plan (inputs ``ax``, ``aM``; ``gp`` a
+    :data:`~pipeline.mpc.sqp.records.GPRows`, ``A2`` and ``prior`` the GP's variance terms).
 
     Writes the HV rows into ``A`` (B, ng, nx; rows ``hv0..hv0+N``) and their lower bounds into ``lo``
     (B, nx + ng); the margin (21h) is ``dd + z sqrt(T^2 sum_{j<=i} Sigma^d_j + 1e-12)`` with the latent
@@ -75,12 +78,13 @@ def first_qp(ax, aM, offs, Zs, w, c, A2, prior, RaX, Ax_hv, T, gw, z, dd, std, A
     margin, base : (B, N)
         The margin and ``base = offs_hv - margin`` of ``c_i(x) = Ax_hv x + base - T sum mu >= 0``.
     """
+    T, gw = gp.T, gp.gw
     B, N2 = ax.shape
-    N, m = N2 // 2, Zs.shape[0]
+    N, m = N2 // 2, gp.Zs.shape[0]
     g, grad, hess = np.empty((B, N)), np.empty((B, N2)), np.empty((B, N, 2, 2))
     rows, cb = np.empty((B, N, nx)), np.empty((B, N))
     K = np.empty((B * N, m))
-    _stages(ax, aM, Zs, w, c, RaX, Ax_hv, T, gw, g, grad, hess, rows, cb, K)
+    _stages(ax, aM, gp, g, grad, hess, rows, cb, K)
     var, margin, base = np.empty((B, N)), np.empty((B, N)), np.empty((B, N))
     lob0 = nx + hv0
     for b in range(B):

@@ -18,14 +18,14 @@ from pipeline.gp.kernels import se_point
 
 
 @njit(cache=True)
-def line_search(tg, x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1, l2,
-                halvings):
+def line_search(tg, x, xq, phi_at, full, f, lo, base, aM, gp, prob, halvings):
     """The SQP's step from ``x[b]`` to the QP solutions ``xq`` (n, nx) of the rollouts ``tg``, in place.
 
     Each step is halved (at most ``halvings`` times) until the exact-penalty objective (:func:`merit`) does
     not increase; ``x[tg]`` becomes the accepted points, ``phi_at[tg]`` the objective there (NaN: not yet
     known, computed) and ``full[tg]`` whether the QP's own solution was taken.  A rollout's step depends only
-    on its own data, whatever the other rollouts' line searches do.
+    on its own data, whatever the other rollouts' line searches do.  ``gp``, ``prob``: a
+    :data:`~pipeline.mpc.sqp.records.GPRows` and a :data:`~pipeline.mpc.sqp.records.QPData`.
     """
     n, nx = xq.shape
     x_old = np.empty((n, nx))
@@ -39,12 +39,10 @@ def line_search(tg, x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, c, RaX, 
         for q in range(nx):
             x_old[r, q] = x[b, q]
         if np.isnan(phi_at[b]):
-            phi0[r] = merit(x_old[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], H, Ax, Zs, w, c,
-                            RaX, Ax_hv, T, gw, soft0, hv0, l1, l2)[0]
+            phi0[r] = merit(x_old[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], gp, prob)[0]
         else:
             phi0[r] = phi_at[b]
-        phi[r] = merit(xq[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], H, Ax, Zs, w, c, RaX, Ax_hv,
-                       T, gw, soft0, hv0, l1, l2)[0]
+        phi[r] = merit(xq[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], gp, prob)[0]
         worse[r] = phi[r] > phi0[r] + 1e-12 * np.abs(phi0[r])
         any_worse = any_worse or worse[r]
     for _ in range(halvings):
@@ -59,8 +57,7 @@ def line_search(tg, x, xq, phi_at, full, f, lo, base, aM, H, Ax, Zs, w, c, RaX, 
         for r in range(n):
             if worse[r]:
                 b = tg[r]
-                phi[r] = merit(trial[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], H, Ax, Zs, w, c,
-                               RaX, Ax_hv, T, gw, soft0, hv0, l1, l2)[0]
+                phi[r] = merit(trial[r:r + 1], aM[b:b + 1], f[b:b + 1], lo[b:b + 1], base[b:b + 1], gp, prob)[0]
                 worse[r] = phi[r] > phi0[r] + 1e-12 * np.abs(phi0[r])
                 any_worse = any_worse or worse[r]
     for r in range(n):
@@ -92,14 +89,17 @@ def soft_violation(x, A, lo, soft0, nx):
 
 
 @njit(cache=True)
-def merit(X, aM, f, lo, base, H, Ax, Zs, w, c, RaX, Ax_hv, T, gw, soft0, hv0, l1, l2):
+def merit(X, aM, f, lo, base, gp, prob):
     """The exact-penalty objective of the GP-MPC step at the points ``X`` (n, nx) of n rollouts.
 
     ``0.5 x^T H x + f^T x`` plus ``l1 s + l2 s^2`` for every violated soft row: the AV gaps (linear,
     ``lo - Ax x`` with DAQP's lower bounds ``lo`` (n, nx + ng)) and the HV gaps with the GP mean at ``x``
     (``-c_i(x)``, ``base`` (n, N)).  This is the objective of the CasADi formulation with its slacks at
-    their optimum, so it is what the SQP line search decreases.
+    their optimum, so it is what the SQP line search decreases.  ``gp``, ``prob``: a
+    :data:`~pipeline.mpc.sqp.records.GPRows` and a :data:`~pipeline.mpc.sqp.records.QPData`.
     """
+    Zs, w, c, RaX, Ax_hv, T, gw = gp
+    H, Ax, soft0, hv0, l1, l2 = prob.H, prob.Ax, prob.soft0, prob.hv0, prob.l1, prob.l2
     n, nx = X.shape
     N = base.shape[1]
     out = np.empty(n)

@@ -771,6 +771,7 @@ stages:
       - pipeline/study/artifacts.py
       - pipeline/study/gp_training.py
       - pipeline/study/groups.py
+      - pipeline/study/plant_entry.py
       - pipeline/study/plant_files.py
       - pipeline/study/plant_jobs.py
       - pipeline/study/spacing.py
@@ -935,6 +936,7 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
       - pipeline/tracking/__init__.py
       - pipeline/tracking/runs.py
       - pipeline/tracking/store.py
@@ -1062,6 +1064,7 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
       - pipeline/tracking/__init__.py
       - pipeline/tracking/runs.py
       - pipeline/tracking/store.py
@@ -1183,6 +1186,7 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
       - pipeline/tracking/__init__.py
       - pipeline/tracking/runs.py
       - pipeline/tracking/store.py
@@ -1281,4 +1285,5 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
       - pipeline/study/population.py

@@ -9,6 +9,7 @@ import pytest
 from pipeline.hv.arx import ARX
 from pipeline.montecarlo import plants
 from pipeline.montecarlo.stats import cluster_estimate
+from pipeline.study.plant_entry import PlantEntry
 from pipeline.study.population import describe, driver_table
 
 DRIVERS = ["A", "B", "C", "D"]
@@ -35,7 +36,7 @@ def test_population_rollouts_meet_held_out_drivers_only(tmp_path, monkeypatch):
     mc = SimpleNamespace(plant_gp={"form": "exact"},
                          closed_loop=SimpleNamespace(arx=lambda: ARX(c=(-0.9, 0, 0, 0), b=(0.1, 0, 0, 0)),
                                                      controller_gp="sparse"))
-    folds = plants.plant_folds(mc, {"model": "population", "drivers": "lodo_gap"})
+    folds = plants.plant_folds(mc, PlantEntry.of("population", {"model": "population", "drivers": "lodo_gap"}))
     draws = plants.population_draws(7, 800, len(folds))
     for i, f in enumerate(draws):
         driver, controller, plant = folds[f]
@@ -46,7 +47,7 @@ def test_population_rollouts_meet_held_out_drivers_only(tmp_path, monkeypatch):
     assert plants.population_draws(7, 100, len(folds)) == draws[:100]           # rollout i meets the same driver
     assert plants.population_draws(8, 100, len(folds)) != draws[:100]
     with pytest.raises(Exception, match="drivers"):
-        plants.plant_folds(mc, {"model": "population", "drivers": "everyone"})
+        plants.plant_folds(mc, PlantEntry.of("population", {"model": "population", "drivers": "everyone"}))
 
 
 def test_interval_over_drivers_is_wider_than_over_rollouts_when_drivers_differ():

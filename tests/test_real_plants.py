@@ -19,6 +19,7 @@ from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.mpc.plant import Plant
 from pipeline.study.car_following.plants import discrete, driver_rows
 from pipeline.study.car_following.settings import CarFollowingSettings
+from pipeline.study.plant_entry import PlantEntry
 from helpers import make_gp
 
 TF = HumanTF(K=1.0, Tz=2.0, gamma=0.9, Tw=2.5, Td=0.3)
@@ -135,7 +136,7 @@ def test_a_car_following_plant_draws_its_drivers_and_faces_the_controllers_of_th
     assert {t.controller_model.g0 for t in gap} == {exported["controllers"]["gap"]["g0"]}
     assert {t.settings.residual_rho for t in gap} == {0.6}
     assert {t.settings.residual_rho for t in distribute.make_tasks(mc, "braking", "real", "gp_ar1", 30)} == {0.7}
-    idm = plants.plant_folds(mc, {"model": "car_following_idm"})
+    idm = plants.plant_folds(mc, PlantEntry.of("idm", {"model": "car_following_idm"}))
     assert idm[0][2].car_following() == cf.IDM(20.0, 1.0, 1.0, 1.5, 2.0, 4.0) and idm[0][2].gp_dir is None
     # a batch of the drawn drivers runs, each its own human (the GP the export wrote)
     res = distribute.run_task(dataclasses.replace(tasks[0], indices=tasks[0].indices[:3],
@@ -152,6 +153,27 @@ def test_a_plant_listed_for_other_datasets_is_left_out(params_default):
     assert "real" in monte_carlo(params_default, {"model": "car_following", "datasets": ["ngsim"]}).plants
     with pytest.raises(PipelineError, match="montecarlo.plants.real.datasets names ngsm, not in data.datasets"):
         monte_carlo(params_default, {"model": "car_following", "datasets": ["ngsm"]})
+
+
+def test_a_plant_entry_is_typed_at_the_edge_and_a_bad_key_is_a_one_line_error(params_default):
+    """The entries the stages read are PlantEntry records: a key left out keeps the code's default (correlation
+    0, a population drawn from the gap-answering fits, every dataset); a misspelt key, a missing model or an
+    unknown model is refused by MonteCarlo.from_params with one line naming the entry."""
+    from pipeline.study.plant_jobs import PlantModels
+
+    got = monte_carlo(params_default, {"model": "population"}, dataset="default").plant("real")
+    assert got == PlantEntry("real", "population", 0.0, None, None) and got.population_drivers == "lodo_gap"
+    assert got.runs_on("default") and not PlantEntry.of("x", {"model": "own", "datasets": ["ngsim"]}).runs_on("g1")
+    for entry, message in (({"model": "own", "corelation": 0.5}, "montecarlo.plants.real: unknown key\\(s\\) corelation"),
+                           ({"correlation": 0.5}, "montecarlo.plants.real: needs a model"),
+                           ({"model": "lod"}, "montecarlo.plants.real: model 'lod'; use one of own, ")):
+        with pytest.raises(PipelineError, match=message) as e:
+            monte_carlo(params_default, entry, dataset="default")
+        assert "\n" not in str(e.value) and str(e.value).startswith("params.yaml: ")
+        p = json.loads(json.dumps(params_default))
+        p["montecarlo"]["plants"] = {"real": entry}
+        with pytest.raises(PipelineError, match=message):   # plant_models reads the same entries
+            PlantModels.from_params(p)
 
 
 def test_a_missing_export_is_a_one_line_error(tmp_path, monkeypatch, params_default):
@@ -191,7 +213,7 @@ def test_the_ngsim_safety_table_reads_every_real_plant_row_and_verdict_from_the_
     p["data"]["dataset"] = "ngsim"
     settings = MonteCarlo.from_params(p)
     text = "\n".join(safety(m, mc, settings))
-    real = [k for k, v in settings.plants.items() if v["model"] in plants.CAR_FOLLOWING_KINDS]
+    real = [k for k, v in settings.plants.items() if v.model in plants.CAR_FOLLOWING_KINDS]
     assert real == ["real_population", "real_tail", "real_idm"]
     rows = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.count("|") == 9]
     assert len(rows) == 1 + len(settings.scenarios) * len(real) * len(settings.controllers)   # and the header

@@ -121,12 +121,13 @@ def test_collisions_above_the_own_plants_are_each_given_the_reason_the_data_show
     from types import SimpleNamespace
 
     from pipeline.report.montecarlo.collisions import collisions_above_own, collisions_section
+    from pipeline.study.plant_entry import PlantEntry
 
     def rate(v):
         return {"collision_rate": {"value": v, "ci_low": 0.0, "ci_high": v, "count": int(100 * v)}}
 
-    plants = {"own": {"model": "own"}, "vel": {"model": "lodo"}, "corr": {"model": "own"},
-              "gap": {"model": "lodo_gap"}}
+    plants = {name: PlantEntry.of(name, {"model": model}) for name, model in
+              (("own", "own"), ("vel", "leave_one_driver_out"), ("corr", "own"), ("gap", "lodo_gap"))}
     settings = SimpleNamespace(plants=plants, scenarios=("A", "B"), controllers=("plain", "gapc"),
                                closed_loop=SimpleNamespace(variants={"gapc": {"kind": "gp", "spacing_prediction": True}}))
     a = {"own": {"plain": rate(0.0), "gapc": rate(0.0)}, "vel": {"plain": rate(0.0), "gapc": rate(0.3)},

@@ -130,6 +130,7 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
 
   bench_montecarlo:
     cmd: python -m pipeline bench-montecarlo
@@ -242,6 +243,7 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
 
   bench_scale:
     cmd: python -m pipeline bench-scale
@@ -354,6 +356,7 @@ stages:
       - pipeline/study/__init__.py
       - pipeline/study/artifacts.py
       - pipeline/study/control.py
+      - pipeline/study/plant_entry.py
 
   bench_report:
     cmd: python -m pipeline bench_report

@@ -64,7 +64,7 @@ def summarise_group(g, mc):
     over the drivers drawn (:func:`pipeline.montecarlo.stats.cluster_estimate`), beside the ones over rollouts."""
     out = summarise(g.drop(columns=ID_COLUMNS), float(g.p_def.iloc[0]), mc.confidence, mc.bootstrap_resamples,
                     mc.seed, v_max=mc.closed_loop.base.v_max)
-    if mc.plants.get(g.plant.iloc[0], {}).get("model") in DRAWN:
+    if getattr(mc.plants.get(g.plant.iloc[0]), "model", None) in DRAWN:
         kw = dict(confidence=mc.confidence, resamples=mc.bootstrap_resamples, seed=mc.seed)
         out["over_drivers"] = {"p_step_gap_ok": stats.cluster_estimate(g.frac_steps_gap_ok, g.fold, **kw),
                                "collision_rate": stats.cluster_estimate(g.collision, g.fold, **kw),

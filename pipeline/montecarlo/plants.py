@@ -27,10 +27,9 @@ from pipeline.common.errors import PipelineError
 from pipeline.hv.arx import ARX
 from pipeline.hv.spacing import DiscreteHuman
 from pipeline.montecarlo.settings import speed_limit
-from pipeline.study.artifacts import PLANTS, population_drivers, resolve_gp
+from pipeline.study.artifacts import PLANTS, resolve_gp
+from pipeline.study.plant_entry import MODEL_KINDS
 
-MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population", "car_following",
-               "car_following_idm")
 #: kinds whose rollouts each draw a driver (:func:`population_draws`)
 DRAWN = ("population", "car_following")
 #: kinds of the car_following stage's export (``models/car_following_plants/``): its plants and its controllers
@@ -124,8 +123,9 @@ def _controller(name):
 
 
 def plant_folds(mc, plant):
-    """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` definition (``mc``: MonteCarlo)."""
-    kind = plant.get("model")
+    """``[(fold, controller_model, plant_model)]`` of one ``montecarlo.plants`` entry (``mc``: MonteCarlo, ``plant``: a
+    :class:`pipeline.study.plant_entry.PlantEntry`)."""
+    kind = plant.model
     if kind in CAR_FOLLOWING_KINDS:   # their own controllers: no models/plants, no study ARX
         return car_following_folds(plant)
     form = mc.plant_gp["form"]
@@ -151,7 +151,7 @@ def plant_folds(mc, plant):
                                 "remove the plant from montecarlo.plants")
         return [(d, _controller(f"lodo/{d}/controller"), _stored(f"lodo_gap/{d}", form)) for d in gap_drivers]
     if kind == "population":
-        family = population_drivers(plant)
+        family = plant.population_drivers
         if family not in POPULATION_DRIVERS:
             raise PipelineError(f"params.yaml: montecarlo population plant drivers = {family!r}; use one of "
                                 f"{', '.join(POPULATION_DRIVERS)}")
@@ -199,12 +199,12 @@ def car_following_folds(plant):
     root = config.CAR_FOLLOWING_PLANTS
     exported = car_following_export()
     controller = car_following_controller()
-    if plant["model"] == "car_following_idm":
+    if plant.model == "car_following_idm":
         if exported.get("idm") is None:
             raise PipelineError(f"{root / 'drivers.json'}: no calibrated IDM (car_following.comparison.models lacks idm)")
         return [(None, controller, HVModel("car_following/idm", (0.0,) * 4, (0.0,) * 4,
                                            follower=("idm", tuple(map(float, exported["idm"]["values"])))))]
-    family = plant.get("drivers", "population")
+    family = plant.car_following_drivers
     if family not in CAR_FOLLOWING_DRIVERS:
         raise PipelineError(f"params.yaml: montecarlo car_following plant drivers = {family!r}; use one of "
                             f"{', '.join(CAR_FOLLOWING_DRIVERS)}")
@@ -252,8 +252,8 @@ def gap_controller(fold):
 
 def plant_correlation(plant):
     """The AR(1) coefficient of a plant definition (``estimated``: from ``models/plants/noise.json``)."""
-    rho = plant.get("correlation", 0.0)
-    if rho == "estimated" and plant.get("model") in CAR_FOLLOWING_KINDS:   # of the drivers' own GP's residuals
+    rho = plant.correlation
+    if rho == "estimated" and plant.model in CAR_FOLLOWING_KINDS:   # of the drivers' own GP's residuals
         rho = car_following_export()["rho"]
     elif rho == "estimated":
         rho = json.loads((PLANTS / "noise.json").read_text())["estimated"]

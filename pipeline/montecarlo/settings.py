@@ -14,6 +14,7 @@ from pipeline.common.errors import PipelineError
 from pipeline.gp import memory
 from pipeline.study.artifacts import plant_gp_form
 from pipeline.study.control import ClosedLoop
+from pipeline.study.plant_entry import entries
 
 
 def speed_limit(raw):
@@ -115,9 +116,9 @@ class MonteCarlo:
     closed_loop : ClosedLoop
         The controllers, scenarios and plant conventions of the ``mpc`` section.
     plants : dict
-        ``montecarlo.plants``: each a model kind and the AR(1) correlation of the human's deviation; an entry
-        with ``datasets`` only when ``data.dataset`` is one of them (e.g. real drivers' plants, which only a
-        dataset of car-following pairs has).
+        ``montecarlo.plants``, ``{name: PlantEntry}`` (:class:`pipeline.study.plant_entry.PlantEntry`: a model kind,
+        the AR(1) correlation of the human's deviation, whose drivers); an entry with ``datasets`` only when
+        ``data.dataset`` is one of them (e.g. real drivers' plants, which only a dataset of car-following pairs has).
     skipped_plants : dict
         ``{plant: its datasets}``: the entries left out for ``data.dataset``.
     scenarios, controllers : tuple of str
@@ -188,16 +189,19 @@ class MonteCarlo:
         need = lambda *k: config.section(params, "montecarlo", *k)   # noqa: E731
         mc = need()
         dataset = config.section(params, "data", "dataset")
-        listed = dict(need("plants"))
+        try:
+            listed = entries(need("plants"))
+        except ValueError as e:
+            raise PipelineError(f"params.yaml: {e}") from None
         known = config.section(params, "data", "datasets")
         for name, plant in listed.items():
-            unknown = [d for d in plant.get("datasets", []) if d not in known]
+            unknown = [d for d in plant.datasets or () if d not in known]
             if unknown:
                 raise PipelineError(f"params.yaml: montecarlo.plants.{name}.datasets names {', '.join(unknown)}, not "
                                     f"in data.datasets ({', '.join(known)})")
-        kept = {k: v for k, v in listed.items() if dataset in v.get("datasets", [dataset])}
+        kept = {k: v for k, v in listed.items() if v.runs_on(dataset)}
         return cls(closed_loop=ClosedLoop.from_params(params), plants=kept,
-                   skipped_plants={k: list(v["datasets"]) for k, v in listed.items() if k not in kept},
+                   skipped_plants={k: list(v.datasets) for k, v in listed.items() if k not in kept},
                    scenarios=tuple(need("scenarios")), controllers=tuple(need("controllers")),
                    rollouts=int(need("rollouts")), chunk=int(need("chunk")), workers=int(need("workers")),
                    backend=need("backend"), scheduler=mc.get("scheduler"), include_noise=bool(need("include_noise")),

@@ -182,10 +182,10 @@ def make_tasks(mc, scenario, plant_name, controller, count, p_def=None, chunk=No
     folds = plants.plant_folds(mc, plant)
     segments = tuple(tuple(x) for x in cl.segments(scenario))
     tasks = []
-    draws = plants.population_draws(mc.seed, count, len(folds)) if plant.get("model") in plants.DRAWN else None
+    draws = plants.population_draws(mc.seed, count, len(folds)) if plant.model in plants.DRAWN else None
     correlation = plants.plant_correlation(plant)
     # the car_following stage's drivers face its controllers (no leave-out fold), with its residuals' rho
-    exported = plant.get("model") in plants.CAR_FOLLOWING_KINDS
+    exported = plant.model in plants.CAR_FOLLOWING_KINDS
     residuals = plants.car_following_export()["residuals"] if exported else None
     gap_model = plants.car_following_controller(gap=True) if exported else None
     groups = {}   # (kind, settings, controller model) -> [(rollout, fold, plant model)], in the folds' order

@@ -129,7 +129,7 @@ def safety(m, mc, settings):
     the drivers' models are extrapolated."""
     from pipeline.montecarlo.plants import CAR_FOLLOWING_KINDS
 
-    plants = {k: v for k, v in settings.plants.items() if v.get("model") in CAR_FOLLOWING_KINDS}
+    plants = {k: v for k, v in settings.plants.items() if v.model in CAR_FOLLOWING_KINDS}
     if not plants:
         return []
     p = m.get("plants")
@@ -137,12 +137,12 @@ def safety(m, mc, settings):
     refs = [v for sc in settings.scenarios for _, v in settings.closed_loop.segments(sc)]
     words = []
     for name, d in plants.items():
-        if d["model"] == "car_following_idm":
+        if d.model == "car_following_idm":
             words.append(f"`{name}`: the toolkit's IDM calibrated on the train pairs (spacing objective), a "
                          "deterministic human: its rollouts are one closed loop repeated, so its rows give that "
                          "loop's figures without intervals")
         else:
-            fam = d.get("drivers", "population")
+            fam = d.car_following_drivers
             words.append(f"`{name}`: " + PLANT_WORDS[fam].format(
                 n=p[fam], speed=fmt(p["tail_thresholds"]["speed"], 0), cut=fmt(p["tail_thresholds"]["desired_gap"], 1),
                 q=fmt(100 * p["tail_thresholds"]["quantile"], 0)) + ", its spacing model from its own run and the "
@@ -161,10 +161,10 @@ def safety(m, mc, settings):
            "furthest of all.", ""]
     rows = []
     for scenario in settings.scenarios:
-        for plant in plants:
+        for plant, entry in plants.items():
             for c in settings.controllers:
                 r = mc.get("results", scenario, plant, c)
-                once = plants[plant]["model"] == "car_following_idm"   # one deterministic loop, repeated
+                once = entry.model == "car_following_idm"   # one deterministic loop, repeated
                 rows.append([scenario, plant, c,
                              f"{fmt(100 * r['collision_rate']['value'], 1)} %" if once
                              else ci(r["collision_rate"], 1, pct=True),

@@ -39,7 +39,7 @@ def section_population(pop, mc, plants, controllers, figure_path):
     stats_rows = [[k, UNITS[k], str(s["n"]), fmt(s["mean"], 3), fmt(s["sd"], 3), fmt(s["min"], 3), fmt(s["median"], 3),
                    fmt(s["max"], 3), fmt(pop.get("pooled").get(k), 3) if k in pop.get("pooled") else "-"]
                   for k, s in summary.items()]
-    pop_plants = [p for p, d in plants.items() if d.get("model") == "population"]
+    pop_plants = [p for p, d in plants.items() if d.model == "population"]
     rows = population_rows(mc.get("results"), pop_plants, controllers)
     parts = ["## The drivers as a population", "",
              f"Each of the {n} drivers' own fits (eq. (1) from `identify`, the spacing response k_g, g0, h from "

@@ -31,6 +31,7 @@ def main(params):
     mcp = Metrics(config.MONTECARLO_PROFILES_METRICS)
     sp, spm = Metrics(config.SPACING_JSON), Metrics(config.SPACING_METRICS)
     variants = config.section(params, "gp", "variants")
+    settings = MonteCarlo.from_params(params)   # the Monte Carlo as the stages ran it (plants, controllers)
     parts = [
         "# Study report", "",
         f"Built from {revision()} on dataset `{config.section(params, 'data', 'dataset')}`. "
@@ -40,13 +41,13 @@ def main(params):
         section_spacing(sp, spm, params["sample_time"], config.section(params, "mpc", "N"),
                         config.section(params, "discretise", "pade_order"), Metrics(config.PLANT_METRICS), gp), "",
         section_car_following(Metrics(config.CAR_FOLLOWING_METRICS), config.section(params, "data", "dataset"),
-                              config.CAR_FOLLOWING_FIGURE, mc, MonteCarlo.from_params(params)), "",
+                              config.CAR_FOLLOWING_FIGURE, mc, settings), "",
         section_gp(gp, variants, Metrics(GP_CHOICE)), "", section_mpc(mpc), "", section_published(replay, prof, mcp), "",
         section_measurement(prof, mcp), "",
-        section_montecarlo(mc, sweep, MonteCarlo.from_params(params), mcp,
+        section_montecarlo(mc, sweep, settings, mcp,
                            Metrics(config.PLANT_METRICS).data.get("pooled_folds")), "",
-        section_population(Metrics(POPULATION_METRICS), mc, config.section(params, "montecarlo", "plants"),
-                           config.section(params, "montecarlo", "controllers"), POPULATION_FIGURE), "",
+        section_population(Metrics(POPULATION_METRICS), mc, settings.plants, settings.controllers, POPULATION_FIGURE),
+        "",
     ]
     write_text(REPORT, "\n".join(parts))
     return REPORT

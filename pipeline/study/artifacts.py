@@ -85,12 +85,6 @@ def load_gp(variant):
     return PortableGP.load(path)
 
 
-def population_drivers(plant):
-    """Whose fitted models a ``population`` plant's drivers are (its ``drivers`` entry, default ``lodo_gap``:
-    each driver's gap-answering fit; ``lodo``: the velocity-only one)."""
-    return plant.get("drivers", "lodo_gap")
-
-
 def plant_gp_form(form):
     """``montecarlo.plant_gp`` (how the Monte-Carlo plant's GP is evaluated: ``grid`` or ``exact``), checked."""
     if form.get("form") not in PLANT_GP_FORMS:

@@ -12,9 +12,11 @@ from dataclasses import dataclass, field, replace
 
 import pandas as pd
 
+from pipeline.common.errors import PipelineError
 from pipeline.gp.settings import GPVariant
-from pipeline.study.artifacts import plant_gp_form, population_drivers, resolve_gp
+from pipeline.study.artifacts import plant_gp_form, resolve_gp
 from pipeline.study.groups import unseen_folds
+from pipeline.study.plant_entry import entries
 from pipeline.study.spacing import with_positions
 
 #: the pooled plant whose fit a driver's plant starts from (``montecarlo.mismatch_gp.warm_plants``), per family
@@ -127,7 +129,7 @@ class PlantModels:
     kfold_iterations: int
     warm_plants: bool
     gradient_tolerance: float
-    plants: dict
+    plants: dict          # name -> pipeline.study.plant_entry.PlantEntry
     workers: int
     backend: str
     scheduler: object
@@ -146,9 +148,13 @@ class PlantModels:
         mismatch = mc["mismatch_gp"]
         names = {k: resolve_gp(mismatch[k], f"montecarlo.mismatch_gp.{k}") for k in ("plant", "controller")}
         plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
+        try:
+            plants = entries(mc["plants"])
+        except ValueError as e:
+            raise PipelineError(f"params.yaml: {e}") from None
         return cls(**names, kfold_iterations=mismatch.get("kfold_iterations"),
                    warm_plants=bool(mismatch.get("warm_plants")), gradient_tolerance=mismatch.get("gradient_tolerance"),
-                   plants=dict(mc["plants"]), workers=int(mc.get("workers", 1)), backend=mc.get("backend", "loky"),
+                   plants=plants, workers=int(mc.get("workers", 1)), backend=mc.get("backend", "loky"),
                    scheduler=mc.get("scheduler"), plant_gp=plant_gp,
                    controller_gp=resolve_gp(config.section(params, "mpc", "controller_gp"), "mpc.controller_gp"),
                    arx_source=config.section(params, "hv_model", "arx_source"),
@@ -160,8 +166,8 @@ class PlantModels:
     def used(self):
         """The model families the Monte-Carlo plants use (``own_gap`` and ``lodo_gap`` are trained only then), with
         the ones a ``population`` plant draws its drivers from."""
-        used = {p.get("model") for p in self.plants.values()}
-        return used | {population_drivers(p) for p in self.plants.values() if p.get("model") == "population"}
+        used = {p.model for p in self.plants.values()}
+        return used | {p.population_drivers for p in self.plants.values() if p.model == "population"}
 
     def own_jobs(self):
         """The own plant's tasks: its GP (``models/gp/<plant_gp>``, trained by ``train_gp``: loaded, not trained

@@ -2,7 +2,6 @@
 
 from pipeline.montecarlo.plants import CAR_FOLLOWING_KINDS
 from pipeline.report.format import fmt
-from pipeline.study.artifacts import population_drivers
 
 
 def pooled_folds_text(pooled):
@@ -37,15 +36,15 @@ GAP_MODELS = ("own_gap", "lodo_gap")
 def answers_gap(plant):
     """Whether the human of ``plant`` (a ``montecarlo.plants`` entry) answers the gap: a gap model, or a
     population drawn from the gap-answering drivers (``drivers``, by default ``lodo_gap``)."""
-    model = plant["model"]
+    model = plant.model
     return (model in GAP_MODELS or model in CAR_FOLLOWING_KINDS
-            or (model == "population" and population_drivers(plant) in GAP_MODELS))
+            or (model == "population" and plant.population_drivers in GAP_MODELS))
 
 
 def plants_text(mc, plants):
     """The plants as ``name`` (model, correlation, which human), ``; ``-separated: which driver each plant
     simulates, how persistent its deviation is and whether it answers the gap."""
-    text = "; ".join(f"`{name}` ({d['model']}, correlation {fmt(mc.get('correlation', name), 3)}, "
+    text = "; ".join(f"`{name}` ({d.model}, correlation {fmt(mc.get('correlation', name), 3)}, "
                      f"{'answers the gap' if answers_gap(d) else 'velocity only'})"
                      for name, d in plants.items())
     if any(answers_gap(d) for d in plants.values()):

@@ -117,7 +117,7 @@ class _OtherLayouts:
 
 @pytest.mark.parametrize("kind, extra", [("nominal", {}), ("gp", GP_AR1)], ids=["nominal", "gp_ar1"])
 def test_compiled_step_takes_measurements_in_any_memory_layout(kind, extra):
-    """The compiled step calls the overload it resolved at the first step (``sqp.resolved``), which reads its
+    """The compiled step calls the overload it resolved at the first step (``qp_compiled.resolved``), which reads its
     arguments as the types it was compiled for; a batch whose measurements change memory layout from step to
     step still gives the daqp.Model path's numbers bit for bit."""
     old, new = both_paths(kind, extra, 5, 10.0, wrap=_OtherLayouts)

@@ -9,6 +9,7 @@ import pytest
 from pipeline.hv.arx import ARX
 from pipeline.montecarlo import plants
 from pipeline.montecarlo.stats import cluster_estimate
+from pipeline.study.artifacts import PlantGP
 from pipeline.study.plant_entry import PlantEntry
 from pipeline.study.population import describe, driver_table
 
@@ -33,7 +34,7 @@ def layout(root):
 def test_population_rollouts_meet_held_out_drivers_only(tmp_path, monkeypatch):
     models = layout(tmp_path)
     monkeypatch.setattr(plants, "PLANTS", tmp_path)
-    mc = SimpleNamespace(plant_gp={"form": "exact"},
+    mc = SimpleNamespace(plant_gp=PlantGP("exact"),
                          closed_loop=SimpleNamespace(arx=lambda: ARX(c=(-0.9, 0, 0, 0), b=(0.1, 0, 0, 0)),
                                                      controller_gp="sparse"))
     folds = plants.plant_folds(mc, PlantEntry.of("population", {"model": "population", "drivers": "lodo_gap"}))

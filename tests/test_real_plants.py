@@ -19,6 +19,7 @@ from pipeline.montecarlo.settings import MonteCarlo
 from pipeline.mpc.plant import Plant
 from pipeline.study.car_following.plants import discrete, driver_rows
 from pipeline.study.car_following.settings import CarFollowingSettings
+from pipeline.study.artifacts import PlantGP, plant_gp_form
 from pipeline.study.plant_entry import PlantEntry
 from helpers import make_gp
 
@@ -174,6 +175,30 @@ def test_a_plant_entry_is_typed_at_the_edge_and_a_bad_key_is_a_one_line_error(pa
         p["montecarlo"]["plants"] = {"real": entry}
         with pytest.raises(PipelineError, match=message):   # plant_models reads the same entries
             PlantModels.from_params(p)
+
+
+def test_the_plant_gp_and_the_fixed_configurations_are_typed_at_the_edge(params_default):
+    """montecarlo.plant_gp is a PlantGP with the section's values (halvings 2 when left out); a grid without its
+    spacing, a misspelt key, an unknown key in compare.like_for_like or bench.scale: one-line errors."""
+    mc = monte_carlo(params_default, {"model": "own"}, dataset="default")
+    section = params_default["montecarlo"]["plant_gp"]
+    assert mc.plant_gp == PlantGP(section["form"], section["spacing"], section["tolerance"], section["halvings"],
+                                  section["margin"])
+    assert plant_gp_form({"form": "grid", "spacing": 0.2, "margin": 8.0}).halvings == 2
+    for form, message in (({"form": "grid", "margin": 8.0}, "a grid needs spacing"),
+                          ({"form": "exact", "spacin": 0.2}, "unknown key\\(s\\) spacin"),
+                          ({"form": "table"}, "form = 'table'; use one of grid, exact")):
+        with pytest.raises(PipelineError, match=message) as e:
+            plant_gp_form(form)
+        assert "\n" not in str(e.value) and str(e.value).startswith("params.yaml: montecarlo.plant_gp")
+    like = mc.compare.like_for_like
+    assert (like.scenario, like.plant, like.profile) == tuple(params_default["montecarlo"]["compare"]["like_for_like"][k]
+                                                             for k in ("scenario", "plant", "profile"))
+    assert mc.bench.scale.rollouts == params_default["montecarlo"]["bench"]["scale"]["rollouts"]
+    p = json.loads(json.dumps(params_default))
+    p["montecarlo"]["bench"]["scale"]["controler"] = "gp"
+    with pytest.raises(PipelineError, match="montecarlo.bench.scale: unknown key\\(s\\) controler"):
+        _ = MonteCarlo.from_params(p).bench   # read when a stage asks
 
 
 def test_a_missing_export_is_a_one_line_error(tmp_path, monkeypatch, params_default):

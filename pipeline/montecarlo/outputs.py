@@ -106,10 +106,10 @@ def paired(frame, mc, treated="gp_ar1_gap", baseline="gp_ar1"):
 def plant_gp_accuracy(form):
     """The grid's measured interpolation error per plant model (``models/plants/summary.json``) under ``form``
     (``montecarlo.plant_gp``)."""
-    if form["form"] != "grid":
-        return {"form": form["form"]}
+    if form.form != "grid":
+        return {"form": form.form}
     grids = json.loads((PLANTS / "summary.json").read_text()).get("grids", {})
-    return {"form": "grid", "spacing": form["spacing"], "per_model": grids,
+    return {"form": "grid", "spacing": form.spacing, "per_model": grids,
             "mean_max_abs": max((g["mean_max_abs"] for g in grids.values()), default=None),
             "var_max_abs": max((g["var_max_abs"] for g in grids.values()), default=None)}
 

@@ -128,7 +128,7 @@ def plant_folds(mc, plant):
     kind = plant.model
     if kind in CAR_FOLLOWING_KINDS:   # their own controllers: no models/plants, no study ARX
         return car_following_folds(plant)
-    form = mc.plant_gp["form"]
+    form = mc.plant_gp.form
     arx = mc.closed_loop.arx().to_dict()
     own_ctrl = _model("own", arx, config.GP_MODELS / resolve_gp(mc.closed_loop.controller_gp))
     if kind == "own":

@@ -62,12 +62,33 @@ class Sweep:
 
 
 @dataclass(frozen=True)
+class Configuration:
+    """One configuration of a comparison or a benchmark: a scenario and a plant of the Monte Carlo, with (where it
+    is fixed) a controller, a cost profile and a number of rollouts."""
+
+    scenario: str
+    plant: str
+    controller: str = None
+    profile: str = None
+    rollouts: int = None
+
+    @classmethod
+    def of(cls, c, where):
+        """From its params mapping; an unknown key is a one-line error (``where``: the section's name)."""
+        unknown = [k for k in c if k not in ("scenario", "plant", "controller", "profile", "rollouts")]
+        if unknown:
+            raise PipelineError(f"params.yaml: {where}: unknown key(s) {', '.join(map(str, unknown))}")
+        return cls(scenario=c["scenario"], plant=c["plant"], controller=c.get("controller"), profile=c.get("profile"),
+                   rollouts=None if c.get("rollouts") is None else int(c["rollouts"]))
+
+
+@dataclass(frozen=True)
 class Compare:
     """``montecarlo.compare``: the like-for-like costs (``like_for_like``: profile, scenario, plant), the published
     tightening's plant, the prediction start's and the speed limit's selections, and the other speed limit."""
 
     rollouts: int
-    like_for_like: dict
+    like_for_like: Configuration
     tightening_plant: str
     prediction_start: Selection
     speed_limit: Selection
@@ -77,7 +98,8 @@ class Compare:
     def of(cls, c):
         try:
             ps, sl = c["prediction_start"], c["speed_limit"]
-            return cls(rollouts=c["rollouts"], like_for_like=dict(c["like_for_like"]),
+            like = Configuration.of(c["like_for_like"], "montecarlo.compare.like_for_like")
+            return cls(rollouts=c["rollouts"], like_for_like=like,
                        tightening_plant=c["tightening"]["plant"],
                        prediction_start=Selection(tuple(ps["plants"]), tuple(ps["controllers"])),
                        speed_limit=Selection(tuple(sl["plants"]), tuple(sl["controllers"])), other_limit=sl["limit"])
@@ -88,7 +110,7 @@ class Compare:
 @dataclass(frozen=True)
 class Bench:
     """``montecarlo.bench``: one configuration (scenario, plant, controller) timed with each of ``workers``
-    ``repeats`` times, and ``scale``'s larger configuration (a dict of the same keys and ``rollouts``)."""
+    ``repeats`` times, and ``scale``'s larger configuration (a :class:`Configuration` with its ``rollouts``)."""
 
     rollouts: int
     repeats: int
@@ -96,13 +118,14 @@ class Bench:
     scenario: str
     plant: str
     controller: str
-    scale: dict
+    scale: Configuration
 
     @classmethod
     def of(cls, b):
         try:
             return cls(rollouts=b["rollouts"], repeats=b["repeats"], workers=tuple(b["workers"]), scenario=b["scenario"],
-                       plant=b["plant"], controller=b["controller"], scale=dict(b["scale"]))
+                       plant=b["plant"], controller=b["controller"],
+                       scale=Configuration.of(b["scale"], "montecarlo.bench.scale"))
         except (KeyError, TypeError) as e:
             raise PipelineError(f"params.yaml: montecarlo.bench: missing or malformed {e}") from None
 
@@ -130,8 +153,8 @@ class MonteCarlo:
     include_noise, calibration : bool
     hv_speed_limit : float
         The plant HV's speed limit in m/s (``inf``: none).
-    plant_gp : dict
-        ``montecarlo.plant_gp``, its ``form`` checked (``grid`` or ``exact``).
+    plant_gp : PlantGP
+        ``montecarlo.plant_gp`` (:class:`pipeline.study.artifacts.PlantGP`), checked.
     confidence : float
     bootstrap_resamples : int
     seed : int
@@ -156,7 +179,7 @@ class MonteCarlo:
     include_noise: bool
     calibration: bool
     hv_speed_limit: float
-    plant_gp: dict
+    plant_gp: object
     confidence: float
     bootstrap_resamples: int
     seed: int
@@ -206,7 +229,7 @@ class MonteCarlo:
                    rollouts=int(need("rollouts")), chunk=int(need("chunk")), workers=int(need("workers")),
                    backend=need("backend"), scheduler=mc.get("scheduler"), include_noise=bool(need("include_noise")),
                    calibration=bool(mc.get("calibration", False)), hv_speed_limit=speed_limit(need("hv_speed_limit")),
-                   plant_gp=dict(plant_gp_form(need("plant_gp"))), confidence=float(need("confidence")),
+                   plant_gp=plant_gp_form(need("plant_gp")), confidence=float(need("confidence")),
                    bootstrap_resamples=int(need("bootstrap_resamples")), seed=int(config.section(params, "seed")),
                    memory_gb=config.section(params, "resources", "memory_gb"), section=dict(mc))
 

@@ -161,7 +161,7 @@ class QPController(ReferencePath, CompiledPath):
         self.chance = None          # the last step's (margin, shift, z_now) of a correlated chance constraint
         self._start.reset(self.batch)
         self._step = None           # the compiled step's constants for this batch (CompiledPath._step_record)
-        self._fused = None          # the compiled step's overload for this batch's argument types (sqp.resolved)
+        self._fused = None          # the compiled step's overload for this batch's argument types (qp_compiled.resolved)
 
     @property
     def plan(self):

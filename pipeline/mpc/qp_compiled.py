@@ -5,14 +5,14 @@
 (GP-MPC), DAQP called from compiled code (:mod:`pipeline.mpc.daqp_c`).  The step's constants are one record
 (:mod:`pipeline.mpc.sqp.records`), its parts that do not depend on the batch built once per controller
 (:meth:`~CompiledPath._compiled_args`), the whole on the batch's first step (:meth:`~CompiledPath._step_record`),
-and the overload the first step resolved is called from then on (:func:`pipeline.mpc.sqp.fused.resolved`).
+and the overload the first step resolved is called from then on (:func:`resolved`).
 The numbers are those of :mod:`pipeline.mpc.qp_reference`, bit for bit.
 """
 
 import numpy as np
 
 from pipeline.mpc.qp_reference import LINE_SEARCH
-from pipeline.mpc.sqp.fused import gp_fused, plain_fused, resolved
+from pipeline.mpc.sqp.fused import gp_fused, plain_fused
 from pipeline.mpc.sqp.records import (
     Correlation,
     FirstQP,
@@ -21,6 +21,18 @@ from pipeline.mpc.sqp.records import (
     Start,
     Terms,
 )
+
+
+def resolved(dispatcher, args):
+    """The compiled overload of the numba ``dispatcher`` for the types of ``args`` (compiled or loaded from the cache
+    when missing), to call directly: a call through the dispatcher first types every argument and tuple member to
+    pick the overload, most of a :func:`~pipeline.mpc.sqp.fused.gp_fused` call's argument handling.  The caller
+    keeps the arguments' types fixed (:meth:`pipeline.mpc.qp.QPController.reset` resolves it again)."""
+    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+    if sig not in dispatcher.overloads:
+        dispatcher.compile(sig)
+    return dispatcher.get_overload(sig)
+
 
 _NO5 = np.zeros((0, 5))
 _F8 = np.dtype(np.float64)

@@ -21,14 +21,14 @@ def main(params, rollouts=None):
     """One configuration of many rollouts, streamed: wall time and peak memory (``bench.scale``)."""
     settings = MonteCarlo.from_params(params)
     sc = settings.bench.scale
-    n = int(rollouts or sc["rollouts"])
-    tasks = make_tasks(settings, sc["scenario"], sc["plant"], sc["controller"], n)
+    n = int(rollouts or sc.rollouts)
+    tasks = make_tasks(settings, sc.scenario, sc.plant, sc.controller, n)
     with tempfile.TemporaryDirectory() as tmp:
         rows = Path(tmp) / "rows.parquet"
         c = run_collect(tasks, rows, settings.closed_loop.steps, settings.workers, settings.backend, desc=f"{n} rollouts")
         parquet_bytes = rows.stat().st_size
     frame, seconds, memory = c.frame, c.seconds, c.memory
-    out = {"scenario": sc["scenario"], "plant": sc["plant"], "controller": sc["controller"], "rollouts": int(len(frame)),
+    out = {"scenario": sc.scenario, "plant": sc.plant, "controller": sc.controller, "rollouts": int(len(frame)),
            "workers": settings.workers, "chunk": settings.chunk, "wall_seconds": seconds,
            "rollouts_per_second": len(frame) / seconds, "peak_rss_main_mb": memory["main_maxrss_kb"] / 1024,
            "peak_rss_workers_mb": [k / 1024 for k in memory["worker_maxrss_kb"]], "rows_parquet_bytes": parquet_bytes,

@@ -29,8 +29,8 @@ def main(params):
     base = json.loads(config.MONTECARLO_METRICS.read_text())
     n = cmp_.rollouts
     lf, tg, ps = cmp_.like_for_like, cmp_.tightening_plant, cmp_.prediction_start
-    tasks = [t for c in ("nominal", "gp") for t in make_tasks(settings, lf["scenario"], lf["plant"], c, n,
-                                                              profile=lf["profile"], label=f"{c}@{lf['profile']}")]
+    tasks = [t for c in ("nominal", "gp") for t in make_tasks(settings, lf.scenario, lf.plant, c, n,
+                                                              profile=lf.profile, label=f"{c}@{lf.profile}")]
     tasks += [t for scenario in scenarios
               for t in make_tasks(settings, scenario, tg, "gp", n, label="gp@std", tightening="std")]
     tasks += [t for scenario in scenarios for plant in ps.plants for c in ps.controllers
@@ -44,8 +44,8 @@ def main(params):
         c = run_collect(tasks, out.path(config.MONTECARLO_PROFILES_ROWS), settings.closed_loop.steps, settings.workers,
                         settings.backend, desc="profiles", scheduler=settings.scheduler)
         res, cal = summaries(c.frame, settings), calibration_table(c.calibration)
-        today = {k: base["results"][lf["scenario"]][lf["plant"]][k] for k in ("nominal", "gp")}
-        shared = {k: res[lf["scenario"]][lf["plant"]][f"{k}@{lf['profile']}"] for k in ("nominal", "gp")}
+        today = {k: base["results"][lf.scenario][lf.plant][k] for k in ("nominal", "gp")}
+        shared = {k: res[lf.scenario][lf.plant][f"{k}@{lf.profile}"] for k in ("nominal", "gp")}
 
         def verdict(r):
             d = r["gp"]["distance_av1"]["value"] - r["nominal"]["distance_av1"]["value"]
@@ -58,7 +58,7 @@ def main(params):
                              "calibration_measured": cal.get(s, {}).get(p, {}).get(f"{k}@measured")}
                          for k in ps.controllers} for p in ps.plants} for s in scenarios}
         metrics = {"rollouts": n, "wall_seconds": c.seconds, "memory": c.memory,
-                   "like_for_like": {"scenario": lf["scenario"], "plant": lf["plant"], "profile": lf["profile"],
+                   "like_for_like": {"scenario": lf.scenario, "plant": lf.plant, "profile": lf.profile,
                                      "today": today, "shared_cost": shared,
                                      "gp_vs_nominal_today": verdict(today), "gp_vs_nominal_shared_cost": verdict(shared)},
                    "tightening": {"plant": tg, "p_def": settings.closed_loop.base.p_def,

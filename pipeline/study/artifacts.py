@@ -1,6 +1,7 @@
 """Where the stages' models live and how the later stages load them (models/arx.json, models/gp, models/plants)."""
 
 import json
+from dataclasses import dataclass
 
 from pipeline.common import config
 from pipeline.common.errors import PipelineError
@@ -85,12 +86,41 @@ def load_gp(variant):
     return PortableGP.load(path)
 
 
+@dataclass(frozen=True)
+class PlantGP:
+    """``montecarlo.plant_gp``: how a Monte-Carlo plant's GP is evaluated at every step.
+
+    ``form``: ``grid`` (its mean and variance tabulated on a grid of ``spacing`` m/s over its support points
+    widened by ``margin`` lengthscales, the spacing halved at most ``halvings`` times until the mean's
+    interpolation error is within ``tolerance`` m/s: :func:`pipeline.gp.grid.tabulate_within`) or ``exact``.
+    """
+
+    form: str
+    spacing: float = None
+    tolerance: float = None
+    halvings: int = 2
+    margin: float = None
+
+    KEYS = ("form", "spacing", "tolerance", "halvings", "margin")
+
+
 def plant_gp_form(form):
-    """``montecarlo.plant_gp`` (how the Monte-Carlo plant's GP is evaluated: ``grid`` or ``exact``), checked."""
-    if form.get("form") not in PLANT_GP_FORMS:
-        raise PipelineError(f"params.yaml: montecarlo.plant_gp.form = {form.get('form')!r}; "
-                            f"use one of {', '.join(PLANT_GP_FORMS)}")
-    return form
+    """``montecarlo.plant_gp`` as a :class:`PlantGP`, checked: a form other than ``grid`` or ``exact``, a grid
+    without its spacing or margin, an unknown key: one-line errors."""
+    where = "params.yaml: montecarlo.plant_gp"
+    if not isinstance(form, dict) or form.get("form") not in PLANT_GP_FORMS:
+        got = form.get("form") if isinstance(form, dict) else form
+        raise PipelineError(f"{where}.form = {got!r}; use one of {', '.join(PLANT_GP_FORMS)}")
+    unknown = [k for k in form if k not in PlantGP.KEYS]
+    if unknown:
+        raise PipelineError(f"{where}: unknown key(s) {', '.join(map(str, unknown))}; use {', '.join(PlantGP.KEYS)}")
+    missing = [k for k in ("spacing", "margin") if form["form"] == "grid" and form.get(k) is None]
+    if missing:
+        raise PipelineError(f"{where}: a grid needs {' and '.join(missing)}")
+    values = {k: float(form[k]) for k in ("spacing", "tolerance", "margin") if form.get(k) is not None}
+    if form.get("halvings") is not None:
+        values["halvings"] = int(form["halvings"])
+    return PlantGP(form=form["form"], **values)
 
 
 def spacing_drivers():

@@ -109,8 +109,8 @@ def tabulated(gp, form):
     """``(grid, error)`` of a plant GP under ``montecarlo.plant_gp`` (``form``; :func:`pipeline.gp.grid.tabulate_within`)."""
     from pipeline.gp.grid import tabulate_within
 
-    return tabulate_within(gp, spacing=form["spacing"], margin=form["margin"], tolerance=form.get("tolerance"),
-                           halvings=form.get("halvings", 2))
+    return tabulate_within(gp, spacing=form.spacing, margin=form.margin, tolerance=form.tolerance,
+                           halvings=form.halvings)
 
 
 def train_model(frame, v, seed, where, warm=None):
@@ -174,7 +174,7 @@ def train_job(job):
             out["holdout"] = holdout_one_step(frame, gp)
         if name.endswith("/controller"):
             out["ar1"] = ar1(list(standardised_residuals(frame, gp).values()))
-        elif form["form"] == "grid":
+        elif form.form == "grid":
             out["grid"] = tabulated(gp, form)
         return out
     finally:

@@ -93,7 +93,7 @@ def write_summary(out, plan, done, mine, s, runs, arx_data):
     entry = arx_entry(arx_data, source)
     out.json(PLANTS / "own" / "arx.json", {"source": source, "c": entry["c"], "b": entry["b"], "tf": entry["tf"],
                                           "gp_dir": str(config.GP_MODELS / plant_gp)})
-    if training.form["form"] == "grid":
+    if training.form.form == "grid":
         grid, err = mine["own_grid"]["grid"]
         grid.save(out.path(PLANTS / "own" / "grid.npz"))
         summary["grids"]["own"] = err.to_dict()

@@ -33,7 +33,7 @@ class Training:
     pade_order: int
     subsample: int
     offset: int
-    form: dict
+    form: object          # pipeline.study.artifacts.PlantGP
 
     @classmethod
     def from_params(cls, params):
@@ -173,7 +173,7 @@ class PlantModels:
         """The own plant's tasks: its GP (``models/gp/<plant_gp>``, trained by ``train_gp``: loaded, not trained
         here) gets its residual fit and, for a ``grid`` plant GP, its table, on the pool beside the training."""
         gp = GPVariant(name=self.plant_gp)
-        tasks = ["own_residuals"] + (["own_grid"] if self.training.form["form"] == "grid" else [])
+        tasks = ["own_residuals"] + (["own_grid"] if self.training.form.form == "grid" else [])
         return [Job("own", None, self.arx_source, gp, False, training=self.training, task=t) for t in tasks]
 
 

@@ -21,11 +21,11 @@ from numba import njit
 
 from pipeline.mpc.chance import margin_loop
 from pipeline.mpc.daqp_c import CBLAS_COL_MAJOR, CBLAS_TRANS, cblas_dgemv, qp
+from pipeline.mpc.observer import arx_recursion, prepare_vectors
 from pipeline.mpc.sqp.iteration import sqp_prepare
 from pipeline.mpc.sqp.linearise import first_qp, measured_deviation, rows_times
 from pipeline.mpc.sqp.merit import line_search, soft_violation
 from pipeline.mpc.sqp.records import Linearisation
-from pipeline.mpc.observer import arx_recursion, prepare_vectors
 
 
 @njit(cache=True)
@@ -180,17 +180,6 @@ def step_tail(x, A, lo, soft0, nx, first, ok, margin):
 # QPController.solve's compiled path: the calls above in the order solve makes them, with the arrays that
 # outlive the step passed in (numba returns a new array slowly: a few microseconds each, more than the work
 # of most of these calls).  Each piece is the function the daqp.Model path calls, so the numbers are the same.
-
-def resolved(dispatcher, args):
-    """The compiled overload of the numba ``dispatcher`` for the types of ``args`` (compiled or loaded from the cache
-    when missing), to call directly: a call through the dispatcher first types every argument and tuple member to
-    pick the overload, most of a :func:`gp_fused` call's argument handling (102 of them).  The caller
-    keeps the arguments' types fixed (:meth:`pipeline.mpc.qp.QPController.reset` resolves it again)."""
-    sig = tuple(dispatcher.typeof_pyval(a) for a in args)
-    if sig not in dispatcher.overloads:
-        dispatcher.compile(sig)
-    return dispatcher.get_overload(sig)
-
 
 @njit(cache=True)
 def _front(mv, vec, measured, start, terms, bufs):

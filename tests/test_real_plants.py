@@ -163,7 +163,7 @@ def test_a_plant_entry_is_typed_at_the_edge_and_a_bad_key_is_a_one_line_error(pa
     from pipeline.study.plant_jobs import PlantModels
 
     got = monte_carlo(params_default, {"model": "population"}, dataset="default").plant("real")
-    assert got == PlantEntry("real", "population", 0.0, None, None) and got.population_drivers == "lodo_gap"
+    assert got == PlantEntry("population", 0.0, None, None) and got.population_drivers == "lodo_gap"
     assert got.runs_on("default") and not PlantEntry.of("x", {"model": "own", "datasets": ["ngsim"]}).runs_on("g1")
     for entry, message in (({"model": "own", "corelation": 0.5}, "montecarlo.plants.real: unknown key\\(s\\) corelation"),
                            ({"correlation": 0.5}, "montecarlo.plants.real: needs a model"),

@@ -69,6 +69,15 @@ def section(params, *keys):
     return node
 
 
+def refuse_unknown(mapping, allowed, where):
+    """A one-line error naming ``where`` (a params section) for the keys of ``mapping`` not in ``allowed``: the
+    one check of every settings record's keys, so that a misspelt key is refused, not read as its default."""
+    unknown = sorted(map(str, set(mapping) - set(allowed)))
+    if unknown:
+        raise PipelineError(f"{PARAMS_FILE}: {where}: unknown key(s) {', '.join(unknown)}; use "
+                            f"{', '.join(sorted(map(str, allowed)))}")
+
+
 def load_manifest(path=MANIFEST):
     """``{dataset name: [source entries]}`` added by ``add-dataset`` (empty when there is none)."""
     path = Path(path)

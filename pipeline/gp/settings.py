@@ -133,7 +133,7 @@ class GPVariant:
 def _build(cls, values, where, /, **fixed):
     """``cls`` from a params section's ``values`` and the fields its caller sets (``fixed``, which the section may
     not set); a key that is not a settable field is a one-line error naming ``where``."""
-    unknown = sorted(set(values) - ({f.name for f in fields(cls)} - set(fixed)))
-    if unknown:
-        raise PipelineError(f"params.yaml: {where}: unknown key(s) {', '.join(unknown)}")
+    from pipeline.common import config
+
+    config.refuse_unknown(values, {f.name for f in fields(cls)} - set(fixed), where)
     return cls(**values, **fixed)

@@ -75,9 +75,7 @@ class Configuration:
     @classmethod
     def of(cls, c, where):
         """From its params mapping; an unknown key is a one-line error (``where``: the section's name)."""
-        unknown = [k for k in c if k not in ("scenario", "plant", "controller", "profile", "rollouts")]
-        if unknown:
-            raise PipelineError(f"params.yaml: {where}: unknown key(s) {', '.join(map(str, unknown))}")
+        config.refuse_unknown(c, ("scenario", "plant", "controller", "profile", "rollouts"), where)
         return cls(scenario=c["scenario"], plant=c["plant"], controller=c.get("controller"), profile=c.get("profile"),
                    rollouts=None if c.get("rollouts") is None else int(c["rollouts"]))
 
@@ -212,10 +210,7 @@ class MonteCarlo:
         need = lambda *k: config.section(params, "montecarlo", *k)   # noqa: E731
         mc = need()
         dataset = config.section(params, "data", "dataset")
-        try:
-            listed = entries(need("plants"))
-        except ValueError as e:
-            raise PipelineError(f"params.yaml: {e}") from None
+        listed = entries(need("plants"))
         known = config.section(params, "data", "datasets")
         for name, plant in listed.items():
             unknown = [d for d in plant.datasets or () if d not in known]

@@ -127,7 +127,7 @@ class QPController(ReferencePath, CompiledPath):
         # DAQP called from compiled code (pipeline.mpc.daqp_c) where it can be, else through daqp.Model
         self.compiled = daqp_c.available()[0] if compiled is None else bool(compiled) and daqp_c.available()[0]
         if self.compiled:     # the compiled step's constant arguments (_solve_compiled)
-            self._compiled_args(gp)
+            self._compiled_args()
         self._ws = None
         self._no_plan = np.zeros((0, self.problem.nx))
         self.reset(1)

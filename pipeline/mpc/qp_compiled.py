@@ -41,9 +41,9 @@ _F8 = np.dtype(np.float64)
 class CompiledPath:
     """The compiled path of :class:`pipeline.mpc.qp.QPController` (a mixin: the controller holds the state)."""
 
-    def _compiled_args(self, gp):
+    def _compiled_args(self):
         """The step's constants that do not depend on the batch (the GP's rows and the QP are the controller's, for
-        both paths): the prediction's terms, the first QP, the correlation."""
+        both paths): the prediction's terms and the first QP."""
         P, s = self.problem, self.s
         arx, sp = self._start.arx, self.spacing
         self._c = np.asarray(arx.c, dtype=float) if arx is not None else np.zeros(4)
@@ -55,15 +55,6 @@ class CompiledPath:
             return
         self._first_qp = FirstQP(P.shift, self._A, float(self._prior), float(P.z), float(s.delta + s.delta_ext),
                                  s.tightening == "std")
-        noise = float(gp.noise) if s.deviation_noise else 0.0
-        mg, N = self._margins, s.N
-        if mg is None:
-            C, rho_j, first, rho_N = np.zeros((N, N)), np.zeros(N), 0, 0.0
-        else:               # the margins' z_p is P.z and their dd delta + delta_ext: the first QP's (Margins(s, P.z))
-            C, rho_j, first, rho_N = mg.C, mg.rho_j, mg.first, float(mg.rho_N)
-        self._corr_args = (bool(s.correlated), bool(s.residual_measured), s.prediction_start == "arx", self._ls, noise,
-                           C, rho_j, int(first), bool(s.residual_tail), rho_N,
-                           float(1.0 - s.residual_rho) if mg is not None else 1.0)
 
     def _step_record(self, m):
         """The step's constants for the batch of ``m`` (:data:`~pipeline.mpc.sqp.records.PlainStep` or
@@ -76,7 +67,15 @@ class CompiledPath:
                       float(sp.h) if sp is not None else 0.0, hist is not None, obs is not None)
         if self.kind != "gp":
             return PlainStep(start, self._terms, P.H, P.Ax, self._A3, P.sense, P.soft.start, P.first, P.delta_margin)
-        corr = Correlation(*self._corr_args, 2 * m.n_av + 1, 2 * m.n_av + 10 + m.n_ref, sp is not None)
+        mg, N = self._margins, s.N
+        if mg is None:
+            C, rho_j, first, rho_N = np.zeros((N, N)), np.zeros(N), 0, 0.0
+        else:               # the margins' z_p is P.z and their dd delta + delta_ext: the first QP's (Margins(s, P.z))
+            C, rho_j, first, rho_N = mg.C, mg.rho_j, mg.first, float(mg.rho_N)
+        corr = Correlation(bool(s.correlated), bool(s.residual_measured), s.prediction_start == "arx", self._ls,
+                           float(self.gp.noise) if s.deviation_noise else 0.0, C, rho_j, int(first),
+                           bool(s.residual_tail), rho_N, float(1.0 - s.residual_rho) if mg is not None else 1.0,
+                           2 * m.n_av + 1, 2 * m.n_av + 10 + m.n_ref, sp is not None)
         return GPStep(start, self._terms, self._gp_rows, self._qp_data, self._first_qp, corr, P.first, s.qp_max_iter,
                       s.qp_tol, self._tol_r, LINE_SEARCH)
 
@@ -122,7 +121,7 @@ class CompiledPath:
         bad = self._fused(*args)
         if self.kind == "gp":
             A, var_d, margin, _, shift, z_now = self._gbufs
-            if self._corr_args[0]:
+            if s.correlated:
                 self.chance = (margin, shift, z_now if s.residual_measured else None)
         else:
             A, margin, var_d = self._A3, P.delta_margin, None

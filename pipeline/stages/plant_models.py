@@ -42,7 +42,9 @@ def main(params):
                 tasks = first if phase == "first" else [   # every job of the second phase starts from a first one
                     replace(t, warm=replace(plan.after[t.name], start=done[plan.after[t.name].source]["start"]))
                     for t in then]
-                for n, result in map_unordered(train_job, tasks, s.workers, s.backend, s.scheduler) if tasks else ():
+                if not tasks:
+                    continue
+                for n, result in map_unordered(train_job, tasks, s.workers, s.backend, s.scheduler):
                     if tasks[n].task != "train":
                         mine[tasks[n].task] = result
                         continue

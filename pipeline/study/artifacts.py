@@ -111,9 +111,7 @@ def plant_gp_form(form):
     if not isinstance(form, dict) or form.get("form") not in PLANT_GP_FORMS:
         got = form.get("form") if isinstance(form, dict) else form
         raise PipelineError(f"{where}.form = {got!r}; use one of {', '.join(PLANT_GP_FORMS)}")
-    unknown = [k for k in form if k not in PlantGP.KEYS]
-    if unknown:
-        raise PipelineError(f"{where}: unknown key(s) {', '.join(map(str, unknown))}; use {', '.join(PlantGP.KEYS)}")
+    config.refuse_unknown(form, PlantGP.KEYS, "montecarlo.plant_gp")
     missing = [k for k in ("spacing", "margin") if form["form"] == "grid" and form.get(k) is None]
     if missing:
         raise PipelineError(f"{where}: a grid needs {' and '.join(missing)}")

@@ -108,10 +108,7 @@ class ClosedLoop:
             raise PipelineError(f"params.yaml: mpc.profile = {name!r} is not one of mpc.profiles "
                                 f"({', '.join(self.profiles) or 'none defined'})")
         prof = self.profiles[name] or {}
-        unknown = set(prof) - set(PROFILE_KEYS)
-        if unknown:
-            raise PipelineError(f"params.yaml: mpc.profiles.{name}: unknown keys {', '.join(sorted(unknown))} "
-                                f"(use {', '.join(PROFILE_KEYS)})")
+        config.refuse_unknown(prof, PROFILE_KEYS, f"mpc.profiles.{name}")
         return name, prof
 
     def settings(self, kind=None, profile=None, **overrides):

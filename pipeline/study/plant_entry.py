@@ -9,6 +9,9 @@ AR(1) coefficient of the human's standardised deviation, or ``estimated``), ``dr
 
 from dataclasses import dataclass
 
+from pipeline.common import config
+from pipeline.common.errors import PipelineError
+
 MODEL_KINDS = ("own", "leave_one_driver_out", "fitted_tf", "own_gap", "lodo_gap", "population", "car_following",
                "car_following_idm")
 KEYS = ("model", "correlation", "drivers", "datasets")
@@ -20,8 +23,6 @@ class PlantEntry:
 
     Attributes
     ----------
-    name : str
-        The entry's name under ``montecarlo.plants``.
     model : str
     correlation : float or "estimated"
     drivers : str, optional
@@ -30,7 +31,6 @@ class PlantEntry:
         ``None``: every dataset.
     """
 
-    name: str
     model: str
     correlation: object = 0.0
     drivers: str = None
@@ -38,17 +38,17 @@ class PlantEntry:
 
     @classmethod
     def of(cls, name, raw):
-        """The entry ``name`` from its params mapping; a missing model, an unknown model or key: ``ValueError``."""
+        """The entry ``name`` from its params mapping; a missing model, an unknown model or key: a one-line
+        :class:`PipelineError` naming the entry."""
         where = f"montecarlo.plants.{name}"
         if not isinstance(raw, dict) or "model" not in raw:
-            raise ValueError(f"{where}: needs a model (one of {', '.join(MODEL_KINDS)})")
-        unknown = [k for k in raw if k not in KEYS]
-        if unknown:
-            raise ValueError(f"{where}: unknown key(s) {', '.join(map(str, unknown))}; use {', '.join(KEYS)}")
+            raise PipelineError(f"{config.PARAMS_FILE}: {where}: needs a model (one of {', '.join(MODEL_KINDS)})")
+        config.refuse_unknown(raw, KEYS, where)
         if raw["model"] not in MODEL_KINDS:
-            raise ValueError(f"{where}: model {raw['model']!r}; use one of {', '.join(MODEL_KINDS)}")
+            raise PipelineError(f"{config.PARAMS_FILE}: {where}: model {raw['model']!r}; use one of "
+                                f"{', '.join(MODEL_KINDS)}")
         datasets = raw.get("datasets")
-        return cls(name=str(name), model=raw["model"], correlation=raw.get("correlation", 0.0),
+        return cls(model=raw["model"], correlation=raw.get("correlation", 0.0),
                    drivers=raw.get("drivers"), datasets=None if datasets is None else tuple(map(str, datasets)))
 
     def runs_on(self, dataset):

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field, replace
 
 import pandas as pd
 
-from pipeline.common.errors import PipelineError
 from pipeline.gp.settings import GPVariant
 from pipeline.study.artifacts import plant_gp_form, resolve_gp
 from pipeline.study.groups import unseen_folds
@@ -148,13 +147,9 @@ class PlantModels:
         mismatch = mc["mismatch_gp"]
         names = {k: resolve_gp(mismatch[k], f"montecarlo.mismatch_gp.{k}") for k in ("plant", "controller")}
         plant_gp = resolve_gp(config.section(params, "mpc", "plant_gp"), "mpc.plant_gp")
-        try:
-            plants = entries(mc["plants"])
-        except ValueError as e:
-            raise PipelineError(f"params.yaml: {e}") from None
         return cls(**names, kfold_iterations=mismatch.get("kfold_iterations"),
                    warm_plants=bool(mismatch.get("warm_plants")), gradient_tolerance=mismatch.get("gradient_tolerance"),
-                   plants=plants, workers=int(mc.get("workers", 1)), backend=mc.get("backend", "loky"),
+                   plants=entries(mc["plants"]), workers=int(mc.get("workers", 1)), backend=mc.get("backend", "loky"),
                    scheduler=mc.get("scheduler"), plant_gp=plant_gp,
                    controller_gp=resolve_gp(config.section(params, "mpc", "controller_gp"), "mpc.controller_gp"),
                    arx_source=config.section(params, "hv_model", "arx_source"),

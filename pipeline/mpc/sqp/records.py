@@ -1,8 +1,7 @@
 """The records the compiled SQP's pieces pass each other: named tuples, which numba types field by field.
 
-One record per concept in place of its fields as positional arguments; inside compiled code a record costs
-nothing (its fields are unpacked where they are read), and the arithmetic is the one of the fields passed one by
-one.  Notation of :mod:`pipeline.mpc.sqp.linearise` and :mod:`pipeline.mpc.qp`.
+One record per concept in place of its fields as positional arguments; inside compiled code its fields are
+unpacked where they are read, and the arithmetic is the one of the fields passed one by one.  Notation of :mod:`pipeline.mpc.sqp.linearise` and :mod:`pipeline.mpc.qp`.
 """
 
 from collections import namedtuple

@@ -185,6 +185,31 @@ def test_batched_plant_gp_equals_the_per_state_gp():
             assert abs(m1[0] - mean[i]) <= tol and abs(v1[0] - var[i]) <= tol
 
 
+def test_grid_variance_from_the_low_rank_factors_equals_a_solve_per_point(monkeypatch):
+    """A driver-like plant GP (support along a speed trace, a short lengthscale): the table's variance through the
+    factors' low-rank forms is the solve per grid point's (``chunk`` forces that path) to 1e-12, and the mean is
+    the same array."""
+    from pipeline.gp import grid as grid_module
+
+    rng = np.random.default_rng(5)
+    v = np.clip(np.cumsum(rng.normal(0.0, 0.3, 400)) + 12.0, 0.0, None)
+    Z = np.column_stack([v, v + rng.normal(0.0, 0.8, len(v))])
+    ls, s2, noise = np.array([0.8, 0.8]), 2.0, 0.5
+    d = (Z[:, None, :] - Z[None, :, :]) / ls
+    L = np.linalg.cholesky(s2 * np.exp(-0.5 * (d ** 2).sum(-1)) + noise * np.eye(len(Z)))
+    gp = PortableGP("exact", Z=Z, w=rng.standard_normal(len(Z)), mean_constant=0.1, outputscale=s2,
+                    lengthscale=ls, noise=noise, L=L)
+    calls = []
+    low = grid_module.separable_variance
+    monkeypatch.setattr(grid_module, "separable_variance", lambda *a, **k: calls.append(1) or low(*a, **k))
+    fast, _ = tabulate(gp, spacing=0.2)
+    slow, _ = tabulate(gp, spacing=0.2, chunk=512)
+    assert len(calls) == 1                                   # the first took the low-rank path, the second not
+    np.testing.assert_array_equal(fast.table[0], slow.table[0])
+    assert np.abs(fast.table[1] - slow.table[1]).max() <= 1e-12
+    assert slow.table[1].min() < 0.1 * s2 < slow.table[1].max()  # the variance falls near the support
+
+
 def on_grid(grid, a):
     """Whether each state lies within the grid lines of ``grid`` (from its lines, not from its own check)."""
     return ((a[:, 0] >= grid.gx[0]) & (a[:, 0] <= grid.gx[-1]) & (a[:, 1] >= grid.gy[0]) & (a[:, 1] <= grid.gy[-1]))

@@ -101,6 +101,19 @@ def test_singular_kernel_takes_gpytorchs_jitter():
     assert obj.jitter > 0 and np.isfinite(value)
 
 
+def test_a_far_line_search_point_gives_a_nan_gradient_without_a_warning():
+    """Outputscale and lengthscale underflowed to 0 (L-BFGS's line search far out): the kernel is the noise alone,
+    the value is the closed form of N(y; m, sigma^2 I), the lengthscale's gradient NaN, and nothing is printed."""
+    import warnings
+
+    X, y = np.random.default_rng(0).normal(size=(20, 2)), np.random.default_rng(1).normal(size=20)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        value, grads = ExactObjective(X, y).value_and_gradient(0.0, np.array([1e-110]), 0.5, 0.0)
+    assert value == pytest.approx(-0.5 * (y @ y / 0.5 + 20 * np.log(0.5) + 20 * np.log(2 * np.pi)), rel=1e-12)
+    assert np.isnan(grads["lengthscale"]).all() and np.isfinite(grads["noise"])
+
+
 def test_the_cg_path_above_max_cholesky_size_is_gpytorchs():
     X, y = problem(n=120)
     x_t, y_t = torch.tensor(X), torch.tensor(y)

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import RectBivariateSpline
+from scipy.linalg import solve_triangular
 from scipy.spatial import cKDTree
 
 PRIOR_BEYOND = 8.0   # lengthscales from the nearest support point beyond which the GP is its prior
@@ -178,13 +179,67 @@ def separable_factors(gp, gx, gy):
     return A, B
 
 
+#: relative singular-value cut of the grid factors' low-rank forms (:func:`low_rank`)
+RANK_CUT = 1e-14
+
+
+def low_rank(M, cut=RANK_CUT):
+    """``(P, Q)`` with ``M ~ P Q``: the singular value decomposition of ``M`` cut at ``cut`` times its largest
+    singular value (``P = U S``, ``Q = V'``; rank ``r``: ``P`` is ``(rows, r)``, ``Q`` is ``(r, columns)``)."""
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    r = max(1, int(np.count_nonzero(s > cut * s[0])))
+    return U[:, :r] * s[:r], Vt[:r]
+
+
+def separable_cost(n, ra, rb, rows, columns):
+    """Multiply-adds of :func:`separable_variance` for ``n`` support points, ranks ``ra`` and ``rb``, ``rows`` grid
+    rows and ``columns`` grid columns (the triangular solve, the grid rows' combinations, their Gram matrices and
+    the quadratic forms); a triangular solve per grid point costs ``n^2 / 2`` each."""
+    return n * n * ra * rb / 2 + rows * rb * (n * (ra + rb) + columns * rb)
+
+
+def separable_variance(gp, forms, rows, block_bytes=None):
+    """The latent variance of the exact GP ``gp`` (factor ``L``) at the grid points ``(gx[i], gy[j])`` of the grid
+    rows ``i`` in ``rows``, every column ``j``: an array ``(len(rows), len(gy))``.
+
+    ``forms`` are ``(P_A, Q_A), (P_B, Q_B)``, the low-rank forms (:func:`low_rank`) of the factors ``A`` and ``B``
+    of :func:`separable_factors`.  A grid point's kernel row is ``outputscale * A[i] * B[j]``.  As functions of the
+    grid line, the rows of ``A`` (and of ``B``) span few dimensions (Gaussians a fraction of a lengthscale apart), so
+    every kernel row is a combination of the ``r_A r_B`` vectors ``Q_A[a] * Q_B[b]``, and ``L^-1`` is applied to
+    those once (one triangular solve of ``n^2 r_A r_B / 2`` multiply-adds), not to each grid point (``n^2`` a
+    point).  With ``X_a = L^-1 (Q_A[a] * Q_B)`` (``n x r_B``) and ``Z_i = sum_a P_A[i, a] X_a``,
+    ``L^-1 k_ij = outputscale * Z_i P_B[j]'``, so ``k' K^-1 k = outputscale^2 P_B[j] (Z_i' Z_i) P_B[j]'``: per grid
+    row one combination and one ``r_B x r_B`` Gram matrix, in blocks of rows of at most ``block_bytes``
+    (:data:`BLOCK_BYTES`).
+
+    The cut of the forms changes a kernel row by :data:`RANK_CUT` of the factor's norm.  On the study's plants the
+    table differs from the solve per point by 1.2e-13 (m/s)^2 at most (docs/benchmarks.md, "Measured once"), and
+    :func:`tabulate` measures every table against the exact GP at its probe states.
+    """
+    (PA, QA), (PB, QB) = forms
+    n, ra, rb = len(gp.Z), len(QA), len(QB)
+    W = (QA[:, None, :] * QB[None, :, :]).reshape(ra * rb, n).T         # column (a, b): Q_A[a] * Q_B[b]
+    X = solve_triangular(gp.L, W, lower=True, check_finite=False, overwrite_b=True)   # (n, r_A r_B)
+    X = np.ascontiguousarray(X.reshape(n, ra, rb).transpose(1, 0, 2)).reshape(ra, n * rb)
+    per_block = max(1, int((block_bytes or BLOCK_BYTES) // (8 * n * rb)))
+    quad = np.empty((len(rows), len(PB)))
+    for start in range(0, len(rows), per_block):
+        block = rows[start:start + per_block]
+        Zs = (PA[block] @ X).reshape(len(block), n, rb)                 # Z_i of each grid row of the block
+        gram = np.matmul(Zs.transpose(0, 2, 1), Zs)                     # Z_i' Z_i
+        quad[start:start + len(block)] = np.einsum("ijb,jb->ij", np.matmul(PB[None], gram), PB)
+    return gp.outputscale + gp.jitter - gp.outputscale ** 2 * quad
+
+
 def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     """Tabulate ``gp`` on a grid of ``spacing`` (m/s) over its support points widened by ``margin`` lengthscales.
 
     The mean on the whole grid is one matrix product, ``c + outputscale * (A * w) B'`` with the factors of
     :func:`separable_factors`.  The latent variance needs ``k' L^-T L^-1 k`` at every grid point near the support
-    (an exact GP: ``L`` its factor; sparse: ``k' A k``): the kernel rows of ``chunk`` points at a time (by default
-    as many as :data:`BLOCK_BYTES` holds) and one triangular solve (or product) per block.
+    (an exact GP: ``L`` its factor; sparse: ``k' A k``).  An exact GP's comes from the factors' low-rank forms
+    (:func:`separable_variance`) when that costs fewer operations than a solve per point; otherwise (and for the
+    sparse variants) the kernel rows of ``chunk`` points at a time (by default as many as :data:`BLOCK_BYTES`
+    holds) and one triangular solve (or product) per block.
 
     Returns
     -------
@@ -206,11 +261,19 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     A, B = separable_factors(gp, gx, gy)
     mean, var = np.full(len(G), gp.mean_constant), np.full(len(G), gp.outputscale + gp.jitter)
     mean[near] = (gp.mean_constant + gp.outputscale * ((A * gp.w) @ B.T)).ravel()[near]
-    rows = int(chunk) if chunk else max(256, BLOCK_BYTES // (16 * len(Z)))
-    for i in range(0, len(near), rows):
-        idx = near[i:i + rows]
-        k = gp.outputscale * (A[idx // len(gy)] * B[idx % len(gy)])
-        var[idx] = gp.variance_from_kernel(k)
+    n = len(Z)
+    forms = (low_rank(A), low_rank(B)) if gp.L is not None and chunk is None else None
+    lines = np.unique(near // len(gy))   # the grid rows with a point near the support
+    if forms is not None and (separable_cost(n, len(forms[0][1]), len(forms[1][1]), len(lines), len(gy))
+                              < len(near) * n * n / 2):
+        table = np.maximum(separable_variance(gp, forms, lines), 0.0)
+        var[near] = table.ravel()[np.searchsorted(lines, near // len(gy)) * len(gy) + near % len(gy)]
+    else:
+        rows = int(chunk) if chunk else max(256, BLOCK_BYTES // (16 * n))
+        for i in range(0, len(near), rows):
+            idx = near[i:i + rows]
+            k = gp.outputscale * (A[idx // len(gy)] * B[idx % len(gy)])
+            var[idx] = gp.variance_from_kernel(k)
     grid = GriddedGP(gx, gy, mean.reshape(len(gx), len(gy)), var.reshape(len(gx), len(gy)), gp.mean_constant,
                      gp.outputscale + gp.jitter, gp.noise, margin, gp=gp if margin < PRIOR_BEYOND else None)
     P = probe_states(gp, jitter=0.3 * float(np.min(gp.lengthscale))) if probes is None else probes

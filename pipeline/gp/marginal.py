@@ -120,10 +120,14 @@ class ExactObjective:
         G += np.outer(alpha, alpha)                        # G = alpha alpha' - K^-1 (lower triangle)
         trace_noise = float(np.einsum("ii->i", G).sum())
         G *= k                                             # G * k: the kernel terms of every trace
-        grads = {"outputscale": 0.5 * self._dot(self.weights, G),
-                 "lengthscale": np.array([0.5 * outputscale / l ** 3 * self._dot(w, G)
-                                          for w, l in zip(self.weighted, ls)]),
-                 "noise": 0.5 * trace_noise, "mean": float(alpha.sum())}
+        # at a line-search point far out (an outputscale and a lengthscale that underflowed to 0) the lengthscale's
+        # gradient is 0 / 0: NaN, without a warning (gpytorch's is NaN there too); the optimiser's next point is then
+        # NaN, which training takes as a point it cannot evaluate (pipeline.gp.optimise.optimise_full)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            grads = {"outputscale": 0.5 * self._dot(self.weights, G),
+                     "lengthscale": np.array([0.5 * outputscale / l ** 3 * self._dot(w, G)
+                                              for w, l in zip(self.weighted, ls)]),
+                     "noise": 0.5 * trace_noise, "mean": float(alpha.sum())}
         return value, grads
 
 

@@ -55,12 +55,17 @@ def trim():
 
     A pool worker that has trained a GP keeps its freed arenas resident otherwise, which loky reads
     as a leak and answers by restarting the worker (another torch import).  After :func:`settle` its
-    collection scans only the objects made since.
+    collection scans only the objects made since the last ``trim``: what survives a collection here is
+    moved out of the collector's view in turn (:func:`gc.freeze`).  A task's first call imports more
+    (gpytorch's and scipy's submodules: about 200,000 objects), which every later collection would
+    scan again otherwise, 0.13-0.18 s a task on the 100-driver set (docs/benchmarks.md, "Measured once").
     """
     import ctypes
     import gc
 
     gc.collect()
+    if _SETTLED:
+        gc.freeze()
     try:
         ctypes.CDLL("libc.so.6").malloc_trim(0)
     except (OSError, AttributeError):

@@ -53,36 +53,44 @@ class _RootGram(torch.autograd.Function):
     data), with the gradient in closed form.  ``R'R`` is formed as a Gram matrix, so that it is positive
     semi-definite to rounding however ill-conditioned ``V`` is (as gpytorch forms it).
 
-    Both passes run over blocks of :data:`BLOCK_ROWS` rows, accumulating the M x M and M-sized sums; the
-    backward pass makes each block's ``K`` and ``R`` again (an exponential per entry and one product: cheaper
-    than keeping N x M numbers between the passes).  No N x M array is made: a block stays in cache, where
-    the whole ``K``, ``R`` and their gradients (N x M each) went through memory several times an evaluation.
-    The sums are the unblocked ones to rounding (tests/test_gp_marginal.py compares them).
+    Both passes run over blocks of :data:`BLOCK_ROWS` rows, accumulating the M x M and M-sized sums.  The
+    forward pass keeps each block's ``K`` and ``R`` for the backward pass (two N x M arrays in all, within the
+    sizing's :data:`pipeline.gp.memory.INDUCING_COPIES`): making them again there cost an exponential per entry
+    and one product, 16 % of a k-fold controller's evaluation on the 100-driver set (docs/benchmarks.md,
+    "Measured once"), and gives the same numbers.  No other N x M array is made: a block's products and
+    gradients stay in cache, where gpytorch's whole ``K``, ``R`` and their gradients (N x M each) went through
+    memory several times an evaluation.  The sums are the unblocked ones to rounding (tests/test_gp_marginal.py
+    compares them).
     """
 
     @staticmethod
     def forward(ctx, X, Z, ls, s, r, V):
         n, m = X.shape[0], Z.shape[0]
         W, c = X.new_zeros(m, m), X.new_zeros(m)
+        kept = [] if any(ctx.needs_input_grad) else None
         for i in range(0, n, BLOCK_ROWS):
-            R = _se(X[i:i + BLOCK_ROWS], Z, ls, s) @ V
+            K = _se(X[i:i + BLOCK_ROWS], Z, ls, s)
+            R = K @ V
             W.addmm_(R.mT, R)
             c.addmv_(R.mT, r[i:i + BLOCK_ROWS])
+            if kept is not None:
+                kept.append((K, R))
         ctx.save_for_backward(X, Z, ls, s, r, V)
+        ctx.kept = kept
         return W, c
 
     @staticmethod
     def backward(ctx, gW, gc):
         X, Z, ls, s, r, V = ctx.saved_tensors
+        kept = ctx.kept
         n, m = X.shape[0], Z.shape[0]
         gS = gW + gW.mT
         dr = X.new_empty(n) if ctx.needs_input_grad[4] else None
         dV = X.new_zeros(m, m)
         col, EX, quad_x, total = X.new_zeros(m), X.new_zeros(m, X.shape[1]), X.new_zeros(X.shape[1]), X.new_zeros(())
-        for i in range(0, n, BLOCK_ROWS):
+        for b, i in enumerate(range(0, n, BLOCK_ROWS)):
             Xb, rb = X[i:i + BLOCK_ROWS], r[i:i + BLOCK_ROWS]
-            K = _se(Xb, Z, ls, s)
-            R = K @ V
+            K, R = kept[b]
             GR = torch.addr(R @ gS, rb, gc)             # dL/dR
             if dr is not None:
                 dr[i:i + BLOCK_ROWS] = R @ gc

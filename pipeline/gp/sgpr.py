@@ -56,8 +56,8 @@ class _RootGram(torch.autograd.Function):
     Both passes run over blocks of :data:`BLOCK_ROWS` rows, accumulating the M x M and M-sized sums.  The
     forward pass keeps each block's ``K`` and ``R`` for the backward pass (two N x M arrays in all, within the
     sizing's :data:`pipeline.gp.memory.INDUCING_COPIES`): making them again there cost an exponential per entry
-    and one product, 16 % of a k-fold controller's evaluation on the 100-driver set (docs/benchmarks.md,
-    "Measured once"), and gives the same numbers.  No other N x M array is made: a block's products and
+    and one product, 13 % of the forward and backward passes at 97,200 x 50 (docs/benchmarks.md, "Measured
+    once"), for the same numbers bit for bit.  No other N x M array is made: a block's products and
     gradients stay in cache, where gpytorch's whole ``K``, ``R`` and their gradients (N x M each) went through
     memory several times an evaluation.  The sums are the unblocked ones to rounding (tests/test_gp_marginal.py
     compares them).

@@ -212,9 +212,10 @@ def separable_variance(gp, forms, rows, block_bytes=None):
     row one combination and one ``r_B x r_B`` Gram matrix, in blocks of rows of at most ``block_bytes``
     (:data:`BLOCK_BYTES`).
 
-    The cut of the forms changes a kernel row by :data:`RANK_CUT` of the factor's norm.  On the study's plants the
-    table differs from the solve per point by 1.2e-13 (m/s)^2 at most (docs/benchmarks.md, "Measured once"), and
-    :func:`tabulate` measures every table against the exact GP at its probe states.
+    The cut of the forms changes a kernel row by :data:`RANK_CUT` of the factor's norm.  On the 212 plant tables of
+    the default and 100-driver sets the variance differs from the solve per point by 2e-13 (m/s)^2 at most
+    (docs/benchmarks.md, "Measured once"), and :func:`tabulate` measures every table against the exact GP at its
+    probe states.
     """
     (PA, QA), (PB, QB) = forms
     n, ra, rb = len(gp.Z), len(QA), len(QB)

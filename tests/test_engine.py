@@ -188,7 +188,7 @@ def test_batched_plant_gp_equals_the_per_state_gp():
 def test_grid_variance_from_the_low_rank_factors_equals_a_solve_per_point(monkeypatch):
     """A driver-like plant GP (support along a speed trace, a short lengthscale): the table's variance through the
     factors' low-rank forms is the solve per grid point's (``chunk`` forces that path) to 1e-12, and the mean is
-    the same array."""
+    the same array; with the low-rank arrays over ``SEPARABLE_BYTES`` the table is the solve per point's."""
     from pipeline.gp import grid as grid_module
 
     rng = np.random.default_rng(5)
@@ -208,6 +208,10 @@ def test_grid_variance_from_the_low_rank_factors_equals_a_solve_per_point(monkey
     np.testing.assert_array_equal(fast.table[0], slow.table[0])
     assert np.abs(fast.table[1] - slow.table[1]).max() <= 1e-12
     assert slow.table[1].min() < 0.1 * s2 < slow.table[1].max()  # the variance falls near the support
+    monkeypatch.setattr(grid_module, "SEPARABLE_BYTES", 1024)        # its arrays over the budget: a solve per point
+    capped, _ = tabulate(gp, spacing=0.2)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(capped.table[1], slow.table[1])
 
 
 def on_grid(grid, a):

@@ -181,6 +181,8 @@ def separable_factors(gp, gx, gy):
 
 #: relative singular-value cut of the grid factors' low-rank forms (:func:`low_rank`)
 RANK_CUT = 1e-14
+#: bytes of :func:`separable_variance`'s two ``n x r_A r_B`` arrays above which a table is made by the solve per point
+SEPARABLE_BYTES = 4 * BLOCK_BYTES
 
 
 def low_rank(M, cut=RANK_CUT):
@@ -238,9 +240,9 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     The mean on the whole grid is one matrix product, ``c + outputscale * (A * w) B'`` with the factors of
     :func:`separable_factors`.  The latent variance needs ``k' L^-T L^-1 k`` at every grid point near the support
     (an exact GP: ``L`` its factor; sparse: ``k' A k``).  An exact GP's comes from the factors' low-rank forms
-    (:func:`separable_variance`) when that costs fewer operations than a solve per point; otherwise (and for the
-    sparse variants) the kernel rows of ``chunk`` points at a time (by default as many as :data:`BLOCK_BYTES`
-    holds) and one triangular solve (or product) per block.
+    (:func:`separable_variance`) when that costs fewer operations than a solve per point and its arrays fit in
+    :data:`SEPARABLE_BYTES`; otherwise (and for the sparse variants) the kernel rows of ``chunk`` points at a time
+    (by default as many as :data:`BLOCK_BYTES` holds) and one triangular solve (or product) per block.
 
     Returns
     -------
@@ -265,8 +267,9 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     n = len(Z)
     forms = (low_rank(A), low_rank(B)) if gp.L is not None and chunk is None else None
     lines = np.unique(near // len(gy))   # the grid rows with a point near the support
-    if forms is not None and (separable_cost(n, len(forms[0][1]), len(forms[1][1]), len(lines), len(gy))
-                              < len(near) * n * n / 2):
+    ra, rb = (len(forms[0][1]), len(forms[1][1])) if forms is not None else (0, 0)
+    if (forms is not None and 16 * n * ra * rb <= SEPARABLE_BYTES
+            and separable_cost(n, ra, rb, len(lines), len(gy)) < len(near) * n * n / 2):
         table = np.maximum(separable_variance(gp, forms, lines), 0.0)
         var[near] = table.ravel()[np.searchsorted(lines, near // len(gy)) * len(gy) + near % len(gy)]
     else:

@@ -193,11 +193,17 @@ def low_rank(M, cut=RANK_CUT):
     return U[:, :r] * s[:r], Vt[:r]
 
 
-def separable_cost(n, ra, rb, rows, columns):
-    """Multiply-adds of :func:`separable_variance` for ``n`` support points, ranks ``ra`` and ``rb``, ``rows`` grid
-    rows and ``columns`` grid columns (the triangular solve, the grid rows' combinations, their Gram matrices and
-    the quadratic forms); a triangular solve per grid point costs ``n^2 / 2`` each."""
-    return n * n * ra * rb / 2 + rows * rb * (n * (ra + rb) + columns * rb)
+def separable_forms(gp, A, B, points, rows):
+    """The low-rank forms of ``A`` and ``B`` for :func:`separable_variance`, or ``None`` where the solve per point
+    is the way: for a GP without a factor ``L`` (the sparse variants), where the two ``n x r_A r_B`` arrays would
+    exceed :data:`SEPARABLE_BYTES`, or where the multiply-adds (the triangular solve, the ``rows`` grid rows'
+    combinations, their Gram matrices and quadratic forms) are not fewer than ``n^2 / 2`` for each of ``points``."""
+    if gp.L is None:
+        return None
+    forms = low_rank(A), low_rank(B)
+    n, ra, rb, columns = len(gp.Z), len(forms[0][1]), len(forms[1][1]), len(B)
+    cost = n * n * ra * rb / 2 + rows * rb * (n * (ra + rb) + columns * rb)
+    return forms if 16 * n * ra * rb <= SEPARABLE_BYTES and cost < points * n * n / 2 else None
 
 
 def separable_variance(gp, forms, rows, block_bytes=None):
@@ -241,7 +247,7 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     :func:`separable_factors`.  The latent variance needs ``k' L^-T L^-1 k`` at every grid point near the support
     (an exact GP: ``L`` its factor; sparse: ``k' A k``).  An exact GP's comes from the factors' low-rank forms
     (:func:`separable_variance`) when that costs fewer operations than a solve per point and its arrays fit in
-    :data:`SEPARABLE_BYTES`; otherwise (and for the sparse variants) the kernel rows of ``chunk`` points at a time
+    :data:`SEPARABLE_BYTES` (:func:`separable_forms`); otherwise (and for the sparse variants) the kernel rows of ``chunk`` points at a time
     (by default as many as :data:`BLOCK_BYTES` holds) and one triangular solve (or product) per block.
 
     Returns
@@ -264,16 +270,13 @@ def tabulate(gp, spacing=0.1, margin=8.0, chunk=None, probes=None):
     A, B = separable_factors(gp, gx, gy)
     mean, var = np.full(len(G), gp.mean_constant), np.full(len(G), gp.outputscale + gp.jitter)
     mean[near] = (gp.mean_constant + gp.outputscale * ((A * gp.w) @ B.T)).ravel()[near]
-    n = len(Z)
-    forms = (low_rank(A), low_rank(B)) if gp.L is not None and chunk is None else None
     lines = np.unique(near // len(gy))   # the grid rows with a point near the support
-    ra, rb = (len(forms[0][1]), len(forms[1][1])) if forms is not None else (0, 0)
-    if (forms is not None and 16 * n * ra * rb <= SEPARABLE_BYTES
-            and separable_cost(n, ra, rb, len(lines), len(gy)) < len(near) * n * n / 2):
+    forms = separable_forms(gp, A, B, len(near), len(lines)) if chunk is None else None
+    if forms is not None:
         table = np.maximum(separable_variance(gp, forms, lines), 0.0)
         var[near] = table.ravel()[np.searchsorted(lines, near // len(gy)) * len(gy) + near % len(gy)]
     else:
-        rows = int(chunk) if chunk else max(256, BLOCK_BYTES // (16 * n))
+        rows = int(chunk) if chunk else max(256, BLOCK_BYTES // (16 * len(Z)))
         for i in range(0, len(near), rows):
             idx = near[i:i + rows]
             k = gp.outputscale * (A[idx // len(gy)] * B[idx % len(gy)])
